@@ -1,0 +1,17 @@
+//! The DEX-Mouse glove's firmware logic, as deterministic `no_std` code.
+//!
+//! Nothing here reads a clock or touches a peripheral: the caller passes `now` and the sensor readings in, and
+//! gets actuator commands and the frames to send back. The STM32 board and the PC simulator run the very same
+//! code, and every formula is unit-tested on the host.
+//!
+//! # Layout
+//! - [`control`]: the paper's control law: the thumb encoder's unwrap and EMA filter, velocity estimation, dynamic
+//!   gain scheduling and unidirectional force rendering, with the paper's constants as defaults.
+//! - [`glove`]: [`glove::GloveCore`], one control cycle at a time: handshake, feedback timeout, state frames.
+#![no_std]
+
+pub mod control;
+pub mod glove;
+
+pub use control::ControlConfig;
+pub use glove::{ActuatorCommand, GloveCore, Sensors, StepOutput};

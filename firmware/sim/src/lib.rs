@@ -1,0 +1,255 @@
+//! The simulated DEX-Mouse glove: the real firmware core ([`dexmouse_firmware_core`]) driving simulated
+//! actuators, a simulated AS5600 and a simulated operator, speaking the real serial protocol on a pseudo-terminal.
+//!
+//! # Layout
+//! - [`operator`]: the scripted operator's fingers and the actuators' current-based position mode.
+//! - [`SimGlove`]: one cycle at a time, sans-io: bytes from the host in, bytes to the host out.
+//! - [`pty`]: the pseudo-terminal the glove's link is exposed on, with an optional stable symlink.
+//! - [`run`]: the loop at the firmware's rate.
+
+pub mod operator;
+pub mod pty;
+
+use std::io::{Read, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use dexmouse_firmware_core::{ControlConfig, GloveCore, Sensors};
+use dexmouse_protocol::codec::{decode, encode};
+use dexmouse_protocol::frame::{FrameDecoder, MAX_FRAME, MAX_PAYLOAD, encode_frame};
+use dexmouse_protocol::link::{GloveMessage, HostMessage};
+use operator::OperatorHand;
+pub use operator::Script;
+
+/// The simulator's firmware version.
+pub const FIRMWARE_VERSION: [u8; 3] = [0, 1, 0];
+
+/// Errors of the simulator.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The control configuration is invalid.
+    #[error("invalid control configuration: {0}")]
+    Config(#[from] dexmouse_firmware_core::control::ConfigError),
+    /// The pseudo-terminal could not be created or linked.
+    #[error("pseudo-terminal: {0}")]
+    Pty(String),
+}
+
+/// How the simulated glove behaves.
+#[derive(Debug, Clone)]
+pub struct SimGloveConfig {
+    /// The id reported in the handshake.
+    pub device_id: u32,
+    /// The firmware's control law and loop rate.
+    pub control: ControlConfig,
+    /// The operator's scripted motion.
+    pub script: Script,
+    /// Inject a burst of garbage (random bytes and a frame with a bad checksum) after every this many state
+    /// frames, to exercise the host's resynchronisation.
+    pub garbage_every_frames: Option<u32>,
+    /// Seed of the encoder noise and garbage.
+    pub seed: u64,
+    /// Peak-to-peak noise of the AS5600 reading, ticks.
+    pub encoder_noise_ticks: u16,
+}
+
+impl Default for SimGloveConfig {
+    fn default() -> Self {
+        Self {
+            device_id: 0xD3_0001,
+            control: ControlConfig::default(),
+            script: Script::default(),
+            garbage_every_frames: None,
+            seed: 1,
+            encoder_noise_ticks: 4,
+        }
+    }
+}
+
+/// What the simulated glove did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SimStats {
+    /// Valid state frames sent.
+    pub state_frames: u64,
+    /// Garbage bursts injected.
+    pub garbage_bursts: u64,
+    /// Host messages received and understood.
+    pub host_messages: u64,
+    /// Feedback messages received.
+    pub feedback_messages: u64,
+    /// Host frames that failed framing, checksum or decoding.
+    pub host_errors: u64,
+    /// State frames sent while an actuator rendered force.
+    pub engaged_frames: u64,
+    /// Frames that could not be written because nobody read the port.
+    pub unread_drops: u64,
+}
+
+/// The glove, one cycle at a time, with no I/O.
+pub struct SimGlove {
+    cfg: SimGloveConfig,
+    core: GloveCore,
+    hand: OperatorHand,
+    decoder: FrameDecoder,
+    rng: u64,
+    stats: SimStats,
+}
+
+impl SimGlove {
+    /// A glove at rest.
+    pub fn new(cfg: SimGloveConfig) -> Result<Self, SimError> {
+        let core = GloveCore::new(cfg.device_id, FIRMWARE_VERSION, cfg.control)?;
+        Ok(Self {
+            hand: OperatorHand::new(cfg.script),
+            rng: cfg.seed | 1,
+            cfg,
+            core,
+            decoder: FrameDecoder::new(),
+            stats: SimStats::default(),
+        })
+    }
+
+    /// What happened so far.
+    pub fn stats(&self) -> SimStats {
+        self.stats
+    }
+
+    /// The firmware core (for its configuration and connection state).
+    pub fn core(&self) -> &GloveCore {
+        &self.core
+    }
+
+    fn next_random(&mut self) -> u64 {
+        self.rng ^= self.rng << 13;
+        self.rng ^= self.rng >> 7;
+        self.rng ^= self.rng << 17;
+        self.rng
+    }
+
+    /// Takes bytes received from the host at `now_us`; replies (handshake) are appended to `out`.
+    pub fn receive(&mut self, now_us: u64, mut input: &[u8], out: &mut Vec<u8>) {
+        while !input.is_empty() {
+            let (used, frame) = self.decoder.push(input);
+            input = &input[used..];
+            let msg = match frame {
+                None => continue,
+                Some(Err(_)) => {
+                    self.stats.host_errors += 1;
+                    continue;
+                }
+                Some(Ok(payload)) => match decode::<HostMessage>(payload) {
+                    Ok(msg) => msg,
+                    Err(_) => {
+                        self.stats.host_errors += 1;
+                        continue;
+                    }
+                },
+            };
+            self.stats.host_messages += 1;
+            if matches!(msg, HostMessage::Feedback(_)) {
+                self.stats.feedback_messages += 1;
+            }
+            if let Some(reply) = self.core.on_host_message(now_us, msg) {
+                push_frame(&reply, out);
+            }
+        }
+    }
+
+    /// Runs one firmware cycle at `now_us`: advances the physics, reads the sensors, runs the control law, applies
+    /// the commands, and appends the state frame (and any injected garbage) to `out`.
+    pub fn cycle(&mut self, now_us: u64, out: &mut Vec<u8>) {
+        self.hand.advance_to(now_us);
+        let noise = if self.cfg.encoder_noise_ticks == 0 {
+            0
+        } else {
+            (self.next_random() % u64::from(self.cfg.encoder_noise_ticks + 1)) as i64
+                - i64::from(self.cfg.encoder_noise_ticks / 2)
+        };
+        let raw_aa = (self.hand.abduction_ticks().round() as i64 + noise).rem_euclid(4096) as u16;
+        let sensors = Sensors {
+            position_ticks: self.hand.position_ticks(),
+            current_ma: self.hand.current_ma(),
+            thumb_abduction_raw_ticks: raw_aa,
+        };
+        let step = self.core.step(now_us, &sensors);
+        self.hand.apply(step.commands);
+        if let Some(state) = step.state {
+            if state.feedback.engaged_mask != 0 {
+                self.stats.engaged_frames += 1;
+            }
+            push_frame(&GloveMessage::State(state), out);
+            self.stats.state_frames += 1;
+            if let Some(n) = self.cfg.garbage_every_frames {
+                if n > 0 && self.stats.state_frames % u64::from(n) == 0 {
+                    self.inject_garbage(out);
+                }
+            }
+        }
+    }
+
+    fn inject_garbage(&mut self, out: &mut Vec<u8>) {
+        self.stats.garbage_bursts += 1;
+        let len = 1 + (self.next_random() % 40) as usize;
+        for _ in 0..len {
+            out.push(self.next_random() as u8);
+        }
+        out.push(0);
+        // A well-formed frame whose checksum is wrong.
+        let start = out.len();
+        push_frame(&GloveMessage::Refused { glove_protocol_version: 0, host_protocol_version: 0 }, out);
+        if out.len() >= start + 2 {
+            out[start + 1] ^= 0x5A;
+            if out[start + 1] == 0 {
+                out[start + 1] = 0x01;
+            }
+        }
+    }
+}
+
+/// Appends `msg` as one frame to `out`.
+pub fn push_frame(msg: &GloveMessage, out: &mut Vec<u8>) {
+    let mut payload = [0u8; MAX_PAYLOAD];
+    let mut frame = [0u8; MAX_FRAME];
+    if let Ok(bytes) = encode(msg, &mut payload) {
+        if let Some(n) = encode_frame(bytes, &mut frame) {
+            out.extend_from_slice(&frame[..n]);
+        }
+    }
+}
+
+/// Runs `glove` on `port` at its loop rate until `shutdown` is set. Returns the final stats.
+///
+/// The port must have a short read timeout (a millisecond): each cycle drains what the host sent, then sleeps
+/// until the next cycle on an absolute schedule.
+pub fn run<P: Read + Write + ?Sized>(glove: &mut SimGlove, port: &mut P, shutdown: &AtomicBool) -> SimStats {
+    let period = Duration::from_micros(glove.core().config().period_us());
+    let start = Instant::now();
+    let mut next = start;
+    let mut inbuf = [0u8; 1024];
+    let mut out = Vec::with_capacity(4 * MAX_FRAME);
+    while !shutdown.load(Ordering::Relaxed) {
+        let now_us = start.elapsed().as_micros() as u64;
+        // Drain whatever the host sent, bounded so a flooding host cannot stall the loop.
+        for _ in 0..16 {
+            match port.read(&mut inbuf) {
+                Ok(n) if n > 0 => glove.receive(now_us, &inbuf[..n], &mut out),
+                _ => break,
+            }
+        }
+        glove.cycle(now_us, &mut out);
+        if !out.is_empty() {
+            if port.write_all(&out).and_then(|()| port.flush()).is_err() {
+                glove.stats.unread_drops += 1;
+            }
+            out.clear();
+        }
+        next += period;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        } else if now - next > period * 10 {
+            next = now; // far behind (machine stalled): resynchronise instead of bursting
+        }
+    }
+    glove.stats()
+}

@@ -1,0 +1,65 @@
+//! Everything DEX-Mouse does with Zenoh, plus the small process plumbing every agent shares.
+//!
+//! # Layout
+//! - [`keys`]: every key expression, defined once (`dexmouse/<rig>/...`).
+//! - [`session`]: the common network flags (`--connect`, `--listen`, `--no-multicast-scouting`,
+//!   `--zenoh-config`) and opening a session from them.
+//! - [`typed`]: typed publishers and subscribers with postcard payloads; a payload that fails to decode is counted
+//!   and logged once, never fatal.
+//! - [`telemetry`]: counters, latency histograms, the once-a-second health report, and the stats file an agent
+//!   writes when it stops.
+//! - [`shutdown`]: the shutdown signal every `run` function takes.
+
+pub mod keys;
+pub mod session;
+pub mod shutdown;
+pub mod telemetry;
+pub mod typed;
+
+pub use keys::RigKeys;
+pub use session::ZenohArgs;
+pub use shutdown::Shutdown;
+pub use typed::{Qos, TypedPublisher, subscribe};
+pub use zenoh;
+pub use zenoh::Session;
+
+/// Errors of the network layer.
+#[derive(Debug, thiserror::Error)]
+pub enum NetError {
+    /// The Zenoh configuration is invalid.
+    #[error("invalid Zenoh configuration: {0}")]
+    Config(String),
+    /// A rig name that cannot be part of a key expression.
+    #[error("invalid rig name {0:?}: use letters, digits, '-' and '_'")]
+    RigName(String),
+    /// Zenoh refused an operation.
+    #[error("zenoh: {context}: {source}")]
+    Zenoh {
+        /// What was being done.
+        context: String,
+        /// Zenoh's error.
+        #[source]
+        source: zenoh::Error,
+    },
+    /// Writing a stats file failed.
+    #[error("writing {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl NetError {
+    pub(crate) fn zenoh(context: impl Into<String>) -> impl FnOnce(zenoh::Error) -> NetError {
+        let context = context.into();
+        move |source| NetError::Zenoh { context, source }
+    }
+}
+
+/// Now, in nanoseconds since the Unix epoch: the clock every message's `stamp_ns` is on.
+pub fn unix_now_ns() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0)
+}

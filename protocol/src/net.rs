@@ -1,0 +1,148 @@
+//! Messages published over Zenoh.
+//!
+//! Every network message begins with a [`Header`]: the source's sequence number and the capture time on the
+//! source's clock. A recorder can therefore read the header of any of them with
+//! [`crate::codec::decode_prefix`] without knowing the type. On the wire the sample's encoding is
+//! `application/postcard;<type name>` (see [`NetMessage::ENCODING`]), which tells a subscriber the type.
+
+use alloc::string::String;
+use alloc::vec::Vec;
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+use crate::glove::ACTUATOR_COUNT;
+use crate::link::GloveState;
+
+/// The prefix of the Zenoh encoding of every DEX-Mouse message; the type name follows after a `;`.
+pub const ENCODING_PREFIX: &str = "application/postcard";
+
+/// A message type published over Zenoh.
+pub trait NetMessage: Serialize + DeserializeOwned {
+    /// The type's name, as it appears in the sample's encoding and in recordings.
+    const TYPE_NAME: &'static str;
+    /// The sample encoding: [`ENCODING_PREFIX`], `;`, [`NetMessage::TYPE_NAME`].
+    const ENCODING: &'static str;
+    /// The message's header.
+    fn header(&self) -> &Header;
+}
+
+macro_rules! net_message {
+    ($ty:ident, $name:literal) => {
+        impl NetMessage for $ty {
+            const TYPE_NAME: &'static str = $name;
+            const ENCODING: &'static str = concat!("application/postcard;", $name);
+            fn header(&self) -> &Header {
+                &self.header
+            }
+        }
+    };
+}
+
+/// The start of every network message.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Header {
+    /// The publisher's sequence number for this stream, starting at 0; a gap means lost samples.
+    pub seq: u64,
+    /// When the data was captured, in nanoseconds since the Unix epoch on the source's clock.
+    pub stamp_ns: u64,
+}
+
+/// A glove state frame as the edge agent received it. `header.stamp_ns` is the receive time at the edge.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GloveSample {
+    /// Sequence and receive time.
+    pub header: Header,
+    /// The glove that sent it.
+    pub device_id: u32,
+    /// The frame, as the glove sent it.
+    pub state: GloveState,
+}
+net_message!(GloveSample, "dexmouse.GloveSample");
+
+/// Force feedback for the glove: the robot's fingers in glove ticks. Published by the robot agent.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FeedbackCommand {
+    /// Sequence and the time the robot computed it.
+    pub header: Header,
+    /// The glove frame ([`GloveState::seq`]) this answers.
+    pub glove_seq: u32,
+    /// The edge's receive stamp of that glove frame ([`GloveSample`]'s `header.stamp_ns`).
+    pub glove_stamp_ns: u64,
+    /// Where each robot finger is in the glove's ticks; `None`: no finger maps to that actuator.
+    pub robot_position_ticks: [Option<i32>; ACTUATOR_COUNT],
+}
+net_message!(FeedbackCommand, "dexmouse.FeedbackCommand");
+
+/// The joint targets the robot agent sent to its hand for one glove frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HandCommand {
+    /// Sequence and the time the command was written to the hand.
+    pub header: Header,
+    /// The glove frame this was retargeted from.
+    pub glove_seq: u32,
+    /// The edge's receive stamp of that glove frame.
+    pub glove_stamp_ns: u64,
+    /// Joint targets in the profile's joint order, in radians, after safety limits.
+    pub targets_rad: Vec<f32>,
+}
+net_message!(HandCommand, "dexmouse.HandCommand");
+
+/// The measured state of the robot hand.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HandState {
+    /// Sequence and the time the hand was read.
+    pub header: Header,
+    /// Joint positions in the profile's joint order, in radians.
+    pub positions_rad: Vec<f32>,
+    /// Joint currents (the proprioceptive stand-in for torque), in mA.
+    pub currents_ma: Vec<f32>,
+    /// True while the agent holds the hand because the glove's stream went stale.
+    pub holding: bool,
+}
+net_message!(HandState, "dexmouse.HandState");
+
+/// The state of a link an agent depends on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LinkState {
+    /// Working.
+    Up,
+    /// Not connected; the agent is retrying.
+    Down,
+    /// Connected, but its data is stale (for example no feedback within the timeout).
+    Stale,
+}
+
+/// An agent's health, published once a second on its own key.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Health {
+    /// Sequence and the time of the report.
+    pub header: Header,
+    /// The agent's role (`edge`, `robot`, `recorder`, ...).
+    pub agent: String,
+    /// The state of the agent's main link (serial port, hand, disk, ...).
+    pub link: LinkState,
+    /// Seconds since the agent started.
+    pub uptime_s: f64,
+    /// Monotonic counters: frames, errors, drops, by name.
+    pub counters: Vec<(String, u64)>,
+}
+net_message!(Health, "dexmouse.Health");
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::codec::{decode, decode_prefix, encode_to_vec};
+
+    #[test]
+    fn the_header_of_any_message_reads_without_its_type() {
+        let header = Header { seq: 41, stamp_ns: 1_700_000_000_123_456_789 };
+        let msg = HandCommand { header, glove_seq: 9, glove_stamp_ns: 5, targets_rad: alloc::vec![0.5; 16] };
+        let bytes = encode_to_vec(&msg);
+        let (h, _) = decode_prefix::<Header>(&bytes).unwrap();
+        assert_eq!(h, header);
+        assert_eq!(decode::<HandCommand>(&bytes).unwrap(), msg);
+        assert!(decode::<HandCommand>(&bytes[..bytes.len() - 1]).is_err());
+        assert_eq!(HandCommand::ENCODING, "application/postcard;dexmouse.HandCommand");
+    }
+}

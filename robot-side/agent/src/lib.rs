@@ -1,0 +1,313 @@
+//! The robot-side agent: glove state in, hand commands out, and the hand's fingers back to the glove as force
+//! feedback.
+//!
+//! For every glove frame it retargets the glove's channels to the hand's joints ([`dexmouse_retarget`]), writes
+//! the targets to the hand through the safety limits ([`dexmouse_hand::SafetyLimits`]), reads where the hand's
+//! fingers are, maps them back into the glove's ticks and publishes that as force feedback, so the glove renders
+//! the contact. Between glove frames it reads the hand at its loop rate and publishes its state. If the glove's
+//! stream goes stale the hand holds its last position.
+//!
+//! # Layout
+//! - [`RobotConfig`] and [`run`]: the loop, event-driven on glove frames with a periodic tick.
+//! - [`sim_hand_for`]: the simulated hand for a profile, holding an object.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{RecvTimeoutError, TrySendError, sync_channel};
+use std::time::{Duration, Instant};
+
+use dexmouse_hand::{HandDriver, JointLimit, SafetyLimits, SimHand, SimHandConfig, SimJoint};
+use dexmouse_net::telemetry::{AgentStats, HealthReporter, LatencyHistogram};
+use dexmouse_net::typed::Received;
+use dexmouse_net::{NetError, Qos, RigKeys, Shutdown, TypedPublisher, subscribe, unix_now_ns};
+use dexmouse_protocol::glove::GloveChannel;
+use dexmouse_protocol::net::{FeedbackCommand, GloveSample, HandCommand, HandState, LinkState};
+use dexmouse_retarget::Profile;
+
+/// The agent's name in health reports.
+pub const AGENT: &str = "robot";
+
+/// How the robot agent runs.
+#[derive(Debug, Clone)]
+pub struct RobotConfig {
+    /// The rig's keys.
+    pub keys: RigKeys,
+    /// The hand's retargeting profile.
+    pub profile: Profile,
+    /// Rate of the periodic hand read and state publication.
+    pub rate_hz: u32,
+    /// Hold the hand when the newest glove frame is older than this.
+    pub stale_after: Duration,
+    /// Publish force feedback.
+    pub feedback: bool,
+    /// The fastest any joint may be commanded to move.
+    pub max_velocity_rad_s: f32,
+}
+
+impl RobotConfig {
+    /// Defaults: 200 Hz, stale after 100 ms, feedback on, joints at most 10 rad/s.
+    pub fn new(keys: RigKeys, profile: Profile) -> Self {
+        Self {
+            keys,
+            profile,
+            rate_hz: 200,
+            stale_after: Duration::from_millis(100),
+            feedback: true,
+            max_velocity_rad_s: 10.0,
+        }
+    }
+}
+
+/// Why the robot agent stopped.
+#[derive(Debug, thiserror::Error)]
+pub enum RobotError {
+    /// Zenoh failed.
+    #[error(transparent)]
+    Net(#[from] NetError),
+    /// The hand driver and the profile disagree, or the driver refused to start.
+    #[error("hand: {0}")]
+    Hand(#[from] dexmouse_hand::HandError),
+    /// The configuration is invalid.
+    #[error("invalid configuration: {0}")]
+    Config(String),
+}
+
+/// A simulated hand for `profile`, holding an object that stops every flexion joint at `object_at` of its
+/// finger's travel (as a fraction of the glove channel; 0 or less: no object).
+pub fn sim_hand_for(profile: &Profile, object_at: f32) -> SimHand {
+    let joints = profile
+        .joints
+        .iter()
+        .map(|j| {
+            let flexion = matches!(j.source, Some(ch) if ch != GloveChannel::ThumbAbduction);
+            let contact_rad = (flexion && object_at > 0.0).then(|| {
+                let u = ((object_at - j.from) / (j.to - j.from)).clamp(0.0, 1.0);
+                j.open_rad + u * (j.closed_rad - j.open_rad)
+            });
+            SimJoint {
+                limit: JointLimit { min_rad: j.min_rad, max_rad: j.max_rad },
+                start_rad: j.open_rad,
+                contact_rad: contact_rad.filter(|c| (c - j.open_rad).abs() > 1e-6),
+            }
+        })
+        .collect();
+    SimHand::new(SimHandConfig {
+        joints,
+        max_velocity_rad_s: 8.0,
+        current_limit_ma: 550.0,
+        stiffness_ma_per_rad: 1500.0,
+        friction_ma: 15.0,
+    })
+}
+
+#[derive(Debug, Default)]
+struct Counters {
+    glove_samples: u64,
+    glove_seq_gaps: u64,
+    hand_errors: u64,
+    holds: u64,
+    queue_drops: Arc<AtomicU64>,
+}
+
+/// Runs the robot agent with `hand` until `shutdown`; returns its stats.
+pub fn run<H: HandDriver>(
+    config: RobotConfig,
+    session: &dexmouse_net::Session,
+    hand: H,
+    shutdown: &Shutdown,
+) -> Result<AgentStats, RobotError> {
+    let profile = &config.profile;
+    let n = profile.joint_count();
+    if hand.joint_count() != n {
+        return Err(RobotError::Config(format!(
+            "profile {:?} has {n} joints but the hand has {}",
+            profile.name,
+            hand.joint_count()
+        )));
+    }
+    if config.rate_hz == 0 || config.rate_hz > 10_000 {
+        return Err(RobotError::Config(format!("rate_hz {} is not in 1..=10000", config.rate_hz)));
+    }
+    let limits = profile.joints.iter().map(|j| JointLimit { min_rad: j.min_rad, max_rad: j.max_rad }).collect();
+    let mut hand = SafetyLimits::new(hand, limits, config.max_velocity_rad_s)?;
+    let keys = &config.keys;
+    let mut command_pub = TypedPublisher::<HandCommand>::declare(session, &keys.hand_command(), Qos::Control)?;
+    let mut state_pub = TypedPublisher::<HandState>::declare(session, &keys.hand_state(), Qos::State)?;
+    let mut feedback_pub = TypedPublisher::<FeedbackCommand>::declare(session, &keys.glove_feedback(), Qos::Control)?;
+    let mut health = HealthReporter::new(session, keys, AGENT)?;
+
+    let mut c = Counters::default();
+    let (tx, rx) = sync_channel::<Received<GloveSample>>(256);
+    let drops = c.queue_drops.clone();
+    let (_glove_sub, glove_decode_errors) = subscribe::<GloveSample, _>(session, &keys.glove_state(), move |rx| {
+        if let Err(TrySendError::Full(_)) = tx.try_send(rx) {
+            drops.fetch_add(1, Ordering::Relaxed);
+        }
+    })?;
+    tracing::info!("robot agent for rig {:?} driving a {:?} hand ({n} joints)", keys.rig(), profile.name);
+
+    let start = Instant::now();
+    let period = Duration::from_secs_f64(1.0 / f64::from(config.rate_hz));
+    let mut next_tick = start;
+    let mut targets = vec![0.0f32; n];
+    let mut last_glove: Option<Instant> = None;
+    let mut last_glove_seq: Option<u32> = None;
+    let mut holding = true;
+    let mut hand_error_logged = false;
+    let mut glove_to_hand = LatencyHistogram::default();
+    let mut max_penetration_ticks = 0i32;
+
+    while !shutdown.is_triggered() {
+        let wait = next_tick.saturating_duration_since(Instant::now());
+        match rx.recv_timeout(wait) {
+            Ok(rx) => {
+                let sample = rx.msg;
+                c.glove_samples += 1;
+                if let Some(prev) = last_glove_seq {
+                    let gap = sample.state.seq.wrapping_sub(prev).wrapping_sub(1);
+                    if gap != 0 && gap < u32::MAX / 2 {
+                        c.glove_seq_gaps += u64::from(gap);
+                    }
+                }
+                last_glove_seq = Some(sample.state.seq);
+                last_glove = Some(Instant::now());
+                if holding && c.glove_samples > 1 {
+                    tracing::info!("glove state is back: following the glove again");
+                }
+                holding = false;
+
+                profile.retarget(&sample.state, &mut targets);
+                let now = start.elapsed();
+                if let Err(e) = hand.command(now, &targets) {
+                    c.hand_errors += 1;
+                    if !hand_error_logged {
+                        tracing::warn!("hand command failed: {e} (further failures are only counted)");
+                        hand_error_logged = true;
+                    }
+                    continue;
+                }
+                let written_ns = unix_now_ns();
+                glove_to_hand.record_span_ns(sample.header.stamp_ns, written_ns);
+                let cmd = HandCommand {
+                    header: command_pub.next_header(written_ns),
+                    glove_seq: sample.state.seq,
+                    glove_stamp_ns: sample.header.stamp_ns,
+                    targets_rad: targets.clone(),
+                };
+                let _ = command_pub.put(&cmd);
+
+                // Where the fingers are now, in the glove's ticks: the glove renders the difference.
+                let reading = match hand.read(start.elapsed()) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        c.hand_errors += 1;
+                        if !hand_error_logged {
+                            tracing::warn!("hand read failed: {e} (further failures are only counted)");
+                            hand_error_logged = true;
+                        }
+                        continue;
+                    }
+                };
+                let robot_ticks = profile.feedback_ticks(&reading.positions_rad);
+                for (q_robot, q_operator) in robot_ticks.iter().zip(sample.state.position_ticks) {
+                    if let Some(q_robot) = q_robot {
+                        max_penetration_ticks = max_penetration_ticks.max(q_robot - q_operator);
+                    }
+                }
+                if config.feedback {
+                    let fb = FeedbackCommand {
+                        header: feedback_pub.next_header(unix_now_ns()),
+                        glove_seq: sample.state.seq,
+                        glove_stamp_ns: sample.header.stamp_ns,
+                        robot_position_ticks: robot_ticks,
+                    };
+                    let _ = feedback_pub.put(&fb);
+                }
+            }
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => break,
+        }
+
+        let now = Instant::now();
+        if now < next_tick {
+            continue;
+        }
+        next_tick += period;
+        if now > next_tick + period * 10 {
+            next_tick = now + period;
+        }
+        if !holding && last_glove.is_none_or(|t| now.duration_since(t) > config.stale_after) {
+            holding = true;
+            c.holds += 1;
+            tracing::warn!("no glove state for {} ms: holding the hand where it is", config.stale_after.as_millis());
+        }
+        let hand_fault = match hand.read(start.elapsed()) {
+            Ok(r) => {
+                let state = HandState {
+                    header: state_pub.next_header(unix_now_ns()),
+                    positions_rad: r.positions_rad,
+                    currents_ma: r.currents_ma,
+                    holding,
+                };
+                let _ = state_pub.put(&state);
+                false
+            }
+            Err(e) => {
+                c.hand_errors += 1;
+                if !hand_error_logged {
+                    tracing::warn!("hand read failed: {e} (further failures are only counted)");
+                    hand_error_logged = true;
+                }
+                true
+            }
+        };
+        let link = if hand_fault {
+            LinkState::Down
+        } else if holding {
+            LinkState::Stale
+        } else {
+            LinkState::Up
+        };
+        health.tick(now, link, || {
+            counters_list(&c, command_pub.sequenced(), feedback_pub.sequenced(), state_pub.sequenced())
+        });
+    }
+
+    let mut stats = AgentStats::new(AGENT);
+    stats.counters = counters_list(&c, command_pub.sequenced(), feedback_pub.sequenced(), state_pub.sequenced())
+        .into_iter()
+        .collect();
+    stats.counters.insert("glove_decode_errors".into(), glove_decode_errors.count());
+    let safety = hand.counters();
+    stats.counters.insert("targets_clamped".into(), safety.clamped);
+    stats.counters.insert("targets_rate_limited".into(), safety.rate_limited);
+    stats.counters.insert("targets_non_finite".into(), safety.non_finite);
+    stats.latency.insert("glove_to_hand".into(), glove_to_hand.summary());
+    stats.values.insert("max_penetration_ticks".into(), f64::from(max_penetration_ticks.max(0)));
+    for p in [command_pub.key(), state_pub.key(), feedback_pub.key()].into_iter().zip([
+        command_pub.sequenced(),
+        state_pub.sequenced(),
+        feedback_pub.sequenced(),
+    ]) {
+        stats.published.insert(p.0, p.1);
+    }
+    let (health_key, health_count) = health.published();
+    stats.published.insert(health_key, health_count);
+    Ok(stats)
+}
+
+fn counters_list(c: &Counters, commands: u64, feedback: u64, states: u64) -> Vec<(String, u64)> {
+    [
+        ("glove_samples", c.glove_samples),
+        ("glove_seq_gaps", c.glove_seq_gaps),
+        ("glove_queue_drops", c.queue_drops.load(Ordering::Relaxed)),
+        ("hand_commands", commands),
+        ("feedback_published", feedback),
+        ("hand_states", states),
+        ("hand_errors", c.hand_errors),
+        ("holds", c.holds),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_owned(), v))
+    .collect()
+}

@@ -1,0 +1,343 @@
+//! `dexmouse demo`: the whole loop on one machine, each agent its own process, then a summary.
+//!
+//! The demo is only a launcher: it starts the recorder, the robot agent (with a simulated hand holding an
+//! object), the simulated glove and the edge agent as separate processes of this same binary, wired over
+//! loopback with multicast scouting off, exactly as they would run on separate machines. It watches their health
+//! reports over Zenoh to know when each is up, runs the scripted grasp, stops them in order (edge, robot, glove,
+//! then the recorder, so the recorder sees everything), and reads their stats files and the recording.
+
+use std::collections::BTreeMap;
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use clap::Args;
+use dexmouse_net::telemetry::AgentStats;
+use dexmouse_net::{RigKeys, Shutdown, ZenohArgs, subscribe};
+use dexmouse_protocol::net::Health;
+use serde::Serialize;
+
+/// Flags of the demo.
+#[derive(Args)]
+pub struct DemoArgs {
+    /// How long to run the scripted grasp, in seconds.
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
+    /// Where the recording goes.
+    #[arg(long, value_name = "DIR", default_value = "recordings")]
+    out: PathBuf,
+    /// Also write the summary as JSON here.
+    #[arg(long, value_name = "FILE")]
+    summary: Option<PathBuf>,
+    /// Run with force feedback off, to see the difference it makes.
+    #[arg(long)]
+    no_feedback: bool,
+    /// The robot hand's profile.
+    #[arg(long, default_value = "blue-robin")]
+    hand: String,
+    /// The rig's name.
+    #[arg(long, default_value = "demo")]
+    rig: String,
+    /// Inject garbage on the glove's serial link after every N frames.
+    #[arg(long, value_name = "N")]
+    garbage_every: Option<u32>,
+    /// Firmware loop rate of the simulated glove.
+    #[arg(long, default_value_t = 100)]
+    glove_rate_hz: u16,
+}
+
+/// The summary the demo prints, and writes as JSON with `--summary`.
+#[derive(Debug, Serialize)]
+pub struct Summary {
+    /// Seconds the grasp ran.
+    pub seconds: f64,
+    /// Whether force feedback was on.
+    pub feedback: bool,
+    /// The hand profile.
+    pub hand: String,
+    /// State frames the simulated glove sent.
+    pub glove_sent_frames: u64,
+    /// Glove frames the edge received and published.
+    pub glove_frames: u64,
+    /// Hand commands the robot agent wrote to the hand.
+    pub hand_commands: u64,
+    /// Feedback messages the robot agent published.
+    pub feedback_frames: u64,
+    /// Feedback messages the edge wrote to the glove.
+    pub feedback_written: u64,
+    /// Glove frames during which an actuator rendered force.
+    pub feedback_engaged_frames: u64,
+    /// Times the edge released the glove's force because feedback stopped.
+    pub feedback_releases: u64,
+    /// Glove-link frames skipped as corrupt (at the edge).
+    pub link_errors: u64,
+    /// Drops: glove sequence gaps at the edge, glove gaps at the robot, recorder queue drops.
+    pub drops: BTreeMap<String, u64>,
+    /// Latency percentiles in µs.
+    pub latency_us: BTreeMap<String, u64>,
+    /// The largest penetration of an operator finger past the robot's (blocked) finger, in ticks.
+    pub max_penetration_ticks: f64,
+    /// The recording.
+    pub recording: String,
+    /// Messages in the recording, by topic.
+    pub recorded_messages: BTreeMap<String, u64>,
+    /// Messages the agents published, by topic.
+    pub published_messages: BTreeMap<String, u64>,
+    /// Peak resident memory by agent, MiB.
+    pub peak_rss_mb: BTreeMap<String, f64>,
+}
+
+struct Agent {
+    name: &'static str,
+    child: Child,
+    stats: PathBuf,
+}
+
+fn free_port() -> anyhow::Result<u16> {
+    Ok(TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+fn endpoint(port: u16) -> String {
+    format!("tcp/127.0.0.1:{port}")
+}
+
+fn spawn(name: &'static str, args: &[String], work: &Path) -> anyhow::Result<Agent> {
+    let exe = std::env::current_exe().context("finding this program")?;
+    let stats = work.join(format!("{name}.json"));
+    let _ = std::fs::remove_file(&stats);
+    let child = Command::new(exe)
+        .args(args)
+        .arg("--stats")
+        .arg(&stats)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .with_context(|| format!("starting the {name}"))?;
+    Ok(Agent { name, child, stats })
+}
+
+fn interrupt(agent: &mut Agent, wait: Duration) -> anyhow::Result<()> {
+    let pid = nix::unistd::Pid::from_raw(agent.child.id() as i32);
+    let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGINT);
+    let deadline = Instant::now() + wait;
+    loop {
+        if let Some(status) = agent.child.try_wait()? {
+            if !status.success() {
+                bail!("the {} exited with {status}", agent.name);
+            }
+            return Ok(());
+        }
+        if Instant::now() > deadline {
+            let _ = agent.child.kill();
+            bail!("the {} did not stop within {wait:?}", agent.name);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Waits until `agent`'s health report is seen, or it exits, or `timeout`.
+fn wait_healthy(
+    agent: &mut Agent,
+    seen: &Mutex<Vec<String>>,
+    timeout: Duration,
+    shutdown: &Shutdown,
+) -> anyhow::Result<()> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if seen.lock().map(|s| s.iter().any(|a| a == agent.name)).unwrap_or(false) {
+            return Ok(());
+        }
+        if let Some(status) = agent.child.try_wait()? {
+            bail!("the {} exited during start-up with {status} (its log is above)", agent.name);
+        }
+        if Instant::now() > deadline || shutdown.is_triggered() {
+            bail!("the {} did not report healthy within {timeout:?}", agent.name);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Runs the demo.
+pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
+    let keys = RigKeys::new(&args.rig)?;
+    let work = std::env::temp_dir().join(format!("dexmouse-demo-{}", std::process::id()));
+    std::fs::create_dir_all(&work).context("creating the demo's work folder")?;
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let link = work.join("glove");
+    let (p_rec, p_robot, p_edge, p_demo) = (free_port()?, free_port()?, free_port()?, free_port()?);
+    let common = |listen: u16, connect: &[u16]| {
+        ZenohArgs {
+            listen: vec![endpoint(listen)],
+            connect: connect.iter().map(|&p| endpoint(p)).collect(),
+            no_multicast_scouting: true,
+            ..Default::default()
+        }
+        .to_args()
+    };
+
+    let rig = args.rig.clone();
+    let startup = Duration::from_secs(20);
+    let mut agents = Vec::new();
+    let out = args.out.display().to_string();
+    let record_args = ["record".into(), "--rig".into(), rig.clone(), "--out".into(), out];
+    let mut recorder = spawn("recorder", &[&record_args[..], &common(p_rec, &[])].concat(), &work)?;
+
+    // The demo watches the rig's health like any other peer would.
+    let session = ZenohArgs {
+        listen: vec![endpoint(p_demo)],
+        connect: vec![endpoint(p_rec)],
+        no_multicast_scouting: true,
+        ..Default::default()
+    }
+    .open()?;
+    let seen = Arc::new(Mutex::new(Vec::<String>::new()));
+    let seen_cb = seen.clone();
+    let (_health_sub, _) = subscribe::<Health, _>(&session, &format!("dexmouse/{}/health/*", keys.rig()), move |rx| {
+        if let Ok(mut s) = seen_cb.lock() {
+            if !s.contains(&rx.msg.agent) {
+                s.push(rx.msg.agent);
+            }
+        }
+    })?;
+
+    wait_healthy(&mut recorder, &seen, startup, shutdown)?;
+    let mut robot_args = vec!["robot".into(), "--rig".into(), rig.clone(), "--hand".into(), args.hand.clone()];
+    if args.no_feedback {
+        robot_args.push("--no-feedback".into());
+    }
+    let mut robot = spawn("robot", &[&robot_args[..], &common(p_robot, &[p_rec])].concat(), &work)?;
+    wait_healthy(&mut robot, &seen, startup, shutdown)?;
+    let mut glove_args = vec![
+        "sim-glove".into(),
+        "--link".into(),
+        link.display().to_string(),
+        "--rate-hz".into(),
+        args.glove_rate_hz.to_string(),
+    ];
+    if let Some(n) = args.garbage_every {
+        glove_args.extend(["--garbage-every".into(), n.to_string()]);
+    }
+    let glove = spawn("sim-glove", &glove_args, &work)?;
+    let deadline = Instant::now() + startup;
+    while !link.exists() {
+        if Instant::now() > deadline {
+            bail!("the simulated glove did not create {}", link.display());
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let edge_args = ["edge".into(), "--rig".into(), rig.clone(), "--port".into(), link.display().to_string()];
+    let mut edge = spawn("edge", &[&edge_args[..], &common(p_edge, &[p_rec, p_robot])].concat(), &work)?;
+    wait_healthy(&mut edge, &seen, startup, shutdown)?;
+
+    eprintln!("dexmouse demo: running the scripted grasp for {} s ...", args.seconds);
+    shutdown.sleep(Duration::from_secs_f64(args.seconds));
+
+    // Stop in the data's direction, the recorder last so it sees everything the others sent.
+    let stop = Duration::from_secs(10);
+    interrupt(&mut edge, stop)?;
+    agents.push(edge);
+    interrupt(&mut robot, stop)?;
+    agents.push(robot);
+    let mut glove = glove;
+    interrupt(&mut glove, stop)?;
+    agents.push(glove);
+    std::thread::sleep(Duration::from_millis(300));
+    interrupt(&mut recorder, stop)?;
+    agents.push(recorder);
+
+    let mut stats = BTreeMap::new();
+    for a in &agents {
+        let s = AgentStats::read(&a.stats).with_context(|| format!("reading the {}'s stats", a.name))?;
+        stats.insert(a.name, s);
+    }
+    let summary = summarise(&args, &stats)?;
+    print_summary(&summary);
+    if let Some(path) = &args.summary {
+        std::fs::write(path, serde_json::to_vec_pretty(&summary)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    let _ = std::fs::remove_dir_all(&work);
+    Ok(())
+}
+
+fn summarise(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> anyhow::Result<Summary> {
+    let get = |agent: &str| stats.get(agent).cloned().unwrap_or_default();
+    let (edge, robot, glove, recorder) = (get("edge"), get("robot"), get("sim-glove"), get("recorder"));
+    let c = |s: &AgentStats, k: &str| s.counters.get(k).copied().unwrap_or(0);
+    let recording = recorder.notes.get("recording").cloned().unwrap_or_default();
+    let recorded_messages = dexmouse_recorder::read::message_counts(Path::new(&recording))?;
+    let mut published_messages = BTreeMap::new();
+    for s in stats.values() {
+        for (k, v) in &s.published {
+            published_messages.insert(format!("/{k}"), *v);
+        }
+    }
+    let mut latency_us = BTreeMap::new();
+    for (name, s, key) in [("glove_to_hand", &robot, "glove_to_hand"), ("force_loop", &edge, "force_loop")] {
+        let l = s.latency.get(key).copied().unwrap_or_default();
+        latency_us.insert(format!("{name}_p50"), l.p50_us);
+        latency_us.insert(format!("{name}_p99"), l.p99_us);
+        latency_us.insert(format!("{name}_max"), l.max_us);
+    }
+    let drops = BTreeMap::from([
+        ("edge_glove_seq_gaps".to_owned(), c(&edge, "seq_gaps")),
+        ("robot_glove_seq_gaps".to_owned(), c(&robot, "glove_seq_gaps")),
+        ("recorder_queue".to_owned(), c(&recorder, "dropped")),
+        ("edge_feedback_write_errors".to_owned(), c(&edge, "write_errors")),
+    ]);
+    Ok(Summary {
+        seconds: args.seconds,
+        feedback: !args.no_feedback,
+        hand: args.hand.clone(),
+        glove_sent_frames: c(&glove, "state_frames"),
+        glove_frames: c(&edge, "glove_published"),
+        hand_commands: c(&robot, "hand_commands"),
+        feedback_frames: c(&robot, "feedback_published"),
+        feedback_written: c(&edge, "feedback_written"),
+        feedback_engaged_frames: c(&glove, "engaged_frames"),
+        feedback_releases: c(&edge, "releases"),
+        link_errors: c(&edge, "frame_errors") + c(&edge, "decode_errors"),
+        drops,
+        latency_us,
+        max_penetration_ticks: robot.values.get("max_penetration_ticks").copied().unwrap_or(0.0),
+        recording,
+        recorded_messages,
+        published_messages,
+        peak_rss_mb: stats.iter().map(|(k, s)| ((*k).to_owned(), s.peak_rss_mb)).collect(),
+    })
+}
+
+fn print_summary(s: &Summary) {
+    println!(
+        "DEX-Mouse demo: {:.1} s, hand {}, force feedback {}",
+        s.seconds,
+        s.hand,
+        if s.feedback { "on" } else { "off" }
+    );
+    println!(
+        "  glove frames   sent {} -> received at edge {} -> hand commands {}",
+        s.glove_sent_frames, s.glove_frames, s.hand_commands
+    );
+    println!(
+        "  feedback       published {} -> written to glove {}; engaged in {} glove frames; releases {}",
+        s.feedback_frames, s.feedback_written, s.feedback_engaged_frames, s.feedback_releases
+    );
+    println!("  link errors    {} corrupt frames skipped", s.link_errors);
+    println!("  drops          {}", s.drops.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", "));
+    let l = |k: &str| s.latency_us.get(k).copied().unwrap_or(0);
+    println!("  latency        glove->hand p50 {} us, p99 {} us", l("glove_to_hand_p50"), l("glove_to_hand_p99"));
+    println!("                 force loop  p50 {} us, p99 {} us", l("force_loop_p50"), l("force_loop_p99"));
+    println!("  penetration    max {:.0} ticks past the robot's finger", s.max_penetration_ticks);
+    println!("  recording      {}", s.recording);
+    for (topic, n) in &s.recorded_messages {
+        let published = s.published_messages.get(topic).map(|p| format!(" (published {p})")).unwrap_or_default();
+        println!("                 {topic}: {n}{published}");
+    }
+    println!(
+        "  peak memory    {}",
+        s.peak_rss_mb.iter().map(|(k, v)| format!("{k} {v:.1} MiB")).collect::<Vec<_>>().join(", ")
+    );
+}
