@@ -184,6 +184,6 @@ mod tests {
     fn timestamps_are_utc_calendar_dates() {
         assert_eq!(utc_timestamp(0), "19700101T000000Z");
         assert_eq!(utc_timestamp(951_782_400_000_000_000), "20000229T000000Z");
-        assert_eq!(utc_timestamp(1_797_206_399_000_000_000), "20261231T235959Z");
+        assert_eq!(utc_timestamp(1_798_761_599_000_000_000), "20261231T235959Z");
     }
 }

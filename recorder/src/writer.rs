@@ -122,3 +122,61 @@ impl McapSink {
         Ok(SinkSummary { messages: self.messages, channels: self.channels.len() as u64 })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use dexmouse_protocol::codec::encode_to_vec;
+    use dexmouse_protocol::net::{Header, Health, LinkState, NetMessage};
+
+    use super::*;
+
+    #[test]
+    fn our_messages_keep_their_stamps_and_foreign_ones_are_kept_raw() {
+        let path = std::env::temp_dir().join(format!("dexmouse-sink-{}.mcap", std::process::id()));
+        let mut sink = McapSink::create(&path).unwrap();
+        let health = Health {
+            header: Header { seq: 7, stamp_ns: 1_000 },
+            agent: "edge".into(),
+            link: LinkState::Up,
+            uptime_s: 1.0,
+            counters: vec![],
+        };
+        let ours = |received_ns| Sample {
+            key: "dexmouse/r/health/edge".into(),
+            encoding: Health::ENCODING.into(),
+            payload: encode_to_vec(&health),
+            received_ns,
+        };
+        sink.write(ours(5_000)).unwrap();
+        for i in 0..3 {
+            let foreign = Sample {
+                key: "dexmouse/r/other".into(),
+                encoding: "text/plain".into(),
+                payload: format!("hello {i}").into_bytes(),
+                received_ns: 9_000 + i,
+            };
+            sink.write(foreign).unwrap();
+        }
+        // A payload claiming to be ours but too short for a header is still recorded, raw.
+        sink.write(Sample { payload: vec![0xFF], ..ours(6_000) }).unwrap();
+        sink.flush().unwrap();
+        assert_eq!(sink.finish().unwrap(), SinkSummary { messages: 5, channels: 2 });
+
+        let bytes = std::fs::read(&path).unwrap();
+        let msgs: Vec<_> = mcap::MessageStream::new(&bytes).unwrap().map(Result::unwrap).collect();
+        assert_eq!(msgs.len(), 5);
+        let first = &msgs[0];
+        assert_eq!(first.channel.topic, "/dexmouse/r/health/edge");
+        assert_eq!(first.channel.message_encoding, "postcard");
+        assert_eq!(first.channel.metadata["type"], "dexmouse.Health");
+        assert_eq!((first.sequence, first.publish_time, first.log_time), (7, 1_000, 5_000));
+        let foreign: Vec<_> = msgs.iter().filter(|m| m.channel.topic == "/dexmouse/r/other").collect();
+        assert_eq!(foreign.len(), 3);
+        assert_eq!(foreign[2].channel.message_encoding, "text/plain");
+        assert_eq!((foreign[2].sequence, foreign[2].publish_time), (2, 9_002));
+        assert_eq!(&foreign[2].data[..], b"hello 2");
+        let short = msgs.iter().find(|m| m.data.len() == 1).unwrap();
+        assert_eq!(short.publish_time, 6_000);
+        std::fs::remove_file(&path).unwrap();
+    }
+}

@@ -1,0 +1,98 @@
+//! The edge agent in-process, against a glove on a socket pair: the simulated glove's firmware, or a scripted
+//! glove of another protocol version.
+
+use std::io::{Read, Write};
+use std::os::unix::net::UnixStream;
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use dexmouse_edge::port::{GloveLink, PortOpener};
+use dexmouse_edge::{EdgeConfig, EdgeError, run};
+use dexmouse_glove_sim::{SimGlove, SimGloveConfig, push_frame};
+use dexmouse_net::{RigKeys, Shutdown, ZenohArgs};
+use dexmouse_protocol::PROTOCOL_VERSION;
+use dexmouse_protocol::link::GloveMessage;
+
+/// Hands out one end of a socket pair; the test holds the other.
+struct SocketOpener(Option<UnixStream>);
+
+impl PortOpener for SocketOpener {
+    fn open(&mut self, _path: &Path, _baud: u32) -> std::io::Result<GloveLink> {
+        let s = self.0.take().ok_or_else(|| std::io::Error::new(std::io::ErrorKind::NotFound, "unplugged"))?;
+        s.set_read_timeout(Some(Duration::from_millis(2)))?;
+        let w = s.try_clone()?;
+        Ok(GloveLink { reader: Box::new(s), writer: Box::new(w) })
+    }
+}
+
+fn session() -> dexmouse_net::Session {
+    ZenohArgs { listen: vec!["tcp/127.0.0.1:0".into()], no_multicast_scouting: true, ..Default::default() }
+        .open()
+        .unwrap()
+}
+
+fn config(rig: &str) -> EdgeConfig {
+    EdgeConfig::new(RigKeys::new(rig).unwrap(), "/dev/test-glove".into())
+}
+
+#[test]
+fn a_glove_of_another_protocol_version_is_refused_naming_both() {
+    let (ours, mut glove) = UnixStream::pair().unwrap();
+    let responder = std::thread::spawn(move || {
+        let mut buf = [0u8; 64];
+        let _ = glove.read(&mut buf).unwrap(); // the host's hello
+        let mut out = Vec::new();
+        let refused = GloveMessage::Refused {
+            glove_protocol_version: PROTOCOL_VERSION + 8,
+            host_protocol_version: PROTOCOL_VERSION,
+        };
+        push_frame(&refused, &mut out);
+        glove.write_all(&out).unwrap();
+        glove
+    });
+    let err = run(config("mismatch"), &session(), &mut SocketOpener(Some(ours)), &Shutdown::new()).unwrap_err();
+    let _glove = responder.join().unwrap();
+    assert!(
+        matches!(err, EdgeError::ProtocolMismatch { glove, host } if glove == PROTOCOL_VERSION + 8 && host == PROTOCOL_VERSION)
+    );
+    let text = err.to_string();
+    assert!(
+        text.contains(&format!("version {}", PROTOCOL_VERSION + 8))
+            && text.contains(&format!("version {PROTOCOL_VERSION}")),
+        "{text}"
+    );
+}
+
+#[test]
+fn corrupt_bytes_are_counted_and_the_stream_survives() {
+    let (ours, mut theirs) = UnixStream::pair().unwrap();
+    theirs.set_read_timeout(Some(Duration::from_millis(1))).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let glove_stop = stop.clone();
+    let glove = std::thread::spawn(move || {
+        let cfg = SimGloveConfig { garbage_every_frames: Some(3), ..Default::default() };
+        let mut glove = SimGlove::new(cfg).unwrap();
+        dexmouse_glove_sim::run(&mut glove, &mut theirs, &glove_stop)
+    });
+    let shutdown = Shutdown::new();
+    let timer = {
+        let shutdown = shutdown.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(1500));
+            shutdown.trigger();
+        })
+    };
+    let stats = run(config("garbage"), &session(), &mut SocketOpener(Some(ours)), &shutdown).unwrap();
+    timer.join().unwrap();
+    stop.store(true, Ordering::Relaxed);
+    let sim = glove.join().unwrap();
+    let c = |k: &str| stats.counters[k];
+    assert!(c("glove_frames") > 100, "{stats:?}");
+    assert!(c("frame_errors") + c("decode_errors") >= sim.garbage_bursts / 2, "{stats:?} {sim:?}");
+    assert!(c("frame_errors") > 10);
+    assert_eq!(c("seq_gaps"), 0, "no good frame was lost");
+    assert_eq!(c("glove_published"), c("glove_frames"));
+    assert_eq!(c("handshakes"), 1);
+}

@@ -1,0 +1,152 @@
+//! Shared helpers of the end-to-end tests: run the real `dexmouse` binary as separate processes on loopback.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use dexmouse_net::ZenohArgs;
+
+/// The binary under test.
+pub fn dexmouse() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_dexmouse"));
+    c.env("RUST_LOG", "info,zenoh=warn").stdin(Stdio::null());
+    c
+}
+
+/// A fresh folder under the system's temp dir, removed on drop.
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    pub fn new(name: &str) -> Self {
+        let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().subsec_nanos();
+        let p = std::env::temp_dir().join(format!("dexmouse-test-{name}-{}-{nanos}", std::process::id()));
+        std::fs::create_dir_all(&p).unwrap();
+        Self(p)
+    }
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A running agent; killed on drop. Its stderr goes to a log file.
+pub struct Proc {
+    pub name: String,
+    pub child: Child,
+    pub log: PathBuf,
+}
+
+impl Proc {
+    pub fn spawn(name: &str, dir: &Path, args: &[String]) -> Self {
+        let log = dir.join(format!("{name}.log"));
+        let file = std::fs::File::create(&log).unwrap();
+        let child = dexmouse().args(args).stdout(Stdio::null()).stderr(file).spawn().unwrap();
+        Self { name: name.to_owned(), child, log }
+    }
+
+    pub fn signal(&self, sig: nix::sys::signal::Signal) {
+        nix::sys::signal::kill(nix::unistd::Pid::from_raw(self.child.id() as i32), sig).unwrap();
+    }
+
+    pub fn is_running(&mut self) -> bool {
+        self.child.try_wait().unwrap().is_none()
+    }
+
+    /// Sends SIGINT and waits for a clean exit.
+    pub fn stop(&mut self) {
+        self.signal(nix::sys::signal::Signal::SIGINT);
+        let status = wait_exit(&mut self.child, Duration::from_secs(10));
+        assert!(status.success(), "{} exited with {status}; log:\n{}", self.name, self.log_text());
+    }
+
+    pub fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+pub fn wait_exit(child: &mut Child, timeout: Duration) -> std::process::ExitStatus {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s;
+        }
+        assert!(Instant::now() < deadline, "process did not exit within {timeout:?}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Polls `f` until it returns `Some` or `timeout` passes.
+pub fn wait_for<T>(timeout: Duration, what: &str, mut f: impl FnMut() -> Option<T>) -> T {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(Instant::now() < deadline, "timed out after {timeout:?} waiting for {what}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+pub fn endpoint(port: u16) -> String {
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// The network flags of an agent listening on `listen` and connecting to `connect`, multicast off.
+pub fn net_args(listen: u16, connect: &[u16]) -> Vec<String> {
+    zenoh_args(listen, connect).to_args()
+}
+
+pub fn zenoh_args(listen: u16, connect: &[u16]) -> ZenohArgs {
+    ZenohArgs {
+        listen: vec![endpoint(listen)],
+        connect: connect.iter().map(|&p| endpoint(p)).collect(),
+        no_multicast_scouting: true,
+        ..Default::default()
+    }
+}
+
+pub fn s(v: &[&str]) -> Vec<String> {
+    v.iter().map(|x| (*x).to_owned()).collect()
+}
+
+pub fn now_ns() -> u64 {
+    dexmouse_net::unix_now_ns()
+}
+
+/// Runs `dexmouse demo` with `extra` flags and returns its JSON summary.
+pub fn run_demo(dir: &Path, name: &str, extra: &[&str]) -> serde_json::Value {
+    let summary = dir.join(format!("{name}.json"));
+    let out = dir.join(name);
+    let output =
+        dexmouse().arg("demo").arg("--out").arg(&out).arg("--summary").arg(&summary).args(extra).output().unwrap();
+    assert!(
+        output.status.success(),
+        "demo failed: {}\nstdout:\n{}\nstderr:\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&std::fs::read(&summary).unwrap()).unwrap()
+}
+
+/// The interpreter with the Python `mcap` package: `DEXMOUSE_PYTHON` (set by scripts/test.sh), else `python3`.
+pub fn python() -> String {
+    std::env::var("DEXMOUSE_PYTHON").unwrap_or_else(|_| "python3".to_owned())
+}

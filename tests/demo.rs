@@ -1,0 +1,139 @@
+//! The whole loop through `dexmouse demo`: glove → edge → Zenoh → robot → hand, force feedback back to the glove,
+//! everything recorded. Guards: the hand follows the glove; contact produces feedback that limits penetration;
+//! the recording holds every channel with exactly the counts published, readable by an independent reader;
+//! garbage on the serial link is skipped without losing the stream.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use common::{TempDir, python, run_demo};
+use dexmouse_protocol::codec::decode;
+use dexmouse_protocol::glove::GloveChannel;
+use dexmouse_protocol::net::{GloveSample, HandCommand, HandState};
+use dexmouse_retarget::Profile;
+use serde_json::Value;
+
+fn counts(v: &Value) -> BTreeMap<String, u64> {
+    v.as_object().unwrap().iter().map(|(k, n)| (k.clone(), n.as_u64().unwrap())).collect()
+}
+
+fn messages(path: &Path) -> BTreeMap<String, Vec<Vec<u8>>> {
+    let bytes = std::fs::read(path).unwrap();
+    let mut out: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        out.entry(m.channel.topic.clone()).or_default().push(m.data.into_owned());
+    }
+    out
+}
+
+#[test]
+fn the_loop_runs_and_the_recording_holds_every_channel() {
+    let dir = TempDir::new("demo");
+    let s = run_demo(dir.path(), "on", &["--seconds", "4"]);
+    let n = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} missing in {s}"));
+
+    // Every stage saw (nearly) every frame of a 100 Hz glove over 4 s.
+    let glove = n("glove_frames");
+    assert!(glove >= 360, "{s}");
+    assert!(n("glove_sent_frames") >= glove);
+    assert_eq!(n("hand_commands"), glove, "the robot commanded the hand once per glove frame");
+    assert_eq!(n("feedback_frames"), glove, "one feedback per glove frame");
+    assert_eq!(n("feedback_written"), n("feedback_frames"), "the edge wrote every feedback to the glove");
+    assert!(n("feedback_engaged_frames") > 20, "contact rendered force: {s}");
+    assert_eq!(n("feedback_releases"), 0);
+    assert!(s["drops"].as_object().unwrap().values().all(|v| v == 0), "{s}");
+    for k in ["glove_to_hand_p50", "glove_to_hand_p99", "force_loop_p50", "force_loop_p99"] {
+        let us = s["latency_us"][k].as_u64().unwrap();
+        assert!(us > 0 && us < 100_000, "{k} = {us} µs");
+    }
+    let rss = s["peak_rss_mb"].as_object().unwrap();
+    for agent in ["edge", "robot", "recorder", "sim-glove"] {
+        assert!(rss[agent].as_f64().unwrap() > 1.0, "{agent}: {rss:?}");
+    }
+
+    // The recording holds every channel, with exactly what was published.
+    let recorded = counts(&s["recorded_messages"]);
+    let published = counts(&s["published_messages"]);
+    assert_eq!(recorded, published);
+    for topic in ["glove/state", "glove/feedback", "hand/command", "hand/state", "health/edge", "health/robot"] {
+        assert!(recorded.contains_key(&format!("/dexmouse/demo/{topic}")), "{topic} missing: {recorded:?}");
+    }
+
+    // An independent reader (Python `mcap`) reads the same file completely.
+    let path = s["recording"].as_str().unwrap();
+    let out = std::process::Command::new(python())
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_mcap.py"))
+        .arg(path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "the Python mcap reader failed (scripts/test.sh installs it): {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let py: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(counts(&py["counts"]), recorded);
+    assert_eq!(py["has_summary"], true, "the file was finished cleanly");
+    assert_eq!(py["statistics_count"].as_u64().unwrap(), recorded.values().sum::<u64>());
+    assert!(py["sequences_increase"].as_object().unwrap().values().all(|v| v == true), "{py}");
+
+    // The hand follows the glove: every command is the profile's retargeting of the glove frame it answers, and
+    // the measured index finger travels from open to the object.
+    let msgs = messages(Path::new(path));
+    let profile = Profile::load("blue-robin").unwrap();
+    let gloves: BTreeMap<u32, GloveSample> = msgs["/dexmouse/demo/glove/state"]
+        .iter()
+        .map(|b| decode::<GloveSample>(b).unwrap())
+        .map(|g| (g.state.seq, g))
+        .collect();
+    let mut expected = vec![0.0; profile.joint_count()];
+    let mut checked = 0;
+    for b in &msgs["/dexmouse/demo/hand/command"] {
+        let cmd = decode::<HandCommand>(b).unwrap();
+        let glove = &gloves[&cmd.glove_seq];
+        profile.retarget(&glove.state, &mut expected);
+        for (got, want) in cmd.targets_rad.iter().zip(&expected) {
+            // The safety layer may only have slowed a target down, never moved it elsewhere.
+            assert!((got - want).abs() < 0.2, "seq {}: {got} vs {want}", cmd.glove_seq);
+        }
+        checked += 1;
+    }
+    assert_eq!(checked, glove);
+    let index = profile.feedback_joint(GloveChannel::Index).unwrap();
+    let positions: Vec<f32> = msgs["/dexmouse/demo/hand/state"]
+        .iter()
+        .map(|b| decode::<HandState>(b).unwrap().positions_rad[index])
+        .collect();
+    let (lo, hi) = positions.iter().fold((f32::MAX, f32::MIN), |(lo, hi), &q| (lo.min(q), hi.max(q)));
+    let joint = &profile.joints[index];
+    assert!((lo - joint.open_rad).abs() < 0.05, "the index opened: {lo}");
+    assert!(hi > joint.open_rad + 0.4 * (joint.closed_rad - joint.open_rad), "the index closed: {hi}");
+}
+
+#[test]
+fn force_feedback_limits_penetration() {
+    let dir = TempDir::new("penetration");
+    // 4.5 s covers a whole grasp (rest, close, hold) of the script.
+    let on = run_demo(dir.path(), "on", &["--seconds", "4.5"]);
+    let off = run_demo(dir.path(), "off", &["--seconds", "4.5", "--no-feedback"]);
+    let (p_on, p_off) = (on["max_penetration_ticks"].as_f64().unwrap(), off["max_penetration_ticks"].as_f64().unwrap());
+    assert!(p_off > 600.0, "without feedback the operator closes far past the object: {p_off}");
+    assert!(p_on < 0.6 * p_off, "feedback must limit penetration: {p_on} with vs {p_off} without");
+    assert!(on["feedback_engaged_frames"].as_u64().unwrap() > 0);
+    assert_eq!(off["feedback_engaged_frames"].as_u64().unwrap(), 0);
+    assert_eq!(off["feedback_frames"].as_u64().unwrap(), 0);
+}
+
+#[test]
+fn garbage_on_the_serial_link_is_skipped_without_losing_the_stream() {
+    let dir = TempDir::new("garbage");
+    let s = run_demo(dir.path(), "garbage", &["--seconds", "3", "--garbage-every", "7"]);
+    let glove = s["glove_frames"].as_u64().unwrap();
+    assert!(s["link_errors"].as_u64().unwrap() >= 20, "garbage was seen and counted: {s}");
+    assert_eq!(s["drops"]["edge_glove_seq_gaps"], 0, "no good frame was lost: {s}");
+    assert!(glove >= 270, "{s}");
+    assert_eq!(s["hand_commands"].as_u64().unwrap(), glove);
+}

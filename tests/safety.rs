@@ -1,0 +1,152 @@
+//! Safety and robustness of the running agents, each a separate process on loopback:
+//! killing the robot makes the edge release the glove's force within 200 ms; the edge resumes by itself when the
+//! glove's port comes back; the robot holds the hand still when the glove's stream goes stale.
+
+mod common;
+
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use common::{Proc, TempDir, free_port, net_args, now_ns, s, wait_for, zenoh_args};
+use dexmouse_net::{RigKeys, subscribe};
+use dexmouse_protocol::net::{GloveSample, HandState};
+use nix::sys::signal::Signal;
+
+const START: Duration = Duration::from_secs(20);
+
+fn robot(dir: &TempDir, rig: &str, port: u16, extra: &[&str]) -> Proc {
+    let mut args = s(&["robot", "--rig", rig, "--hand", "leap"]);
+    args.extend(s(extra));
+    args.extend(net_args(port, &[]));
+    Proc::spawn("robot", dir.path(), &args)
+}
+
+fn glove(dir: &TempDir, name: &str, extra: &[&str]) -> Proc {
+    let mut args = s(&["sim-glove", "--link", &dir.path().join("glove").display().to_string()]);
+    args.extend(s(extra));
+    let p = Proc::spawn(name, dir.path(), &args);
+    let link = dir.path().join("glove");
+    wait_for(START, "the glove's link", || std::fs::read_link(&link).ok().filter(|t| t.exists()));
+    p
+}
+
+fn edge(dir: &TempDir, rig: &str, port: u16, connect: &[u16]) -> Proc {
+    let mut args = s(&["edge", "--rig", rig, "--port", &dir.path().join("glove").display().to_string()]);
+    args.extend(net_args(port, connect));
+    Proc::spawn("edge", dir.path(), &args)
+}
+
+/// Every glove sample this test's own Zenoh peer receives.
+fn watch_glove(session: &dexmouse_net::Session, rig: &str) -> (Arc<Mutex<Vec<GloveSample>>>, impl Sized) {
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let sink = seen.clone();
+    let sub = subscribe::<GloveSample, _>(session, &RigKeys::new(rig).unwrap().glove_state(), move |rx| {
+        sink.lock().unwrap().push(rx.msg);
+    })
+    .unwrap();
+    (seen, sub)
+}
+
+#[test]
+fn killing_the_robot_releases_the_glove_within_200_ms() {
+    let dir = TempDir::new("kill-robot");
+    let (p_robot, p_edge, p_test) = (free_port(), free_port(), free_port());
+    let robot = robot(&dir, "kill", p_robot, &[]);
+    // The glove's own timeout is set long, so only the edge's release can explain a quick one.
+    let _glove = glove(&dir, "sim-glove", &["--feedback-timeout-ms", "5000"]);
+    let mut edge = edge(&dir, "kill", p_edge, &[p_robot]);
+    let session = zenoh_args(p_test, &[p_robot, p_edge]).open().unwrap();
+    let (seen, _sub) = watch_glove(&session, "kill");
+
+    // Wait until the grasp meets the object and the glove renders force.
+    wait_for(START, "force feedback to engage", || {
+        seen.lock().unwrap().iter().any(|g| g.state.feedback.engaged_mask != 0).then_some(())
+    });
+    robot.signal(Signal::SIGKILL);
+    let killed_ns = now_ns();
+    let released = wait_for(Duration::from_secs(2), "the glove to release force", || {
+        seen.lock()
+            .unwrap()
+            .iter()
+            .find(|g| g.header.stamp_ns > killed_ns && g.state.goal_current_ma == [0; 5])
+            .cloned()
+    });
+    let delay_ms = (released.header.stamp_ns - killed_ns) as f64 / 1e6;
+    assert!(delay_ms < 200.0, "force released {delay_ms:.1} ms after the robot died");
+    assert!(delay_ms >= 90.0, "released before the 100 ms timeout could have expired: {delay_ms:.1} ms");
+    // It stays released, and the edge keeps running and said so exactly once.
+    std::thread::sleep(Duration::from_millis(300));
+    let later: Vec<_> =
+        seen.lock().unwrap().iter().filter(|g| g.header.stamp_ns > released.header.stamp_ns).cloned().collect();
+    assert!(later.len() > 10, "the glove stream continues");
+    assert!(later.iter().all(|g| g.state.goal_current_ma == [0; 5] && g.state.feedback.stale));
+    assert!(edge.is_running());
+    edge.stop();
+    let log = edge.log_text();
+    assert_eq!(log.matches("released the glove's force").count(), 1, "{log}");
+}
+
+#[test]
+fn the_edge_resumes_when_the_glove_comes_back() {
+    let dir = TempDir::new("reconnect");
+    let (p_edge, p_test) = (free_port(), free_port());
+    let mut first = glove(&dir, "glove-1", &["--device-id", "1"]);
+    let mut edge = edge(&dir, "replug", p_edge, &[]);
+    let session = zenoh_args(p_test, &[p_edge]).open().unwrap();
+    let (seen, _sub) = watch_glove(&session, "replug");
+    wait_for(START, "glove frames", || (seen.lock().unwrap().len() > 20).then_some(()));
+
+    // Unplug: the glove's process dies and its port disappears.
+    first.signal(Signal::SIGKILL);
+    let _ = first.child.wait();
+    std::thread::sleep(Duration::from_millis(700));
+    let unplugged_ns = now_ns();
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(seen.lock().unwrap().iter().all(|g| g.header.stamp_ns < unplugged_ns), "no frames while the glove is gone");
+    assert!(edge.is_running(), "the edge survives the port vanishing");
+
+    // Plug a glove back in at the same path: the edge finds it and the stream resumes.
+    let _second = glove(&dir, "glove-2", &["--device-id", "2"]);
+    wait_for(Duration::from_secs(5), "frames from the new glove", || {
+        (seen.lock().unwrap().iter().filter(|g| g.device_id == 2).count() > 20).then_some(())
+    });
+    edge.stop();
+    let log = edge.log_text();
+    assert!(log.contains("lost the glove"), "{log}");
+}
+
+#[test]
+fn the_robot_holds_the_hand_when_the_glove_goes_stale() {
+    let dir = TempDir::new("hold");
+    let (p_robot, p_edge, p_test) = (free_port(), free_port(), free_port());
+    let mut robot = robot(&dir, "hold", p_robot, &[]);
+    let _glove = glove(&dir, "sim-glove", &[]);
+    let edge = edge(&dir, "hold", p_edge, &[p_robot]);
+    let session = zenoh_args(p_test, &[p_robot]).open().unwrap();
+    let states = Arc::new(Mutex::new(Vec::<(u64, HandState)>::new()));
+    let sink = states.clone();
+    let _sub = subscribe::<HandState, _>(&session, &RigKeys::new("hold").unwrap().hand_state(), move |rx| {
+        sink.lock().unwrap().push((rx.received_ns, rx.msg));
+    })
+    .unwrap();
+    // Wait until the hand is mid-motion, following the glove.
+    wait_for(START, "the hand to follow the glove", || {
+        states.lock().unwrap().iter().any(|(_, s)| !s.holding && s.positions_rad[1] > 0.3).then_some(())
+    });
+    edge.signal(Signal::SIGKILL);
+    let killed_ns = now_ns();
+    std::thread::sleep(Duration::from_millis(700));
+    let states = states.lock().unwrap();
+    let after: Vec<&HandState> = states.iter().filter(|(t, _)| *t > killed_ns + 250_000_000).map(|(_, s)| s).collect();
+    assert!(after.len() > 20, "hand state keeps being published while holding");
+    assert!(after.iter().all(|s| s.holding), "the robot reports that it holds");
+    let first = &after[0].positions_rad;
+    for s in &after {
+        for (a, b) in s.positions_rad.iter().zip(first) {
+            assert!((a - b).abs() < 1e-4, "the hand moved while holding: {a} vs {b}");
+        }
+    }
+    drop(states);
+    robot.stop();
+    assert!(robot.log_text().contains("holding the hand"));
+}
