@@ -14,4 +14,9 @@ if ! "$venv/bin/python" -c "import mcap" 2>/dev/null; then
     "$venv/bin/pip" install --quiet --disable-pip-version-check -r scripts/requirements-test.txt
 fi
 export DEXMOUSE_PYTHON="$PWD/$venv/bin/python"
-exec cargo test --workspace "$@"
+log=target/test-output.log
+status=0
+cargo test --workspace "$@" 2>&1 | tee "$log" || status=$?
+# One closing line over every test binary (cargo prints one "test result" line per binary).
+awk '/^test result:/ { passed += $4; failed += $6 } END { printf "tests: %d passed, %d failed\n", passed, failed }' "$log"
+exit "$status"

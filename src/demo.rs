@@ -76,7 +76,9 @@ pub struct Summary {
     pub link_errors: u64,
     /// Drops: glove sequence gaps at the edge, glove gaps at the robot, recorder queue drops.
     pub drops: BTreeMap<String, u64>,
-    /// Latency percentiles in µs.
+    /// Latency percentiles in µs: `glove_to_hand` (edge receive → hand command written), `feedback_to_port`
+    /// (edge receive → feedback written to the glove's port), `force_loop` (edge receive → the glove reports the
+    /// force applied; includes the wait for the glove's next cycle).
     pub latency_us: BTreeMap<String, u64>,
     /// The largest penetration of an operator finger past the robot's (blocked) finger, in ticks.
     pub max_penetration_ticks: f64,
@@ -276,7 +278,12 @@ fn summarise(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> anyhow::Res
         }
     }
     let mut latency_us = BTreeMap::new();
-    for (name, s, key) in [("glove_to_hand", &robot, "glove_to_hand"), ("force_loop", &edge, "force_loop")] {
+    let sources = [
+        ("glove_to_hand", &robot, "glove_to_hand"),
+        ("force_loop", &edge, "force_loop"),
+        ("feedback_to_port", &edge, "feedback_to_port"),
+    ];
+    for (name, s, key) in sources {
         let l = s.latency.get(key).copied().unwrap_or_default();
         latency_us.insert(format!("{name}_p50"), l.p50_us);
         latency_us.insert(format!("{name}_p99"), l.p99_us);
@@ -329,7 +336,16 @@ fn print_summary(s: &Summary) {
     println!("  drops          {}", s.drops.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", "));
     let l = |k: &str| s.latency_us.get(k).copied().unwrap_or(0);
     println!("  latency        glove->hand p50 {} us, p99 {} us", l("glove_to_hand_p50"), l("glove_to_hand_p99"));
-    println!("                 force loop  p50 {} us, p99 {} us", l("force_loop_p50"), l("force_loop_p99"));
+    println!(
+        "                 feedback at the glove's port p50 {} us, p99 {} us",
+        l("feedback_to_port_p50"),
+        l("feedback_to_port_p99")
+    );
+    println!(
+        "                 force loop (glove frame to force applied) p50 {} us, p99 {} us",
+        l("force_loop_p50"),
+        l("force_loop_p99")
+    );
     println!("  penetration    max {:.0} ticks past the robot's finger", s.max_penetration_ticks);
     println!("  recording      {}", s.recording);
     for (topic, n) in &s.recorded_messages {

@@ -25,6 +25,9 @@ fn every_zenoh_configuration_loads() {
             let args = ZenohArgs { zenoh_config: Some(path.clone()), ..Default::default() };
             let config = args.to_config().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
             assert_eq!(config.get_json("scouting/multicast/enabled").unwrap(), "false", "{}", path.display());
+            for (key, value) in dexmouse_net::session::TUNING {
+                assert_eq!(config.get_json(key).unwrap(), *value, "{}: {key}", path.display());
+            }
             n += 1;
         }
     }

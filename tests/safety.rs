@@ -96,9 +96,11 @@ fn the_edge_resumes_when_the_glove_comes_back() {
     let (seen, _sub) = watch_glove(&session, "replug");
     wait_for(START, "glove frames", || (seen.lock().unwrap().len() > 20).then_some(()));
 
-    // Unplug: the glove's process dies and its port disappears.
-    first.signal(Signal::SIGKILL);
-    let _ = first.child.wait();
+    // Unplug: the glove goes away and so does its device node (the simulator removes its link as it exits, as
+    // udev removes /dev/dexmouse-glove on a real unplug; after a SIGKILL the stale link could point at another
+    // test's pseudo-terminal once the kernel reuses the pts number).
+    first.stop();
+    assert!(std::fs::symlink_metadata(dir.path().join("glove")).is_err(), "the link is gone");
     std::thread::sleep(Duration::from_millis(700));
     let unplugged_ns = now_ns();
     std::thread::sleep(Duration::from_millis(300));

@@ -14,6 +14,7 @@
 pub mod link;
 pub mod port;
 
+use std::collections::VecDeque;
 use std::io::Write;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -85,7 +86,12 @@ struct Shared {
     host_seq: u32,
     last_feedback: Option<Instant>,
     released: bool,
+    /// Glove frame → feedback written to the glove's port.
+    to_port: LatencyHistogram,
+    /// Glove frame → the glove reports having applied the feedback (the full force loop).
     force_loop: LatencyHistogram,
+    /// Feedback written and not yet reported applied: (host seq, the answered glove frame's receive stamp).
+    in_flight: VecDeque<(u32, u64)>,
     feedback_received: u64,
     feedback_written: u64,
     write_errors: u64,
@@ -102,6 +108,27 @@ impl Shared {
         ok
     }
 }
+
+impl Shared {
+    /// The glove reports (in a frame received at `received_ns`) that feedback `seq` is the last it applied.
+    fn applied(&mut self, seq: u32, received_ns: u64) {
+        while let Some(&(s, stamp_ns)) = self.in_flight.front() {
+            // Sequence numbers wrap: compare by signed distance.
+            let ahead = seq.wrapping_sub(s) as i32;
+            if ahead < 0 {
+                break;
+            }
+            self.in_flight.pop_front();
+            if ahead == 0 {
+                self.force_loop.record_span_ns(stamp_ns, received_ns);
+                break;
+            }
+        }
+    }
+}
+
+/// Feedback messages remembered until the glove reports them applied.
+const IN_FLIGHT: usize = 64;
 
 fn lock(shared: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
     // A panic elsewhere cannot leave these counters inconsistent in a way that matters; keep going.
@@ -136,7 +163,9 @@ pub fn run(
         host_seq: 0,
         last_feedback: None,
         released: true,
+        to_port: LatencyHistogram::default(),
         force_loop: LatencyHistogram::default(),
+        in_flight: VecDeque::with_capacity(IN_FLIGHT),
         feedback_received: 0,
         feedback_written: 0,
         write_errors: 0,
@@ -156,7 +185,12 @@ pub fn run(
             if s.write(&msg) {
                 s.feedback_written += 1;
                 // The glove frame's stamp is this agent's own receive time: the force loop on one clock.
-                s.force_loop.record_span_ns(rx.msg.glove_stamp_ns, unix_now_ns());
+                s.to_port.record_span_ns(rx.msg.glove_stamp_ns, unix_now_ns());
+                if s.in_flight.len() == IN_FLIGHT {
+                    s.in_flight.pop_front();
+                }
+                let seq = s.host_seq;
+                s.in_flight.push_back((seq, rx.msg.glove_stamp_ns));
                 if s.released && s.last_feedback.is_some() {
                     tracing::info!("force feedback resumed");
                 }
@@ -172,6 +206,7 @@ pub fn run(
     let mut last_frame = Instant::now();
     let mut last_hello = Instant::now();
     let mut last_glove_seq: Option<u32> = None;
+    let mut last_applied = 0u32;
     let mut next_open = Instant::now();
     let mut open_error_logged = false;
     let mut corrupt_logged = false;
@@ -239,6 +274,10 @@ pub fn run(
                             }
                         }
                         last_glove_seq = Some(state.seq);
+                        if state.feedback_seq != last_applied {
+                            last_applied = state.feedback_seq;
+                            lock(&shared).applied(state.feedback_seq, received_ns);
+                        }
                         let sample = GloveSample {
                             header: glove_pub.next_header(received_ns),
                             device_id: device.map_or(0, |d| d.device_id),
@@ -333,6 +372,7 @@ pub fn run(
     stats.counters = counters_list(&c, &s, glove_pub.sequenced()).into_iter().collect();
     stats.counters.insert("feedback_decode_errors".into(), feedback_decode_errors.count());
     stats.latency.insert("force_loop".into(), s.force_loop.summary());
+    stats.latency.insert("feedback_to_port".into(), s.to_port.summary());
     stats.published.insert(glove_pub.key(), glove_pub.sequenced());
     let (health_key, health_count) = health.published();
     stats.published.insert(health_key, health_count);

@@ -1,17 +1,14 @@
 //! Frames in and out of the glove link: sans-io helpers around the protocol's framing.
 
-use dexmouse_protocol::codec::{decode, encode};
-use dexmouse_protocol::frame::{FrameDecoder, FrameError, MAX_FRAME, MAX_PAYLOAD, encode_frame};
+use dexmouse_protocol::codec::decode;
+use dexmouse_protocol::frame::{FrameDecoder, FrameError, MAX_FRAME, encode_message};
 use dexmouse_protocol::link::{GloveMessage, HostMessage};
 
 /// Encodes a host message as one frame.
 pub fn host_frame(msg: &HostMessage) -> Vec<u8> {
-    let mut payload = [0u8; MAX_PAYLOAD];
     let mut frame = [0u8; MAX_FRAME];
-    match encode(msg, &mut payload).ok().and_then(|p| encode_frame(p, &mut frame)) {
-        Some(n) => frame[..n].to_vec(),
-        None => Vec::new(), // every host message is far smaller than a frame
-    }
+    // Every host message is far smaller than a frame.
+    encode_message(msg, &mut frame).map_or_else(Vec::new, |n| frame[..n].to_vec())
 }
 
 /// Why received bytes were skipped.

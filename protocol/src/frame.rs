@@ -72,6 +72,14 @@ pub fn encode_frame(payload: &[u8], out: &mut [u8]) -> Option<usize> {
     Some(len + 1)
 }
 
+/// Encodes `msg` with the [codec](crate::codec) and frames it into `out`; returns the frame's length, or `None`
+/// if the message does not fit a frame or `out`.
+pub fn encode_message<T: serde::Serialize>(msg: &T, out: &mut [u8]) -> Option<usize> {
+    let mut payload = [0u8; MAX_PAYLOAD];
+    let bytes = crate::codec::encode(msg, &mut payload).ok()?;
+    encode_frame(bytes, out)
+}
+
 /// Undoes COBS in place; returns the decoded length.
 fn cobs_decode_in_place(buf: &mut [u8]) -> Result<usize, FrameError> {
     let (mut read, mut write) = (0, 0);

@@ -15,8 +15,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use dexmouse_firmware_core::{ControlConfig, GloveCore, Sensors};
-use dexmouse_protocol::codec::{decode, encode};
-use dexmouse_protocol::frame::{FrameDecoder, MAX_FRAME, MAX_PAYLOAD, encode_frame};
+use dexmouse_protocol::codec::decode;
+use dexmouse_protocol::frame::{FrameDecoder, MAX_FRAME, encode_message};
 use dexmouse_protocol::link::{GloveMessage, HostMessage};
 use operator::OperatorHand;
 pub use operator::Script;
@@ -208,18 +208,15 @@ impl SimGlove {
 
 /// Appends `msg` as one frame to `out`.
 pub fn push_frame(msg: &GloveMessage, out: &mut Vec<u8>) {
-    let mut payload = [0u8; MAX_PAYLOAD];
     let mut frame = [0u8; MAX_FRAME];
-    if let Ok(bytes) = encode(msg, &mut payload) {
-        if let Some(n) = encode_frame(bytes, &mut frame) {
-            out.extend_from_slice(&frame[..n]);
-        }
+    if let Some(n) = encode_message(msg, &mut frame) {
+        out.extend_from_slice(&frame[..n]);
     }
 }
 
 /// Runs `glove` on `port` at its loop rate until `shutdown` is set. Returns the final stats.
 ///
-/// The port must have a short read timeout (a millisecond): each cycle drains what the host sent, then sleeps
+/// The port must not block on reads (a zero or very short timeout): each cycle drains what the host sent, then sleeps
 /// until the next cycle on an absolute schedule.
 pub fn run<P: Read + Write + ?Sized>(glove: &mut SimGlove, port: &mut P, shutdown: &AtomicBool) -> SimStats {
     let period = Duration::from_micros(glove.core().config().period_us());

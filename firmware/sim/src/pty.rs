@@ -25,7 +25,7 @@ impl Pty {
     /// replaced (a glove restarted after a crash); any other file there is an error.
     pub fn open(link: Option<&Path>) -> Result<Self, SimError> {
         let (mut master, slave) = TTYPort::pair().map_err(|e| SimError::Pty(format!("opening: {e}")))?;
-        master.set_timeout(Duration::from_millis(1)).map_err(|e| SimError::Pty(format!("timeout: {e}")))?;
+        master.set_timeout(Duration::ZERO).map_err(|e| SimError::Pty(format!("timeout: {e}")))?;
         let slave_path = PathBuf::from(slave.name().ok_or_else(|| SimError::Pty("the slave has no name".into()))?);
         if let Some(link) = link {
             match std::fs::symlink_metadata(link) {
