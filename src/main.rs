@@ -16,6 +16,7 @@ use clap::{Args, Parser, Subcommand};
 use dexmouse_net::telemetry::AgentStats;
 use dexmouse_net::zenoh::Wait;
 use dexmouse_net::{RigKeys, Shutdown, ZenohArgs};
+use dexmouse_pty::Pty;
 
 #[derive(Parser)]
 #[command(name = "dexmouse", version, about = "DEX-Mouse teleoperation: glove, edge, robot, recorder and demo")]
@@ -28,6 +29,8 @@ struct Cli {
 enum Command {
     /// Run the simulated glove on a pseudo-terminal.
     SimGlove(SimGloveArgs),
+    /// Run virtual Dynamixel servos (XL330-M077, or the LEAP Hand's XC330-M288) on a pseudo-terminal.
+    SimServos(SimServosArgs),
     /// Run the edge agent: the glove's serial port to and from Zenoh.
     Edge(EdgeArgs),
     /// Run the robot-side agent: glove state to the hand, hand state to force feedback.
@@ -57,6 +60,32 @@ struct SimGloveArgs {
     #[arg(long, value_name = "N")]
     garbage_every: Option<u32>,
     /// Write the simulator's stats as JSON here when it stops.
+    #[arg(long, value_name = "FILE")]
+    stats: Option<PathBuf>,
+}
+
+/// Flags of the virtual servo bus.
+#[derive(Args)]
+struct SimServosArgs {
+    /// The servo model: xl330-m077, xc330-m288 (or leap).
+    #[arg(long, default_value = "xl330-m077")]
+    model: String,
+    /// Servo ids, comma-separated or as ranges (1,2,3 or 0-15).
+    #[arg(long, default_value = "1-5")]
+    ids: String,
+    /// The bus's baud rate; every servo is set to it.
+    #[arg(long, default_value_t = 4_000_000)]
+    baud: u32,
+    /// Place a symlink to the bus's pseudo-terminal here.
+    #[arg(long, value_name = "PATH")]
+    link: Option<PathBuf>,
+    /// Answer at once instead of after each servo's Return Delay Time and the replies' wire time.
+    #[arg(long)]
+    unpaced: bool,
+    /// An object stops servo ID at TICKS (moving from its start toward TICKS), e.g. 5:2600 (repeatable).
+    #[arg(long = "wall", value_name = "ID:TICKS")]
+    walls: Vec<String>,
+    /// Write the bus's counters as JSON here when it stops.
     #[arg(long, value_name = "FILE")]
     stats: Option<PathBuf>,
 }
@@ -108,9 +137,16 @@ struct RobotArgs {
     /// The hand's retargeting profile: blue-robin, leap, adroit, or the path of a profile file.
     #[arg(long, default_value = "blue-robin")]
     hand: String,
-    /// The hand loop's rate.
-    #[arg(long, default_value_t = 200)]
-    rate_hz: u32,
+    /// Drive a Dynamixel hand on this serial port (else a simulated hand); its bus is described by the driver
+    /// configuration of the same name as --hand (built in: leap), or by --driver-config.
+    #[arg(long, value_name = "PATH")]
+    port: Option<PathBuf>,
+    /// The Dynamixel hand's driver configuration: a built-in name or the path of a TOML file.
+    #[arg(long, value_name = "NAME|FILE")]
+    driver_config: Option<String>,
+    /// The hand loop's rate (default: 500 Hz for a Dynamixel hand, 200 Hz for the simulated one).
+    #[arg(long)]
+    rate_hz: Option<u32>,
     /// Hold the hand when the glove's state is older than this.
     #[arg(long, default_value_t = 100)]
     stale_ms: u64,
@@ -139,6 +175,7 @@ fn main() -> ExitCode {
     }
     let result = match cli.command {
         Command::SimGlove(args) => sim_glove(args, &shutdown),
+        Command::SimServos(args) => sim_servos(args, &shutdown),
         Command::Edge(args) => edge(args, &shutdown),
         Command::Robot(args) => robot(args, &shutdown),
         Command::Record(args) => record(args, &shutdown),
@@ -161,7 +198,7 @@ fn write_stats(stats: AgentStats, path: Option<&PathBuf>) -> anyhow::Result<()> 
 }
 
 fn sim_glove(args: SimGloveArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
-    use dexmouse_glove_sim::{SimGlove, SimGloveConfig, pty::Pty};
+    use dexmouse_glove_sim::{SimGlove, SimGloveConfig};
     let mut cfg =
         SimGloveConfig { device_id: args.device_id, garbage_every_frames: args.garbage_every, ..Default::default() };
     cfg.control.loop_rate_hz = args.rate_hz;
@@ -171,13 +208,7 @@ fn sim_glove(args: SimGloveArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     println!("glove link: {}", pty.host_path().display());
     tracing::info!("simulated glove at {} Hz on {}", args.rate_hz, pty.slave_path().display());
     let stop = Arc::new(AtomicBool::new(false));
-    let watcher = {
-        let (stop, shutdown) = (stop.clone(), shutdown.clone());
-        std::thread::spawn(move || {
-            while !shutdown.sleep(Duration::from_millis(20)) {}
-            stop.store(true, std::sync::atomic::Ordering::Relaxed);
-        })
-    };
+    let watcher = stop_on(shutdown, &stop);
     let s = dexmouse_glove_sim::run(&mut glove, &mut pty.master, &stop);
     let _ = watcher.join();
     let mut stats = AgentStats::new("sim-glove");
@@ -195,6 +226,79 @@ fn sim_glove(args: SimGloveArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     write_stats(stats, args.stats.as_ref())
 }
 
+fn parse_ids(text: &str) -> anyhow::Result<Vec<u8>> {
+    let mut ids = Vec::new();
+    for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let bad = || anyhow::anyhow!("--ids: {part:?} is not an id (0..=252) or a range like 0-15");
+        match part.split_once('-') {
+            Some((a, b)) => {
+                let (a, b): (u8, u8) = (a.parse().map_err(|_| bad())?, b.parse().map_err(|_| bad())?);
+                anyhow::ensure!(a <= b, "--ids: the range {part:?} is empty");
+                ids.extend(a..=b);
+            }
+            None => ids.push(part.parse().map_err(|_| bad())?),
+        }
+    }
+    anyhow::ensure!(!ids.is_empty(), "--ids: no ids given");
+    anyhow::ensure!(ids.iter().all(|&id| id <= 252), "--ids: ids must be 0..=252");
+    let mut sorted = ids.clone();
+    sorted.sort_unstable();
+    sorted.dedup();
+    anyhow::ensure!(sorted.len() == ids.len(), "--ids: an id is listed twice");
+    Ok(ids)
+}
+
+fn sim_servos(args: SimServosArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
+    use dexmouse_dynamixel::control_table::{self, baud_rate_code, model_by_name};
+    use dexmouse_dynamixel::virtual_bus::{VirtualBus, serve};
+    use dexmouse_dynamixel::virtual_servo::{VirtualServo, Wall};
+    let model = model_by_name(&args.model).with_context(|| {
+        let names: Vec<&str> = control_table::MODELS.iter().map(|m| m.name).collect();
+        format!("unknown servo model {:?}; known: {}", args.model, names.join(", "))
+    })?;
+    let code = baud_rate_code(args.baud).with_context(|| format!("{} bps is not a baud rate the servos support", args.baud))?;
+    let ids = parse_ids(&args.ids)?;
+    let mut servos = Vec::new();
+    for &id in &ids {
+        let mut s = VirtualServo::new(model, id);
+        s.write(Duration::ZERO, control_table::items::BAUD_RATE.address, &[code])
+            .map_err(|e| anyhow::anyhow!("setting servo {id}'s baud rate: error {e}"))?;
+        servos.push(s);
+    }
+    for wall in &args.walls {
+        let parsed = wall.split_once(':').and_then(|(id, t)| Some((id.parse::<u8>().ok()?, t.parse::<f64>().ok()?)));
+        let (id, ticks) = parsed.with_context(|| format!("--wall {wall:?}: expected ID:TICKS, e.g. 5:2600"))?;
+        let servo = servos.iter_mut().find(|s| s.id() == id).with_context(|| format!("--wall: no servo {id}"))?;
+        // The object stops the servo moving from where it starts toward TICKS: a stiff one-sided spring.
+        let blocks_increasing = ticks > servo.position_ticks();
+        servo.set_load(Some(Box::new(Wall { position_ticks: ticks, stiffness_ma_per_tick: 200.0, blocks_increasing })));
+    }
+    let mut bus = VirtualBus::new(servos, args.baud);
+    let mut pty = Pty::open(args.link.as_deref()).context("exposing the bus")?;
+    pty.set_timeout(Duration::from_millis(1))?;
+    println!("servo bus: {}", pty.host_path().display());
+    tracing::info!("{} virtual {} servos (ids {}) at {} bps on {}", ids.len(), model.name, args.ids, args.baud, pty.slave_path().display());
+    let stop = Arc::new(AtomicBool::new(false));
+    let watcher = stop_on(shutdown, &stop);
+    serve(&mut bus, &mut pty.master, !args.unpaced, &stop);
+    let _ = watcher.join();
+    let c = bus.counters();
+    let mut stats = AgentStats::new("sim-servos");
+    stats.counters.insert("instructions".into(), c.instructions);
+    stats.counters.insert("bad_packets".into(), c.bad_packets);
+    stats.counters.insert("replies".into(), c.replies);
+    write_stats(stats, args.stats.as_ref())
+}
+
+/// A thread that sets `stop` when `shutdown` is triggered (for loops that take a plain flag).
+fn stop_on(shutdown: &Shutdown, stop: &Arc<AtomicBool>) -> std::thread::JoinHandle<()> {
+    let (stop, shutdown) = (stop.clone(), shutdown.clone());
+    std::thread::spawn(move || {
+        while !shutdown.sleep(Duration::from_millis(20)) {}
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    })
+}
+
 fn edge(args: EdgeArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let mut config = dexmouse_edge::EdgeConfig::new(RigKeys::new(&args.rig)?, args.port);
     config.baud = args.baud;
@@ -208,13 +312,49 @@ fn edge(args: EdgeArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
 fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let profile = dexmouse_retarget::Profile::load(&args.hand)?;
     let mut config = dexmouse_robot::RobotConfig::new(RigKeys::new(&args.rig)?, profile);
-    config.rate_hz = args.rate_hz;
     config.stale_after = Duration::from_millis(args.stale_ms);
     config.feedback = !args.no_feedback;
-    let hand = dexmouse_robot::sim_hand_for(&config.profile, args.object_at);
-    let session = args.zenoh.open()?;
-    let stats = dexmouse_robot::run(config, &session, hand, shutdown)?;
-    let _ = session.close().wait();
+    let stats = match &args.port {
+        Some(port) => {
+            use dexmouse_hand::dynamixel::{DynamixelHand, DynamixelHandConfig};
+            let name = args.driver_config.as_deref().unwrap_or(&args.hand);
+            let driver = DynamixelHandConfig::load(name).with_context(|| format!("the driver configuration {name:?}"))?;
+            anyhow::ensure!(
+                driver.joints.len() == config.profile.joint_count(),
+                "the driver configuration {name:?} has {} joints but the profile {:?} has {}",
+                driver.joints.len(),
+                config.profile.name,
+                config.profile.joint_count()
+            );
+            let path = port.to_str().context("the port's path is not UTF-8")?;
+            let serial = serialport::new(path, driver.baud_bps)
+                .timeout(Duration::from_millis(1))
+                .open_native()
+                .with_context(|| format!("opening the hand's bus at {}", port.display()))?;
+            let hand = DynamixelHand::open(serial, driver).with_context(|| format!("starting the hand on {}", port.display()))?;
+            config.rate_hz = args.rate_hz.unwrap_or(500);
+            let period = Duration::from_secs_f64(1.0 / f64::from(config.rate_hz.max(1)));
+            if hand.cycle_budget() > period {
+                tracing::warn!(
+                    "one bus cycle can take {:?}, longer than the {} Hz loop's period: lower --rate-hz or raise the baud rate",
+                    hand.cycle_budget(),
+                    config.rate_hz
+                );
+            }
+            let session = args.zenoh.open()?;
+            let stats = dexmouse_robot::run(config, &session, hand, shutdown)?;
+            let _ = session.close().wait();
+            stats
+        }
+        None => {
+            config.rate_hz = args.rate_hz.unwrap_or(200);
+            let hand = dexmouse_robot::sim_hand_for(&config.profile, args.object_at);
+            let session = args.zenoh.open()?;
+            let stats = dexmouse_robot::run(config, &session, hand, shutdown)?;
+            let _ = session.close().wait();
+            stats
+        }
+    };
     write_stats(stats, args.stats.as_ref())
 }
 

@@ -99,6 +99,20 @@ pub struct HandState {
     pub currents_ma: Vec<f32>,
     /// True while the agent holds the hand because the glove's stream went stale.
     pub holding: bool,
+    /// Joints whose servo did not answer or reported an error in this reading; their positions are the last good
+    /// ones.
+    pub faults: Vec<JointFault>,
+}
+
+/// A joint the hand driver could not read.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct JointFault {
+    /// The joint's index in the profile.
+    pub joint: u16,
+    /// The servo's bus id, where the hand has one.
+    pub servo_id: Option<u8>,
+    /// What went wrong.
+    pub reason: String,
 }
 net_message!(HandState, "dexmouse.HandState");
 

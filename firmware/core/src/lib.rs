@@ -8,8 +8,12 @@
 //! - [`control`]: the paper's control law: the thumb encoder's unwrap and EMA filter, velocity estimation, dynamic
 //!   gain scheduling and unidirectional force rendering, with the paper's constants as defaults.
 //! - [`glove`]: [`glove::GloveCore`], one control cycle at a time: handshake, feedback timeout, state frames.
+//! - [`actuators`]: the five XL330-M077-T actuators over Dynamixel Protocol 2.0: start-up configuration, one Fast
+//!   Sync Read and two Sync Writes per cycle, through the [`actuators::ServoLink`] trait the board and the
+//!   simulator implement.
 #![no_std]
 
+pub mod actuators;
 pub mod control;
 pub mod glove;
 

@@ -1,24 +1,28 @@
-//! The simulated DEX-Mouse glove: the real firmware core ([`dexmouse_firmware_core`]) driving simulated
-//! actuators, a simulated AS5600 and a simulated operator, speaking the real serial protocol on a pseudo-terminal.
+//! The simulated DEX-Mouse glove: the real firmware core ([`dexmouse_firmware_core`]) driving five virtual
+//! XL330-M077-T actuators over Dynamixel Protocol 2.0 (the very bytes the STM32 sends), a simulated AS5600 and a
+//! simulated operator, speaking the real serial protocol to the host on a pseudo-terminal.
 //!
 //! # Layout
-//! - [`operator`]: the scripted operator's fingers and the actuators' current-based position mode.
+//! - [`operator`]: the scripted operator: fingers as loads on the virtual actuators, the passive thumb abduction.
 //! - [`SimGlove`]: one cycle at a time, sans-io: bytes from the host in, bytes to the host out.
-//! - [`pty`]: the pseudo-terminal the glove's link is exposed on, with an optional stable symlink.
 //! - [`run`]: the loop at the firmware's rate.
 
 pub mod operator;
-pub mod pty;
 
 use std::io::{Read, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use dexmouse_dynamixel::control_table::{XL330_M077, baud_rate_code, items};
+use dexmouse_dynamixel::virtual_bus::{Reply, VirtualBus};
+use dexmouse_dynamixel::virtual_servo::VirtualServo;
+use dexmouse_firmware_core::actuators::{ActuatorConfig, ActuatorError, Actuators, ServoLink};
 use dexmouse_firmware_core::{ControlConfig, GloveCore, Sensors};
+use dexmouse_protocol::glove::GloveChannel;
 use dexmouse_protocol::codec::decode;
 use dexmouse_protocol::frame::{FrameDecoder, MAX_FRAME, encode_message};
 use dexmouse_protocol::link::{GloveMessage, HostMessage};
-use operator::OperatorHand;
+use operator::{OperatorFinger, ThumbAbduction};
 pub use operator::Script;
 
 /// The simulator's firmware version.
@@ -30,9 +34,9 @@ pub enum SimError {
     /// The control configuration is invalid.
     #[error("invalid control configuration: {0}")]
     Config(#[from] dexmouse_firmware_core::control::ConfigError),
-    /// The pseudo-terminal could not be created or linked.
-    #[error("pseudo-terminal: {0}")]
-    Pty(String),
+    /// The virtual actuators did not accept the firmware's start-up configuration.
+    #[error("configuring the actuators: {0:?}")]
+    Actuators(ActuatorError<std::convert::Infallible>),
 }
 
 /// How the simulated glove behaves.
@@ -83,30 +87,98 @@ pub struct SimStats {
     pub engaged_frames: u64,
     /// Frames that could not be written because nobody read the port.
     pub unread_drops: u64,
+    /// Cycles whose actuator read or write failed.
+    pub actuator_errors: u64,
+}
+
+/// The glove's servo bus, in memory: the firmware core's packets go to five virtual XL330s.
+pub struct SimLink {
+    bus: VirtualBus,
+    now: Duration,
+    replies: Vec<Reply>,
+    pending: std::collections::VecDeque<u8>,
+}
+
+impl SimLink {
+    /// The bus's servos.
+    pub fn servos(&self) -> &[VirtualServo] {
+        self.bus.servos()
+    }
+}
+
+impl ServoLink for SimLink {
+    type Error = std::convert::Infallible;
+    fn send(&mut self, bytes: &[u8]) -> Result<(), Self::Error> {
+        self.bus.receive(self.now, bytes, &mut self.replies);
+        for r in self.replies.drain(..) {
+            self.pending.extend(r.bytes);
+        }
+        Ok(())
+    }
+    fn receive(&mut self, buf: &mut [u8], _timeout_us: u32) -> Result<usize, Self::Error> {
+        let n = buf.len().min(self.pending.len());
+        for (b, v) in buf.iter_mut().zip(self.pending.drain(..n)) {
+            *b = v;
+        }
+        Ok(n)
+    }
 }
 
 /// The glove, one cycle at a time, with no I/O.
 pub struct SimGlove {
     cfg: SimGloveConfig,
     core: GloveCore,
-    hand: OperatorHand,
+    actuators: Actuators<SimLink>,
+    thumb: ThumbAbduction,
+    sensors: Sensors,
     decoder: FrameDecoder,
     rng: u64,
     stats: SimStats,
 }
 
 impl SimGlove {
-    /// A glove at rest.
+    /// A glove at rest, its actuators configured by the firmware as at boot.
     pub fn new(cfg: SimGloveConfig) -> Result<Self, SimError> {
         let core = GloveCore::new(cfg.device_id, FIRMWARE_VERSION, cfg.control)?;
+        let act_cfg = ActuatorConfig::default();
+        let code = baud_rate_code(act_cfg.baud_bps).unwrap_or(6);
+        let start = cfg.script.targets_ticks(0.0);
+        let servos = act_cfg
+            .ids
+            .iter()
+            .zip(GloveChannel::ALL)
+            .map(|(&id, channel)| {
+                let mut s = VirtualServo::new(&XL330_M077, id);
+                // Wired and set up at the factory for the glove's bus.
+                let _ = s.write(Duration::ZERO, items::BAUD_RATE.address, &[code]);
+                s.set_position_ticks(start[channel.index()]);
+                s.set_load(Some(Box::new(OperatorFinger::new(cfg.script, channel))));
+                s
+            })
+            .collect();
+        let link = SimLink {
+            bus: VirtualBus::new(servos, act_cfg.baud_bps),
+            now: Duration::ZERO,
+            replies: Vec::new(),
+            pending: Default::default(),
+        };
+        let mut actuators = Actuators::new(link, act_cfg);
+        actuators.configure().map_err(SimError::Actuators)?;
         Ok(Self {
-            hand: OperatorHand::new(cfg.script),
+            thumb: ThumbAbduction::new(cfg.script),
+            sensors: Sensors::default(),
+            actuators,
             rng: cfg.seed | 1,
             cfg,
             core,
             decoder: FrameDecoder::new(),
             stats: SimStats::default(),
         })
+    }
+
+    /// The virtual actuators.
+    pub fn servos(&self) -> &[VirtualServo] {
+        self.actuators.link().servos()
     }
 
     /// What happened so far.
@@ -158,21 +230,28 @@ impl SimGlove {
     /// Runs one firmware cycle at `now_us`: advances the physics, reads the sensors, runs the control law, applies
     /// the commands, and appends the state frame (and any injected garbage) to `out`.
     pub fn cycle(&mut self, now_us: u64, out: &mut Vec<u8>) {
-        self.hand.advance_to(now_us);
+        self.actuators.link_mut().now = Duration::from_micros(now_us);
+        match self.actuators.read() {
+            Ok(readings) => {
+                for (i, r) in readings.iter().enumerate() {
+                    self.sensors.position_ticks[i] = r.position_ticks;
+                    self.sensors.current_ma[i] = r.current_ma;
+                }
+            }
+            Err(_) => self.stats.actuator_errors += 1,
+        }
+        let abduction = self.thumb.advance_to(now_us);
         let noise = if self.cfg.encoder_noise_ticks == 0 {
             0
         } else {
             (self.next_random() % u64::from(self.cfg.encoder_noise_ticks + 1)) as i64
                 - i64::from(self.cfg.encoder_noise_ticks / 2)
         };
-        let raw_aa = (self.hand.abduction_ticks().round() as i64 + noise).rem_euclid(4096) as u16;
-        let sensors = Sensors {
-            position_ticks: self.hand.position_ticks(),
-            current_ma: self.hand.current_ma(),
-            thumb_abduction_raw_ticks: raw_aa,
-        };
-        let step = self.core.step(now_us, &sensors);
-        self.hand.apply(step.commands);
+        self.sensors.thumb_abduction_raw_ticks = (abduction.round() as i64 + noise).rem_euclid(4096) as u16;
+        let step = self.core.step(now_us, &self.sensors);
+        if self.actuators.write_commands(&step.commands).is_err() {
+            self.stats.actuator_errors += 1;
+        }
         if let Some(state) = step.state {
             if state.feedback.engaged_mask != 0 {
                 self.stats.engaged_frames += 1;
@@ -250,3 +329,7 @@ pub fn run<P: Read + Write + ?Sized>(glove: &mut SimGlove, port: &mut P, shutdow
     }
     glove.stats()
 }
+
+#[cfg(test)]
+#[path = "sim_tests.rs"]
+mod tests;

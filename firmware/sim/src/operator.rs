@@ -1,13 +1,15 @@
 //! The simulated operator's hand and the glove's actuators: scripted finger motion that yields to the force the
 //! actuators render.
 //!
-//! Each actuated finger is an overdamped body driven by two forces, both in mA-equivalent units along the tick
-//! axis (ticks grow toward extension): the operator's muscle, a spring of stiffness [`MUSCLE_MA_PER_TICK`] pulling
-//! toward the scripted target, and the XL330 in current-based position mode, whose position loop demand
-//! `KP·(goal − q)` is clipped to ±Goal Current. The finger moves at `(muscle + actuator) / DAMPING`. With feedback
-//! the operator is stopped by the rendered wall; without it the fingers reach the script's target.
+//! Each actuated finger is the load on a virtual XL330 ([`dexmouse_dynamixel::virtual_servo`]): forces in
+//! mA-equivalent units along the tick axis (ticks grow toward extension). The operator's muscle is a spring of
+//! stiffness [`MUSCLE_MA_PER_TICK`] pulling toward the scripted target, with the finger's damping; the servo, in
+//! current-based position mode, adds its position loop's demand clipped to ±Goal Current. With feedback the
+//! operator is stopped by the rendered wall; without it the fingers reach the script's target.
 
-use dexmouse_firmware_core::ActuatorCommand;
+use std::time::Duration;
+
+use dexmouse_dynamixel::virtual_servo::Load;
 use dexmouse_protocol::glove::{ACTUATOR_COUNT, GloveChannel};
 
 /// The operator's muscle stiffness, mA-equivalent per tick of distance to the target.
@@ -16,8 +18,6 @@ pub const MUSCLE_MA_PER_TICK: f64 = 2.0;
 pub const MUSCLE_MAX_MA: f64 = 2500.0;
 /// Damping of the finger, mA-equivalent per (tick/s).
 pub const DAMPING_MA_PER_TICK_PER_S: f64 = 0.5;
-/// The XL330's position loop gain in mode 5, mA per tick (Position P Gain 400 ≈ 3.1 PWM/tick, scaled).
-pub const SERVO_KP_MA_PER_TICK: f64 = 20.0;
 /// Physics step.
 pub const PHYSICS_DT_US: u64 = 500;
 
@@ -89,78 +89,61 @@ impl Script {
     }
 }
 
-/// The operator's fingers coupled to the glove's actuators.
-#[derive(Debug, Clone)]
-pub struct OperatorHand {
+/// One operator finger on its actuator, as the virtual servo's load: the muscle pulls toward the script's
+/// target (a spring of [`MUSCLE_MA_PER_TICK`], saturating at [`MUSCLE_MAX_MA`]) and the finger's own damping
+/// ([`DAMPING_MA_PER_TICK_PER_S`]) resists motion. The actuator's force comes from the servo model itself.
+#[derive(Debug, Clone, Copy)]
+pub struct OperatorFinger {
     script: Script,
-    position_ticks: [f64; ACTUATOR_COUNT],
-    current_ma: [f64; ACTUATOR_COUNT],
-    abduction_ticks: f64,
-    commands: [ActuatorCommand; ACTUATOR_COUNT],
+    channel: GloveChannel,
+}
+
+impl OperatorFinger {
+    /// The operator's finger on `channel`'s actuator, following `script`.
+    pub fn new(script: Script, channel: GloveChannel) -> Self {
+        Self { script, channel }
+    }
+
+    fn muscle(&self, t: Duration, q: f64) -> f64 {
+        let target = self.script.targets_ticks(t.as_secs_f64())[self.channel.index()];
+        MUSCLE_MA_PER_TICK * (target - q)
+    }
+}
+
+impl Load for OperatorFinger {
+    fn external_ma(&mut self, t: Duration, q: f64, v: f64) -> f64 {
+        self.muscle(t, q).clamp(-MUSCLE_MAX_MA, MUSCLE_MAX_MA) - DAMPING_MA_PER_TICK_PER_S * v
+    }
+    fn stiffness_ma_per_tick(&self, _q: f64) -> f64 {
+        MUSCLE_MA_PER_TICK
+    }
+    fn damping_ma_s_per_tick(&self, _q: f64) -> f64 {
+        DAMPING_MA_PER_TICK_PER_S
+    }
+}
+
+/// The thumb's abduction: passive (no actuator), it follows the script with a 50 ms lag.
+#[derive(Debug, Clone)]
+pub struct ThumbAbduction {
+    script: Script,
+    ticks: f64,
     time_us: u64,
 }
 
-impl OperatorHand {
-    /// A hand at rest, open, at time 0.
+impl ThumbAbduction {
+    /// At rest at time 0.
     pub fn new(script: Script) -> Self {
-        let start = script.targets_ticks(0.0);
-        let mut position_ticks = [0.0; ACTUATOR_COUNT];
-        position_ticks.copy_from_slice(&start[..ACTUATOR_COUNT]);
-        let commands = core::array::from_fn(|i| ActuatorCommand {
-            goal_position_ticks: position_ticks[i] as i32,
-            goal_current_ma: 0,
-        });
-        Self {
-            script,
-            position_ticks,
-            current_ma: [0.0; ACTUATOR_COUNT],
-            abduction_ticks: start[GloveChannel::ThumbAbduction.index()],
-            commands,
-            time_us: 0,
-        }
+        Self { ticks: script.targets_ticks(0.0)[GloveChannel::ThumbAbduction.index()], script, time_us: 0 }
     }
 
-    /// Sets what the actuators do from now on.
-    pub fn apply(&mut self, commands: [ActuatorCommand; ACTUATOR_COUNT]) {
-        self.commands = commands;
-    }
-
-    /// Advances the physics to `now_us` in fixed steps.
-    pub fn advance_to(&mut self, now_us: u64) {
+    /// Advances to `now_us` and returns the angle in unwrapped ticks.
+    pub fn advance_to(&mut self, now_us: u64) -> f64 {
         while self.time_us + PHYSICS_DT_US <= now_us {
             self.time_us += PHYSICS_DT_US;
-            self.step(PHYSICS_DT_US as f64 * 1e-6);
+            let target = self.script.targets_ticks(self.time_us as f64 * 1e-6)[GloveChannel::ThumbAbduction.index()];
+            self.ticks += (target - self.ticks) * (PHYSICS_DT_US as f64 * 1e-6 / 0.05).min(1.0);
         }
-    }
-
-    fn step(&mut self, dt_s: f64) {
-        let targets = self.script.targets_ticks(self.time_us as f64 * 1e-6);
-        let fingers = self.position_ticks.iter_mut().zip(&mut self.current_ma).zip(&self.commands).zip(targets);
-        for (((q, current), cmd), target) in fingers {
-            let muscle = (MUSCLE_MA_PER_TICK * (target - *q)).clamp(-MUSCLE_MAX_MA, MUSCLE_MAX_MA);
-            let limit = f64::from(cmd.goal_current_ma);
-            let actuator = (SERVO_KP_MA_PER_TICK * (f64::from(cmd.goal_position_ticks) - *q)).clamp(-limit, limit);
-            *current = actuator;
-            *q += dt_s * (muscle + actuator) / DAMPING_MA_PER_TICK_PER_S;
-        }
-        // The thumb's abduction is passive: it follows the script with a 50 ms lag.
-        let aa_target = targets[GloveChannel::ThumbAbduction.index()];
-        self.abduction_ticks += (aa_target - self.abduction_ticks) * (dt_s / 0.05).min(1.0);
-    }
-
-    /// Actuator Present Position, ticks.
-    pub fn position_ticks(&self) -> [i32; ACTUATOR_COUNT] {
-        self.position_ticks.map(|q| q.round() as i32)
-    }
-
-    /// Actuator Present Current, mA.
-    pub fn current_ma(&self) -> [i16; ACTUATOR_COUNT] {
-        self.current_ma.map(|c| c.round() as i16)
-    }
-
-    /// The thumb abduction angle, unwrapped ticks.
-    pub fn abduction_ticks(&self) -> f64 {
-        self.abduction_ticks
+        self.ticks
     }
 }
 
@@ -179,27 +162,13 @@ mod tests {
     }
 
     #[test]
-    fn without_force_the_fingers_reach_the_target_and_with_a_wall_they_stop() {
+    fn the_abduction_follows_the_script() {
         let s = Script::default();
-        let mut free = OperatorHand::new(s);
-        free.advance_to(2_500_000);
-        let goal = s.targets_ticks(2.5)[0];
-        assert!((f64::from(free.position_ticks()[0]) - goal).abs() < 5.0);
-
-        // A wall rendered at 2000 ticks with the full current: the finger stays near it.
-        let mut walled = OperatorHand::new(s);
-        for t in (0..2_500_000).step_by(10_000) {
-            walled.advance_to(t);
-            let q = walled.position_ticks()[0];
-            let cmd = if q < 2000 {
-                ActuatorCommand { goal_position_ticks: q + 400, goal_current_ma: 1000 }
-            } else {
-                ActuatorCommand { goal_position_ticks: q, goal_current_ma: 0 }
-            };
-            walled.apply([cmd; ACTUATOR_COUNT]);
-        }
-        let q = walled.position_ticks()[0];
-        assert!(q > 1400, "finger pushed through the wall to {q}");
-        assert!(walled.current_ma()[0] > 500);
+        let mut aa = ThumbAbduction::new(s);
+        let rest = aa.advance_to(0);
+        let grasp = aa.advance_to(2_500_000);
+        let range = GloveChannel::ThumbAbduction.range();
+        assert!((rest - f64::from(range.ticks_at(0.2))).abs() < 1.0);
+        assert!((grasp - f64::from(range.ticks_at(0.8))).abs() < 1.0);
     }
 }

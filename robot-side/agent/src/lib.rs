@@ -21,7 +21,7 @@ use dexmouse_net::telemetry::{AgentStats, HealthReporter, LatencyHistogram};
 use dexmouse_net::typed::Received;
 use dexmouse_net::{NetError, Qos, RigKeys, Shutdown, TypedPublisher, subscribe, unix_now_ns};
 use dexmouse_protocol::glove::GloveChannel;
-use dexmouse_protocol::net::{FeedbackCommand, GloveSample, HandCommand, HandState, LinkState};
+use dexmouse_protocol::net::{FeedbackCommand, GloveSample, HandCommand, HandState, JointFault, LinkState};
 use dexmouse_retarget::Profile;
 
 /// The agent's name in health reports.
@@ -106,6 +106,7 @@ struct Counters {
     glove_seq_gaps: u64,
     hand_errors: u64,
     holds: u64,
+    joint_faults: u64,
     queue_drops: Arc<AtomicU64>,
 }
 
@@ -154,6 +155,8 @@ pub fn run<H: HandDriver>(
     let mut last_glove_seq: Option<u32> = None;
     let mut holding = true;
     let mut hand_error_logged = false;
+    let mut fault_logged = false;
+    let mut fresh: Option<(Instant, dexmouse_hand::HandReading)> = None;
     let mut glove_to_hand = LatencyHistogram::default();
     let mut max_penetration_ticks = 0i32;
 
@@ -223,6 +226,7 @@ pub fn run<H: HandDriver>(
                     };
                     let _ = feedback_pub.put(&fb);
                 }
+                fresh = Some((Instant::now(), reading));
             }
             Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => break,
@@ -241,16 +245,34 @@ pub fn run<H: HandDriver>(
             c.holds += 1;
             tracing::warn!("no glove state for {} ms: holding the hand where it is", config.stale_after.as_millis());
         }
-        let hand_fault = match hand.read(start.elapsed()) {
+        // A reading taken for a glove frame within the last half period is published as is: the bus is not read
+        // twice for one period.
+        let reading = match fresh.take().filter(|(t, _)| now.duration_since(*t) < period / 2) {
+            Some((_, r)) => Ok(r),
+            None => hand.read(start.elapsed()),
+        };
+        let hand_fault = match reading {
             Ok(r) => {
+                let faulted = !r.faults.is_empty();
+                if faulted && !fault_logged {
+                    let list: Vec<String> = r.faults.iter().map(|f| format!("joint {} ({})", f.joint, f.reason)).collect();
+                    tracing::warn!("hand faults: {}; the other joints keep working (further faults only counted)", list.join(", "));
+                    fault_logged = true;
+                }
+                c.joint_faults += r.faults.len() as u64;
                 let state = HandState {
                     header: state_pub.next_header(unix_now_ns()),
                     positions_rad: r.positions_rad,
                     currents_ma: r.currents_ma,
                     holding,
+                    faults: r
+                        .faults
+                        .into_iter()
+                        .map(|f| JointFault { joint: f.joint as u16, servo_id: f.id, reason: f.reason })
+                        .collect(),
                 };
                 let _ = state_pub.put(&state);
-                false
+                faulted
             }
             Err(e) => {
                 c.hand_errors += 1;
@@ -306,6 +328,7 @@ fn counters_list(c: &Counters, commands: u64, feedback: u64, states: u64) -> Vec
         ("hand_states", states),
         ("hand_errors", c.hand_errors),
         ("holds", c.holds),
+        ("joint_faults", c.joint_faults),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_owned(), v))

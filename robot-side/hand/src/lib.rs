@@ -11,16 +11,24 @@
 //!   and makes the current rise with how hard the joint is pushed into it; plus fault injection.
 //! - [`safety`]: [`SafetyLimits`], a wrapper for any driver that clamps targets to the joint limits, limits joint
 //!   speed, replaces non-finite targets and rejects wrong-length commands, counting what it did.
+//! - [`dynamixel`]: [`DynamixelHand`], a hand of Dynamixel servos on one Protocol 2.0 bus (the LEAP Hand), set up
+//!   from a TOML [`DynamixelHandConfig`].
 //!
 //! # Conventions
 //! Currents are signed: positive while the joint is pushed toward larger angles, negative toward smaller ones (like
 //! the Dynamixel *Present Current*). Use the magnitude to detect contact.
+//!
+//! A joint that cannot be measured (a servo that did not answer, or reports a hardware error) does not fail the
+//! whole reading: it is listed in [`HandReading::faults`] and the other joints are still read. [`HandDriver::read`]
+//! fails only when the hand as a whole cannot be read (e.g. the port is gone).
 
 use std::time::Duration;
 
+pub mod dynamixel;
 pub mod safety;
 pub mod sim;
 
+pub use dynamixel::{DynamixelHand, DynamixelHandConfig, ServoJoint};
 pub use safety::{SafetyCounters, SafetyLimits};
 pub use sim::{SimHand, SimHandConfig, SimJoint};
 
@@ -56,6 +64,37 @@ pub struct HandReading {
     pub positions_rad: Vec<f32>,
     /// Measured joint currents, in mA, one per joint (signed, see the [crate documentation](crate)).
     pub currents_ma: Vec<f32>,
+    /// Joints that could not be measured properly in this reading (empty when all is well). A faulted joint's
+    /// entries in `positions_rad` and `currents_ma` are the driver's best substitute (documented per driver, e.g.
+    /// the last good position), not a measurement.
+    pub faults: Vec<JointFault>,
+}
+
+impl HandReading {
+    /// Whether `joint` is listed in [`HandReading::faults`].
+    pub fn is_faulted(&self, joint: usize) -> bool {
+        self.faults.iter().any(|f| f.joint == joint)
+    }
+}
+
+/// One joint that could not be measured properly in a [`HandReading`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointFault {
+    /// The joint's index.
+    pub joint: usize,
+    /// The servo's bus id, for hands of bus servos (`None` for other hands, e.g. the simulator).
+    pub id: Option<u8>,
+    /// What went wrong, for humans (e.g. "no reply to the fast sync read", "hardware error status 0x20 (overload)").
+    pub reason: String,
+}
+
+impl std::fmt::Display for JointFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.id {
+            Some(id) => write!(f, "joint {} (servo id {id}): {}", self.joint, self.reason),
+            None => write!(f, "joint {}: {}", self.joint, self.reason),
+        }
+    }
 }
 
 /// A joint's range of motion.

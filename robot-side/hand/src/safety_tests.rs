@@ -79,15 +79,41 @@ fn a_non_finite_first_target_holds_the_measured_position() {
     assert_eq!(hand.counters().non_finite, 1);
 }
 
+/// A driver whose reads always fail (a hand whose port is gone).
+struct Unreadable(SimHand);
+
+impl HandDriver for Unreadable {
+    fn joint_count(&self) -> usize {
+        self.0.joint_count()
+    }
+    fn read(&mut self, _now: Duration) -> Result<HandReading, HandError> {
+        Err(HandError::Io("port closed".to_owned()))
+    }
+    fn command(&mut self, now: Duration, targets_rad: &[f32]) -> Result<(), HandError> {
+        self.0.command(now, targets_rad)
+    }
+}
+
 #[test]
 fn a_failed_fallback_read_rejects_the_command() {
-    let mut hand = limited();
-    hand.inner_mut().set_fault(0, Some("no status packet".to_owned()));
+    let mut hand = SafetyLimits::new(Unreadable(limited().into_inner()), vec![LIMIT; 2], 2.0).unwrap();
     let err = hand.command(ms(0), &[f32::NAN, 1.0]).unwrap_err();
-    assert_eq!(err, HandError::Joint { joint: 0, reason: "no status packet".to_owned() });
-    assert_eq!(hand.inner().targets_rad(), vec![0.2, 0.2]);
+    assert_eq!(err, HandError::Io("port closed".to_owned()));
+    assert_eq!(hand.inner().0.targets_rad(), vec![0.2, 0.2]);
     assert_eq!(hand.counters(), SafetyCounters::default());
     assert!(hand.read(ms(0)).is_err(), "read passes driver errors through");
+}
+
+#[test]
+fn joint_faults_are_passed_through() {
+    let mut hand = limited();
+    hand.inner_mut().set_fault(0, Some("no status packet".to_owned()));
+    let r = hand.read(ms(10)).unwrap();
+    assert_eq!(r.faults, vec![crate::JointFault { joint: 0, id: None, reason: "no status packet".to_owned() }]);
+    assert_eq!(r.positions_rad, vec![0.2, 0.2]);
+    // A faulted reading still gives the fallback for non-finite targets.
+    hand.command(ms(20), &[f32::NAN, 1.0]).unwrap();
+    assert_eq!(hand.inner().targets_rad(), vec![0.2, 1.0]);
 }
 
 #[test]

@@ -14,7 +14,7 @@
 
 use std::time::Duration;
 
-use crate::{HandDriver, HandError, HandReading, JointLimit};
+use crate::{HandDriver, HandError, HandReading, JointFault, JointLimit};
 
 /// Current per unit of joint speed while moving freely, in mA per rad/s.
 const DAMPING_MA_PER_RAD_S: f32 = 2.0;
@@ -210,9 +210,10 @@ impl SimHand {
         Ok(Self::new(cfg))
     }
 
-    /// Injects (`Some(reason)`) or clears (`None`) a fault on `joint`: while set, [`HandDriver::read`] fails with
-    /// [`HandError::Joint`] for the lowest faulted joint. The physics keeps running. Out-of-range joints are
-    /// ignored.
+    /// Injects (`Some(reason)`) or clears (`None`) a fault on `joint`: while set, every [`HandDriver::read`] lists
+    /// it in [`HandReading::faults`] (with `id: None`), like a servo that stopped answering; the reading still has
+    /// every joint (the faulted one at its simulated position, as if the last good value were held). The physics
+    /// keeps running. Out-of-range joints are ignored.
     pub fn set_fault(&mut self, joint: usize, fault: Option<String>) {
         if let Some(slot) = self.faults.get_mut(joint) {
             *slot = fault;
@@ -271,12 +272,16 @@ impl HandDriver for SimHand {
 
     fn read(&mut self, now: Duration) -> Result<HandReading, HandError> {
         self.advance(now);
-        if let Some((joint, reason)) = self.faults.iter().enumerate().find_map(|(i, f)| f.as_ref().map(|r| (i, r))) {
-            return Err(HandError::Joint { joint, reason: reason.clone() });
-        }
+        let faults = self
+            .faults
+            .iter()
+            .enumerate()
+            .filter_map(|(joint, f)| f.as_ref().map(|reason| JointFault { joint, id: None, reason: reason.clone() }))
+            .collect();
         Ok(HandReading {
             positions_rad: self.joints.iter().map(|j| j.q_rad).collect(),
             currents_ma: self.joints.iter().map(|j| self.current_ma(j)).collect(),
+            faults,
         })
     }
 

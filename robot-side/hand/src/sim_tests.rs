@@ -124,18 +124,28 @@ fn time_going_backwards_moves_nothing() {
 }
 
 #[test]
-fn injected_faults_fail_reads_until_cleared() {
+fn injected_faults_are_reported_per_joint_until_cleared() {
     let mut hand = grasp_hand();
+    hand.command(ms(0), &[0.0, 1.0, 1.0]).unwrap();
     hand.set_fault(2, Some("overload error".to_owned()));
     hand.set_fault(1, Some("overheating".to_owned()));
     hand.set_fault(9, Some("ignored".to_owned()));
     assert_eq!(hand.fault(2), Some("overload error"));
-    let err = hand.read(ms(10)).unwrap_err();
-    assert_eq!(err, HandError::Joint { joint: 1, reason: "overheating".to_owned() });
-    assert_eq!(err.to_string(), "joint 1: overheating");
+    let r = hand.read(ms(100)).unwrap();
+    assert_eq!(
+        r.faults,
+        vec![
+            JointFault { joint: 1, id: None, reason: "overheating".to_owned() },
+            JointFault { joint: 2, id: None, reason: "overload error".to_owned() },
+        ]
+    );
+    assert!(r.is_faulted(1) && !r.is_faulted(0));
+    assert_eq!(r.faults[0].to_string(), "joint 1: overheating");
+    assert_eq!(r.positions_rad.len(), 3, "the other joints are still read");
+    assert!((r.positions_rad[1] - 0.8).abs() < 1e-5, "the physics keeps running: {:?}", r.positions_rad);
     hand.set_fault(1, None);
     hand.set_fault(2, None);
-    assert!(hand.read(ms(20)).is_ok());
+    assert!(hand.read(ms(200)).unwrap().faults.is_empty());
 }
 
 #[test]

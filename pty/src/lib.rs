@@ -1,4 +1,4 @@
-//! The pseudo-terminal the simulated glove's link is exposed on.
+//! Pseudo-terminals for the device simulators: the simulated glove's link, the virtual servo buses.
 //!
 //! The simulator holds the master side and keeps the slave open itself, so a host that closes and reopens the
 //! port (as the edge agent does on reconnect) never tears the link down. With a link path, a symlink points at
@@ -9,7 +9,10 @@ use std::time::Duration;
 
 use serialport::{SerialPort, TTYPort};
 
-use crate::SimError;
+/// The pseudo-terminal could not be created or linked.
+#[derive(Debug, thiserror::Error)]
+#[error("pseudo-terminal: {0}")]
+pub struct PtyError(String);
 
 /// A pseudo-terminal pair and the optional symlink to its slave.
 pub struct Pty {
@@ -23,16 +26,16 @@ pub struct Pty {
 impl Pty {
     /// Opens a pseudo-terminal and, with `link`, points a symlink at its slave. An existing symlink at `link` is
     /// replaced (a glove restarted after a crash); any other file there is an error.
-    pub fn open(link: Option<&Path>) -> Result<Self, SimError> {
-        let (mut master, slave) = TTYPort::pair().map_err(|e| SimError::Pty(format!("opening: {e}")))?;
-        master.set_timeout(Duration::ZERO).map_err(|e| SimError::Pty(format!("timeout: {e}")))?;
-        let slave_path = PathBuf::from(slave.name().ok_or_else(|| SimError::Pty("the slave has no name".into()))?);
+    pub fn open(link: Option<&Path>) -> Result<Self, PtyError> {
+        let (mut master, slave) = TTYPort::pair().map_err(|e| PtyError(format!("opening: {e}")))?;
+        master.set_timeout(Duration::ZERO).map_err(|e| PtyError(format!("timeout: {e}")))?;
+        let slave_path = PathBuf::from(slave.name().ok_or_else(|| PtyError("the slave has no name".into()))?);
         if let Some(link) = link {
             match std::fs::symlink_metadata(link) {
                 Ok(meta) if meta.file_type().is_symlink() => std::fs::remove_file(link)
-                    .map_err(|e| SimError::Pty(format!("replacing the old link {}: {e}", link.display())))?,
+                    .map_err(|e| PtyError(format!("replacing the old link {}: {e}", link.display())))?,
                 Ok(_) => {
-                    return Err(SimError::Pty(format!(
+                    return Err(PtyError(format!(
                         "{} exists and is not a symlink; not replacing it",
                         link.display()
                     )));
@@ -40,9 +43,14 @@ impl Pty {
                 Err(_) => {}
             }
             std::os::unix::fs::symlink(&slave_path, link)
-                .map_err(|e| SimError::Pty(format!("linking {} to {}: {e}", link.display(), slave_path.display())))?;
+                .map_err(|e| PtyError(format!("linking {} to {}: {e}", link.display(), slave_path.display())))?;
         }
         Ok(Self { master, _slave: slave, slave_path, link: link.map(Path::to_path_buf) })
+    }
+
+    /// Sets how long a read of the master side waits for bytes (zero: never blocks).
+    pub fn set_timeout(&mut self, timeout: Duration) -> Result<(), PtyError> {
+        self.master.set_timeout(timeout).map_err(|e| PtyError(format!("timeout: {e}")))
     }
 
     /// The slave's device path (e.g. `/dev/pts/7`).

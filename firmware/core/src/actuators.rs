@@ -1,0 +1,273 @@
+//! The glove's five XL330-M077-T actuators, over Dynamixel Protocol 2.0.
+//!
+//! Each cycle reads Present Current, Velocity and Position of all five as one 10-byte block from address 126
+//! with a single Fast Sync Read, and writes Goal Current and Goal Position with one Sync Write each. Start-up
+//! configures every actuator as DEX-Mouse needs, in the order the control table requires: torque off, Return
+//! Delay Time 0 (else every read costs 500 µs per servo), operating mode 5 (current-based position) *before* the
+//! gains and limits (switching mode resets them), gains, Goal Current 0, the Bus Watchdog armed (so the actuators
+//! go limp if the firmware stops talking to them), then torque on at the present position.
+//!
+//! The board and the simulator implement [`ServoLink`]: bytes out, bytes in with a timeout. Everything else,
+//! packets, parsing and timing, is here, so both send exactly the same bytes.
+
+use dexmouse_dynamixel::control_table::{items, mode};
+use dexmouse_dynamixel::decode::Decoder;
+use dexmouse_dynamixel::packet::{self, BufferTooSmall, inst};
+use dexmouse_protocol::glove::ACTUATOR_COUNT;
+
+use crate::control::ActuatorCommand;
+
+/// The half-duplex servo bus, as the board (UART with DMA, direction pin) or a simulator provides it.
+pub trait ServoLink {
+    /// The link's error.
+    type Error;
+    /// Sends `bytes`, returning once they are on the wire (or queued to be).
+    fn send(&mut self, bytes: &[u8]) -> Result<(), Self::Error>;
+    /// Receives into `buf` until it is full or `timeout_us` has passed; returns the byte count.
+    fn receive(&mut self, buf: &mut [u8], timeout_us: u32) -> Result<usize, Self::Error>;
+}
+
+/// How the actuators are set up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ActuatorConfig {
+    /// Servo ids of index, middle, ring, little and thumb flexion.
+    pub ids: [u8; ACTUATOR_COUNT],
+    /// The bus's baud rate (for timeouts).
+    pub baud_bps: u32,
+    /// Position P gain (control table units; K_P = value / 128).
+    pub position_p_gain: u16,
+    /// Position D gain (K_D = value / 16).
+    pub position_d_gain: u16,
+    /// Current Limit, mA (EEPROM; caps every Goal Current in hardware).
+    pub current_limit_ma: u16,
+    /// Bus Watchdog, in 20 ms units: the actuators stop if no instruction arrives for this long (1..=127).
+    pub bus_watchdog_20ms: u8,
+}
+
+impl Default for ActuatorConfig {
+    fn default() -> Self {
+        Self {
+            ids: [1, 2, 3, 4, 5],
+            baud_bps: 4_000_000,
+            position_p_gain: 400,
+            position_d_gain: 0,
+            current_limit_ma: 1750,
+            bus_watchdog_20ms: 5,
+        }
+    }
+}
+
+/// Why talking to the actuators failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ActuatorError<E> {
+    /// The link failed.
+    Link(E),
+    /// No complete reply from the servo in time.
+    Timeout {
+        /// The servo (0xFE for a combined reply).
+        id: u8,
+    },
+    /// The servo reported an error (the status packet's error byte).
+    Servo {
+        /// The servo.
+        id: u8,
+        /// Its error byte.
+        error: u8,
+    },
+    /// The servo at this id is not an XL330-M077 (its model number).
+    WrongModel {
+        /// The servo.
+        id: u8,
+        /// What it reported.
+        model_number: u16,
+    },
+    /// A request did not fit the transmit buffer (a bug).
+    Encode,
+}
+
+impl<E> From<BufferTooSmall> for ActuatorError<E> {
+    fn from(_: BufferTooSmall) -> Self {
+        ActuatorError::Encode
+    }
+}
+
+/// One actuator's reading.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ServoReading {
+    /// Present Current, mA.
+    pub current_ma: i16,
+    /// Present Velocity, in units of 0.229 rpm.
+    pub velocity_raw: i32,
+    /// Present Position, ticks.
+    pub position_ticks: i32,
+}
+
+/// The XL330-M077's model number.
+pub const XL330_M077_MODEL: u16 = 1190;
+/// Address and length of the block read every cycle: Present Current (2), Velocity (4), Position (4).
+pub const READ_BLOCK: (u16, u16) = (126, 10);
+
+/// The glove's actuators on a [`ServoLink`].
+pub struct Actuators<L: ServoLink> {
+    link: L,
+    cfg: ActuatorConfig,
+    decoder: Decoder<256>,
+    tx: [u8; 96],
+    rx: [u8; 128],
+}
+
+impl<L: ServoLink> Actuators<L> {
+    /// The actuators on `link`.
+    pub fn new(link: L, cfg: ActuatorConfig) -> Self {
+        Self { link, cfg, decoder: Decoder::new(), tx: [0; 96], rx: [0; 128] }
+    }
+
+    /// The link.
+    pub fn link(&self) -> &L {
+        &self.link
+    }
+
+    /// The link (e.g. to let a simulator's time advance).
+    pub fn link_mut(&mut self) -> &mut L {
+        &mut self.link
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ActuatorConfig {
+        &self.cfg
+    }
+
+    /// Wire time of `bytes` plus a 500 µs margin, in µs.
+    fn timeout_us(&self, bytes: usize) -> u32 {
+        (bytes as u64 * 10_000_000 / u64::from(self.cfg.baud_bps.max(1)) + 500) as u32
+    }
+
+    /// Sends `n` bytes of the transmit buffer and waits for one status packet of `data.len()` data bytes.
+    fn transact(&mut self, id: u8, n: usize, data: &mut [u8]) -> Result<(), ActuatorError<L::Error>> {
+        self.link.send(&self.tx[..n]).map_err(ActuatorError::Link)?;
+        let reply = 11 + data.len();
+        let timeout = self.timeout_us(n + reply);
+        self.receive(id, reply, timeout, data)
+    }
+
+    fn receive(&mut self, id: u8, reply: usize, timeout_us: u32, data: &mut [u8]) -> Result<(), ActuatorError<L::Error>> {
+        self.decoder.clear();
+        let mut got = 0;
+        // One receive of the expected size normally suffices; tolerate a split reply once.
+        for _ in 0..2 {
+            let want = (reply - got.min(reply)).clamp(1, self.rx.len());
+            let n = self.link.receive(&mut self.rx[..want], timeout_us).map_err(ActuatorError::Link)?;
+            got += n;
+            self.decoder.push(&self.rx[..n]);
+            if let Some(Ok(p)) = self.decoder.poll() {
+                let Some((error, params)) = p.status() else { continue };
+                if p.id != id {
+                    continue;
+                }
+                if error & 0x7F != 0 {
+                    return Err(ActuatorError::Servo { id, error });
+                }
+                let k = params.len().min(data.len());
+                data[..k].copy_from_slice(&params[..k]);
+                return if k == data.len() { Ok(()) } else { Err(ActuatorError::Timeout { id }) };
+            }
+            if n == 0 {
+                break;
+            }
+        }
+        Err(ActuatorError::Timeout { id })
+    }
+
+    fn write(&mut self, id: u8, addr: u16, data: &[u8]) -> Result<(), ActuatorError<L::Error>> {
+        let n = packet::write(&mut self.tx, id, inst::WRITE, addr, data)?;
+        self.transact(id, n, &mut [])
+    }
+
+    /// Configures every actuator for DEX-Mouse and enables torque with no force (Goal Current 0).
+    pub fn configure(&mut self) -> Result<(), ActuatorError<L::Error>> {
+        let cfg = self.cfg;
+        for id in cfg.ids {
+            let n = packet::ping(&mut self.tx, id)?;
+            let mut info = [0u8; 3];
+            self.transact(id, n, &mut info)?;
+            let model_number = u16::from_le_bytes([info[0], info[1]]);
+            if model_number != XL330_M077_MODEL {
+                return Err(ActuatorError::WrongModel { id, model_number });
+            }
+            self.write(id, items::TORQUE_ENABLE.address, &[0])?;
+            // EEPROM (torque off): no reply delay, mode 5 before anything it resets, the hardware current cap.
+            self.write(id, items::RETURN_DELAY_TIME.address, &[0])?;
+            self.write(id, items::OPERATING_MODE.address, &[mode::CURRENT_BASED_POSITION])?;
+            self.write(id, items::CURRENT_LIMIT.address, &cfg.current_limit_ma.to_le_bytes())?;
+            // RAM, after the mode switch that resets it.
+            self.write(id, items::POSITION_P_GAIN.address, &cfg.position_p_gain.to_le_bytes())?;
+            self.write(id, items::POSITION_I_GAIN.address, &0u16.to_le_bytes())?;
+            self.write(id, items::POSITION_D_GAIN.address, &cfg.position_d_gain.to_le_bytes())?;
+            self.write(id, items::PROFILE_VELOCITY.address, &0u32.to_le_bytes())?;
+            self.write(id, items::PROFILE_ACCELERATION.address, &0u32.to_le_bytes())?;
+            self.write(id, items::GOAL_CURRENT.address, &0i16.to_le_bytes())?;
+            // Clear a watchdog that expired earlier (it must be written 0 first), then arm it.
+            self.write(id, items::BUS_WATCHDOG.address, &[0])?;
+            self.write(id, items::TORQUE_ENABLE.address, &[1])?;
+            self.write(id, items::BUS_WATCHDOG.address, &[cfg.bus_watchdog_20ms])?;
+        }
+        Ok(())
+    }
+
+    /// Reads all five actuators with one Fast Sync Read of the block at 126.
+    pub fn read(&mut self) -> Result<[ServoReading; ACTUATOR_COUNT], ActuatorError<L::Error>> {
+        let ids = self.cfg.ids;
+        let (addr, len) = READ_BLOCK;
+        let n = packet::sync_read(&mut self.tx, inst::FAST_SYNC_READ, addr, len, &ids)?;
+        self.link.send(&self.tx[..n]).map_err(ActuatorError::Link)?;
+        let reply = 8 + ACTUATOR_COUNT * (usize::from(len) + 4);
+        let timeout = self.timeout_us(n + reply);
+        let mut params = [0u8; 8 + ACTUATOR_COUNT * 14];
+        self.receive(packet::BROADCAST_ID, reply, timeout, &mut params[..reply - 11])
+            .map_err(|e| match e {
+                // The combined reply's per-servo error bytes are parsed below; only a hard failure is final.
+                ActuatorError::Servo { error, .. } => ActuatorError::Servo { id: ids[0], error },
+                e => e,
+            })?;
+        // params: [ID][DATA 10][CRC 2] then [ERR][ID][DATA 10][CRC 2] ... the last block without its CRC.
+        let mut out = [ServoReading::default(); ACTUATOR_COUNT];
+        let mut at = 0;
+        for (k, reading) in out.iter_mut().enumerate() {
+            if k > 0 {
+                let error = params[at];
+                if error & 0x7F != 0 {
+                    return Err(ActuatorError::Servo { id: ids[k], error });
+                }
+                at += 1;
+            }
+            if params[at] != ids[k] {
+                return Err(ActuatorError::Timeout { id: ids[k] });
+            }
+            let d = &params[at + 1..at + 11];
+            *reading = ServoReading {
+                current_ma: i16::from_le_bytes([d[0], d[1]]),
+                velocity_raw: i32::from_le_bytes([d[2], d[3], d[4], d[5]]),
+                position_ticks: i32::from_le_bytes([d[6], d[7], d[8], d[9]]),
+            };
+            at += 11 + 2;
+        }
+        Ok(out)
+    }
+
+    /// Writes every actuator's Goal Current, then Goal Position, with one Sync Write each.
+    pub fn write_commands(&mut self, commands: &[ActuatorCommand; ACTUATOR_COUNT]) -> Result<(), ActuatorError<L::Error>> {
+        let ids = self.cfg.ids;
+        let mut data = [0u8; 4 * ACTUATOR_COUNT];
+        for (chunk, c) in data.chunks_exact_mut(2).zip(commands) {
+            // Goal Current is signed; ours is a non-negative limit.
+            chunk.copy_from_slice(&(c.goal_current_ma.min(i16::MAX as u16) as i16).to_le_bytes());
+        }
+        let n = packet::sync_write(&mut self.tx, items::GOAL_CURRENT.address, 2, &ids, &data[..2 * ACTUATOR_COUNT])?;
+        self.link.send(&self.tx[..n]).map_err(ActuatorError::Link)?;
+        for (chunk, c) in data.chunks_exact_mut(4).zip(commands) {
+            chunk.copy_from_slice(&c.goal_position_ticks.to_le_bytes());
+        }
+        let n = packet::sync_write(&mut self.tx, items::GOAL_POSITION.address, 4, &ids, &data)?;
+        self.link.send(&self.tx[..n]).map_err(ActuatorError::Link)
+    }
+}
