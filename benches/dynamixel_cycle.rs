@@ -44,7 +44,7 @@ fn ours(link: &std::path::Path, n: usize, cycles: usize) -> f64 {
         .timeout(Duration::from_millis(10))
         .open_native()
         .expect("the bus's pty");
-    let mut bus = Bus::new(port, BusTiming::new(BAUD));
+    let mut bus = Bus::new(port, BusTiming { latency_margin: Duration::from_millis(50), ..BusTiming::new(BAUD) });
     let mut out = vec![0u8; 10 * n];
     let mut status = vec![ReadStatus::Missing; n];
     let goals: Vec<u8> = ids.iter().flat_map(|_| 2048i32.to_le_bytes()).collect();
@@ -91,8 +91,13 @@ fn main() {
     let dir = std::env::temp_dir().join(format!("dexmouse-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let cycles = 2000;
-    println!("Dynamixel cycle (Fast Sync Read 10 B at 126 + Sync Write 4 B at 116), virtual servos on a pty, {cycles} cycles");
-    println!("{:<8}{:<10}{:>14}{:>14}{:>10}{:>16}{:>16}", "servos", "bus", "ours us", "SDK us", "SDK/ours", "floor 1M us", "floor 4M us");
+    println!(
+        "Dynamixel cycle (Fast Sync Read 10 B at 126 + Sync Write 4 B at 116), virtual servos on a pty, {cycles} cycles"
+    );
+    println!(
+        "{:<8}{:<10}{:>14}{:>14}{:>10}{:>16}{:>16}",
+        "servos", "bus", "ours us", "SDK us", "SDK/ours", "floor 1M us", "floor 4M us"
+    );
     for n in [5usize, 16] {
         for paced in [false, true] {
             let link = dir.join(format!("bus-{n}-{paced}"));

@@ -47,6 +47,39 @@ pub struct DemoArgs {
     /// Firmware loop rate of the simulated glove.
     #[arg(long, default_value_t = 100)]
     glove_rate_hz: u16,
+    /// Drive the hand through its Dynamixel driver, on virtual servos (`dexmouse sim-servos`) holding the object,
+    /// instead of the simulated hand (needs a hand with a driver configuration: leap).
+    #[arg(long)]
+    dynamixel_hand: bool,
+}
+
+/// The `sim-servos` arguments of a virtual Dynamixel hand for `hand`, with the object as walls.
+fn virtual_hand_args(hand: &str, link: &Path) -> anyhow::Result<Vec<String>> {
+    let profile = dexmouse_retarget::Profile::load(hand)?;
+    let driver = dexmouse_hand::DynamixelHandConfig::load(hand)
+        .with_context(|| format!("--dynamixel-hand: the hand {hand:?} has no Dynamixel driver configuration"))?;
+    anyhow::ensure!(driver.joints.len() == profile.joint_count(), "the profile and the driver disagree on the joints");
+    let ids: Vec<String> = driver.joints.iter().map(|j| j.id.to_string()).collect();
+    let mut args = vec![
+        "sim-servos".into(),
+        "--model".into(),
+        driver.model.clone(),
+        "--ids".into(),
+        ids.join(","),
+        "--baud".into(),
+        driver.baud_bps.to_string(),
+        "--link".into(),
+        link.display().to_string(),
+    ];
+    for (joint, contact) in driver.joints.iter().zip(dexmouse_robot::object_contacts_rad(&profile, 0.5)) {
+        if let Some(rad) = contact {
+            args.extend([
+                "--wall".into(),
+                format!("{}:{}", joint.id, joint.rad_to_ticks(rad, driver.goal_range_ticks())),
+            ]);
+        }
+    }
+    Ok(args)
 }
 
 /// The summary the demo prints, and writes as JSON with `--summary`.
@@ -96,6 +129,17 @@ struct Agent {
     name: &'static str,
     child: Child,
     stats: PathBuf,
+}
+
+impl Drop for Agent {
+    /// The demo never leaves an agent behind: one still running when the demo ends (an error, Ctrl-C during
+    /// start-up) is killed.
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
 }
 
 fn free_port() -> anyhow::Result<u16> {
@@ -210,6 +254,19 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     if args.no_feedback {
         robot_args.push("--no-feedback".into());
     }
+    let mut servos = None;
+    if args.dynamixel_hand {
+        let hand_link = work.join("hand");
+        let servo_args = virtual_hand_args(&args.hand, &hand_link)?;
+        servos = Some(spawn("sim-servos", &servo_args, &work)?);
+        let deadline = Instant::now() + startup;
+        while !hand_link.exists() {
+            anyhow::ensure!(Instant::now() < deadline, "the virtual hand did not create {}", hand_link.display());
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        // A pseudo-terminal on a shared machine is no USB adapter: allow it a few milliseconds.
+        robot_args.extend(["--port".into(), hand_link.display().to_string(), "--bus-latency-ms".into(), "5".into()]);
+    }
     let mut robot = spawn("robot", &[&robot_args[..], &common(p_robot, &[p_rec])].concat(), &work)?;
     wait_healthy(&mut robot, &seen, startup, shutdown)?;
     let mut glove_args = vec![
@@ -246,6 +303,10 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let mut glove = glove;
     interrupt(&mut glove, stop)?;
     agents.push(glove);
+    if let Some(mut servos) = servos {
+        interrupt(&mut servos, stop)?;
+        agents.push(servos);
+    }
     std::thread::sleep(Duration::from_millis(300));
     interrupt(&mut recorder, stop)?;
     agents.push(recorder);
@@ -294,6 +355,7 @@ fn summarise(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> anyhow::Res
         ("robot_glove_seq_gaps".to_owned(), c(&robot, "glove_seq_gaps")),
         ("recorder_queue".to_owned(), c(&recorder, "dropped")),
         ("edge_feedback_write_errors".to_owned(), c(&edge, "write_errors")),
+        ("robot_hand_joint_faults".to_owned(), c(&robot, "joint_faults")),
     ]);
     Ok(Summary {
         seconds: args.seconds,

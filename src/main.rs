@@ -144,6 +144,10 @@ struct RobotArgs {
     /// The Dynamixel hand's driver configuration: a built-in name or the path of a TOML file.
     #[arg(long, value_name = "NAME|FILE")]
     driver_config: Option<String>,
+    /// The hand bus adapter's latency: how long a reply may sit in the USB adapter or the OS before it is read
+    /// (1 ms for an FTDI/U2D2 with its latency timer at 1 ms; more for a pseudo-terminal on a busy machine).
+    #[arg(long, default_value_t = 1.0, value_name = "MS")]
+    bus_latency_ms: f64,
     /// The hand loop's rate (default: 500 Hz for a Dynamixel hand, 200 Hz for the simulated one).
     #[arg(long)]
     rate_hz: Option<u32>,
@@ -256,7 +260,8 @@ fn sim_servos(args: SimServosArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         let names: Vec<&str> = control_table::MODELS.iter().map(|m| m.name).collect();
         format!("unknown servo model {:?}; known: {}", args.model, names.join(", "))
     })?;
-    let code = baud_rate_code(args.baud).with_context(|| format!("{} bps is not a baud rate the servos support", args.baud))?;
+    let code = baud_rate_code(args.baud)
+        .with_context(|| format!("{} bps is not a baud rate the servos support", args.baud))?;
     let ids = parse_ids(&args.ids)?;
     let mut servos = Vec::new();
     for &id in &ids {
@@ -277,7 +282,14 @@ fn sim_servos(args: SimServosArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let mut pty = Pty::open(args.link.as_deref()).context("exposing the bus")?;
     pty.set_timeout(Duration::from_millis(1))?;
     println!("servo bus: {}", pty.host_path().display());
-    tracing::info!("{} virtual {} servos (ids {}) at {} bps on {}", ids.len(), model.name, args.ids, args.baud, pty.slave_path().display());
+    tracing::info!(
+        "{} virtual {} servos (ids {}) at {} bps on {}",
+        ids.len(),
+        model.name,
+        args.ids,
+        args.baud,
+        pty.slave_path().display()
+    );
     let stop = Arc::new(AtomicBool::new(false));
     let watcher = stop_on(shutdown, &stop);
     serve(&mut bus, &mut pty.master, !args.unpaced, &stop);
@@ -318,7 +330,8 @@ fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         Some(port) => {
             use dexmouse_hand::dynamixel::{DynamixelHand, DynamixelHandConfig};
             let name = args.driver_config.as_deref().unwrap_or(&args.hand);
-            let driver = DynamixelHandConfig::load(name).with_context(|| format!("the driver configuration {name:?}"))?;
+            let driver =
+                DynamixelHandConfig::load(name).with_context(|| format!("the driver configuration {name:?}"))?;
             anyhow::ensure!(
                 driver.joints.len() == config.profile.joint_count(),
                 "the driver configuration {name:?} has {} joints but the profile {:?} has {}",
@@ -331,12 +344,22 @@ fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
                 .timeout(Duration::from_millis(1))
                 .open_native()
                 .with_context(|| format!("opening the hand's bus at {}", port.display()))?;
-            let hand = DynamixelHand::open(serial, driver).with_context(|| format!("starting the hand on {}", port.display()))?;
+            let mut hand = DynamixelHand::open(serial, driver)
+                .with_context(|| format!("starting the hand on {}", port.display()))?;
+            anyhow::ensure!(
+                args.bus_latency_ms.is_finite() && (0.0..=100.0).contains(&args.bus_latency_ms),
+                "--bus-latency-ms must be between 0 and 100"
+            );
+            let timing = dexmouse_dynamixel::bus::BusTiming {
+                latency_margin: Duration::from_secs_f64(args.bus_latency_ms / 1000.0),
+                ..hand.timing()
+            };
+            hand.bus_mut().set_timing(timing);
             config.rate_hz = args.rate_hz.unwrap_or(500);
             let period = Duration::from_secs_f64(1.0 / f64::from(config.rate_hz.max(1)));
             if hand.cycle_budget() > period {
                 tracing::warn!(
-                    "one bus cycle can take {:?}, longer than the {} Hz loop's period: lower --rate-hz or raise the baud rate",
+                    "in the worst case (a servo not answering) one bus cycle takes {:?}, longer than the {} Hz loop's period: that cycle runs late; lower --rate-hz or raise the baud rate to avoid it",
                     hand.cycle_budget(),
                     config.rate_hz
                 );

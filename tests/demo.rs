@@ -138,3 +138,22 @@ fn garbage_on_the_serial_link_is_skipped_without_losing_the_stream() {
     assert!(glove >= 270, "{s}");
     assert_eq!(s["hand_commands"].as_u64().unwrap(), glove);
 }
+
+#[test]
+fn the_loop_runs_through_a_virtual_dynamixel_leap_hand() {
+    let dir = TempDir::new("demo-dxl");
+    // The LEAP Hand's profile and Dynamixel driver on 16 virtual XC330s holding the object.
+    let on = run_demo(dir.path(), "leap", &["--seconds", "4.5", "--hand", "leap", "--dynamixel-hand"]);
+    let glove = on["glove_frames"].as_u64().unwrap();
+    assert!(glove >= 400, "{on}");
+    assert_eq!(on["hand_commands"].as_u64().unwrap(), glove);
+    assert!(on["feedback_engaged_frames"].as_u64().unwrap() > 20, "the servos' walls produce feedback: {on}");
+    let p = on["max_penetration_ticks"].as_f64().unwrap();
+    assert!(p > 100.0 && p < 600.0, "the glove's wall holds the operator near the object: {p}");
+    // The hand's state comes from the bus at the driver's loop rate (500 Hz), every read counted.
+    let states = on["recorded_messages"]["/dexmouse/demo/hand/state"].as_u64().unwrap();
+    assert!(states > 1500, "{states} hand states in 4.5 s");
+    let faults = on["drops"]["robot_hand_joint_faults"].as_u64().unwrap();
+    assert!(faults <= 16 * 20, "a late reply on a loaded machine is a counted fault, not a habit: {faults}");
+    assert!(on["peak_rss_mb"]["sim-servos"].as_f64().unwrap() > 1.0);
+}

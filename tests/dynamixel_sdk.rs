@@ -14,7 +14,11 @@ const IDS: [u8; 5] = [1, 2, 3, 4, 5];
 
 fn servos(dir: &TempDir, name: &str) -> (Proc, String) {
     let link = dir.path().join(name).display().to_string();
-    let p = Proc::spawn(name, dir.path(), &s(&["sim-servos", "--model", "xl330-m077", "--ids", "1-5", "--baud", "4000000", "--link", &link]));
+    let p = Proc::spawn(
+        name,
+        dir.path(),
+        &s(&["sim-servos", "--model", "xl330-m077", "--ids", "1-5", "--baud", "4000000", "--link", &link]),
+    );
     wait_for(Duration::from_secs(20), "the servo bus's link", || std::fs::read_link(&link).ok());
     (p, link)
 }
@@ -118,7 +122,10 @@ fn the_vendor_sdk_and_our_bus_see_the_same_servos() {
     assert_eq!(ours, theirs, "ours:\n{ours:#}\nthe SDK's:\n{theirs:#}");
     // And the values are the servos' own: model 1190, what was written, a servo at rest at 2048.
     assert_eq!(theirs["ping"]["3"], 1190);
-    assert_eq!((theirs["read1"].clone(), theirs["read2"].clone(), theirs["read4"].clone()), (json!(1), json!(555), json!(12345)));
+    assert_eq!(
+        (theirs["read1"].clone(), theirs["read2"].clone(), theirs["read4"].clone()),
+        (json!(1), json!(555), json!(12345))
+    );
     assert_eq!(theirs["sync_read"]["4"], 40);
     assert_eq!(theirs["fast_sync_read"]["5"], json!([0, 0, 2048]));
     assert_eq!(theirs["bulk_read"]["2"], 555);

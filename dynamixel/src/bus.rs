@@ -180,6 +180,9 @@ pub struct Bus<P: Port> {
     decoder: Decoder<4096>,
     tx: Vec<u8>,
     rx: [u8; 1024],
+    /// When the bytes sent so far have left the wire: an instruction written right after a Sync Write waits for
+    /// it in the adapter, so its reply's deadline counts from here.
+    wire_free_at: Instant,
 }
 
 /// Status bytes of a reply with `data` bytes: header 4, id, len 2, inst, err, data, crc 2.
@@ -190,7 +193,7 @@ const fn status_len(data: usize) -> usize {
 impl<P: Port> Bus<P> {
     /// A bus on `port` with `timing`.
     pub fn new(port: P, timing: BusTiming) -> Self {
-        Self { port, timing, decoder: Decoder::new(), tx: vec![0; 4096], rx: [0; 1024] }
+        Self { port, timing, decoder: Decoder::new(), tx: vec![0; 4096], rx: [0; 1024], wire_free_at: Instant::now() }
     }
 
     /// The timing in use.
@@ -208,13 +211,21 @@ impl<P: Port> Bus<P> {
         &mut self.port
     }
 
-    fn send(&mut self, n: usize) -> Result<(), BusError> {
+    /// Sends `n` bytes of the transmit buffer; returns when they start on the wire (after what is still queued).
+    fn send(&mut self, n: usize) -> Result<Instant, BusError> {
         // A late reply from an earlier transaction must not be taken for this one's.
         self.decoder.clear();
         let _ = self.port.clear_input();
         self.port.write_all(&self.tx[..n])?;
         self.port.flush()?;
-        Ok(())
+        let start = self.wire_free_at.max(Instant::now());
+        self.wire_free_at = start + self.timing.wire(n);
+        Ok(start)
+    }
+
+    /// Sends a request with no reply.
+    fn send_only(&mut self, n: usize) -> Result<(), BusError> {
+        self.send(n).map(|_| ())
     }
 
     /// Waits until `deadline` for the next status packet; copies its params after the error byte into `data`.
@@ -265,9 +276,7 @@ impl<P: Port> Bus<P> {
     /// One instruction to one servo and its status reply with `data.len()` data bytes.
     fn transact(&mut self, id: u8, n: usize, data: &mut [u8]) -> Result<(), BusError> {
         let timeout = self.timing.timeout(n, 1, status_len(data.len()));
-        self.send(n)?;
-        let started = Instant::now();
-        let deadline = started + timeout;
+        let deadline = self.send(n)? + timeout;
         let (got_id, err, len) = self.receive(id, deadline, data).map_err(|e| match e {
             BusError::Timeout { id, .. } => BusError::Timeout { id, waited: timeout },
             e => e,
@@ -312,7 +321,7 @@ impl<P: Port> Bus<P> {
     fn write_with(&mut self, instruction: u8, id: u8, addr: u16, data: &[u8]) -> Result<(), BusError> {
         let n = packet::write(&mut self.tx, id, instruction, addr, data)?;
         if id == BROADCAST_ID {
-            return self.send(n);
+            return self.send_only(n);
         }
         self.transact(id, n, &mut [])
     }
@@ -320,7 +329,7 @@ impl<P: Port> Bus<P> {
     fn simple(&mut self, id: u8, instruction: u8, param: Option<u8>) -> Result<(), BusError> {
         let n = packet::simple(&mut self.tx, id, instruction, param)?;
         if id == BROADCAST_ID {
-            return self.send(n);
+            return self.send_only(n);
         }
         self.transact(id, n, &mut [])
     }
@@ -370,8 +379,7 @@ impl<P: Port> Bus<P> {
         }
         let n = packet::sync_read(&mut self.tx, inst::SYNC_READ, addr, len, ids)?;
         let timeout = self.timing.timeout(n, ids.len(), ids.len() * status_len(l));
-        self.send(n)?;
-        let deadline = Instant::now() + timeout;
+        let deadline = self.send(n)? + timeout;
         status[..ids.len()].fill(ReadStatus::Missing);
         let mut buf = vec![0u8; l];
         for _ in 0..ids.len() {
@@ -381,7 +389,13 @@ impl<P: Port> Bus<P> {
                         if got >= l {
                             out[k * l..(k + 1) * l].copy_from_slice(&buf);
                         }
-                        status[k] = if err != 0 { ReadStatus::Error(err) } else if got < l { ReadStatus::Missing } else { ReadStatus::Ok };
+                        status[k] = if err != 0 {
+                            ReadStatus::Error(err)
+                        } else if got < l {
+                            ReadStatus::Missing
+                        } else {
+                            ReadStatus::Ok
+                        };
                     }
                 }
                 Err(BusError::Timeout { .. }) => break,
@@ -409,8 +423,7 @@ impl<P: Port> Bus<P> {
         let n = packet::sync_read(&mut self.tx, inst::FAST_SYNC_READ, addr, len, ids)?;
         let reply_len = 8 + ids.len() * (l + 4);
         let timeout = self.timing.timeout(n, ids.len(), reply_len);
-        self.send(n)?;
-        let deadline = Instant::now() + timeout;
+        let deadline = self.send(n)? + timeout;
         status[..ids.len()].fill(ReadStatus::Missing);
         let mut params = vec![0u8; reply_len];
         let (_, first_err, got) = match self.receive(BROADCAST_ID, deadline, &mut params) {
@@ -444,11 +457,16 @@ impl<P: Port> Bus<P> {
     /// Sync Write of `len` bytes at `addr`: `data` holds `len` bytes per id, in the order of `ids`. No reply.
     pub fn sync_write(&mut self, addr: u16, len: u16, ids: &[u8], data: &[u8]) -> Result<(), BusError> {
         let n = packet::sync_write(&mut self.tx, addr, len, ids, data)?;
-        self.send(n)
+        self.send_only(n)
     }
 
     /// Bulk Read: per servo `(id, addr, len)`; `out` receives the data back to back; `status[i]` for item `i`.
-    pub fn bulk_read(&mut self, items: &[(u8, u16, u16)], out: &mut [u8], status: &mut [ReadStatus]) -> Result<(), BusError> {
+    pub fn bulk_read(
+        &mut self,
+        items: &[(u8, u16, u16)],
+        out: &mut [u8],
+        status: &mut [ReadStatus],
+    ) -> Result<(), BusError> {
         let total: usize = items.iter().map(|&(_, _, l)| usize::from(l)).sum();
         if out.len() < total || status.len() < items.len() {
             return Err(BusError::TooLarge);
@@ -456,8 +474,7 @@ impl<P: Port> Bus<P> {
         let n = packet::bulk_read(&mut self.tx, inst::BULK_READ, items)?;
         let reply: usize = items.iter().map(|&(_, _, l)| status_len(usize::from(l))).sum();
         let timeout = self.timing.timeout(n, items.len(), reply);
-        self.send(n)?;
-        let deadline = Instant::now() + timeout;
+        let deadline = self.send(n)? + timeout;
         status[..items.len()].fill(ReadStatus::Missing);
         let mut buf = vec![0u8; items.iter().map(|&(_, _, l)| usize::from(l)).max().unwrap_or(0)];
         for _ in 0..items.len() {
@@ -470,7 +487,13 @@ impl<P: Port> Bus<P> {
                             if got >= l {
                                 out[offset..offset + l].copy_from_slice(&buf[..l]);
                             }
-                            status[k] = if err != 0 { ReadStatus::Error(err) } else if got < l { ReadStatus::Missing } else { ReadStatus::Ok };
+                            status[k] = if err != 0 {
+                                ReadStatus::Error(err)
+                            } else if got < l {
+                                ReadStatus::Missing
+                            } else {
+                                ReadStatus::Ok
+                            };
                             break;
                         }
                         offset += l;
@@ -487,7 +510,7 @@ impl<P: Port> Bus<P> {
     /// Bulk Write: per servo `(id, addr, data)`. No reply.
     pub fn bulk_write<'d>(&mut self, items: impl IntoIterator<Item = (u8, u16, &'d [u8])>) -> Result<(), BusError> {
         let n = packet::bulk_write(&mut self.tx, items)?;
-        self.send(n)
+        self.send_only(n)
     }
 }
 

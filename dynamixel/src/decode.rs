@@ -40,11 +40,7 @@ pub struct Packet<'a> {
 impl<'a> Packet<'a> {
     /// For a status packet: its error byte and its parameters.
     pub fn status(&self) -> Option<(u8, &'a [u8])> {
-        if self.instruction == inst::STATUS {
-            self.params.split_first().map(|(e, p)| (*e, p))
-        } else {
-            None
-        }
+        if self.instruction == inst::STATUS { self.params.split_first().map(|(e, p)| (*e, p)) } else { None }
     }
 }
 

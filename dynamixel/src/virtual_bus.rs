@@ -10,10 +10,12 @@ use crate::decode::Decoder;
 use crate::packet::{self, BROADCAST_ID, inst};
 use crate::virtual_servo::{VirtualServo, status_error};
 
-/// A reply the bus sends, and when it starts relative to the end of the instruction.
+/// A reply the bus sends, and when a host on a real bus would have received it.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Reply {
-    /// Delay from the end of the instruction packet to the first byte of this reply.
+    /// From the moment the host handed over the bytes to the last byte of this reply: the instruction's wire
+    /// time, the servos' Return Delay Times, and the replies' wire time (and that of earlier instructions in the
+    /// same batch).
     pub after: Duration,
     /// The status packet's bytes.
     pub bytes: Vec<u8>,
@@ -82,9 +84,11 @@ impl VirtualBus {
         }
     }
 
-    /// Takes bytes the host sent, fully received at `now`; appends the replies to `replies`.
-    pub fn receive(&mut self, now: Duration, mut bytes: &[u8], replies: &mut Vec<Reply>) {
+    /// Takes bytes the host sent, handed over at `now`; appends the replies to `replies`. Returns how long the
+    /// batch occupies a real bus from `now` (instructions and replies on the wire, return delays).
+    pub fn receive(&mut self, now: Duration, mut bytes: &[u8], replies: &mut Vec<Reply>) -> Duration {
         self.advance(now);
+        let mut at = Duration::ZERO;
         while !bytes.is_empty() {
             let n = self.decoder.push(bytes);
             bytes = &bytes[n..];
@@ -103,17 +107,17 @@ impl VirtualBus {
                 self.counters.instructions += 1;
                 let mut out = Vec::new();
                 self.execute(now, id, instruction, &params, &mut out);
-                // Replies follow each other on the wire: each starts after the previous ends plus its delay.
-                let mut at = Duration::ZERO;
+                // The instruction on the wire (header, id, length, instruction, CRC: 10 bytes, and its
+                // parameters), then the replies, each after its servo's delay.
+                at += self.wire_time(10 + params.len());
                 for (delay, bytes) in out {
-                    at += delay;
-                    let len = bytes.len();
+                    at += delay + self.wire_time(bytes.len());
                     replies.push(Reply { after: at, bytes });
-                    at += self.wire_time(len);
                     self.counters.replies += 1;
                 }
             }
         }
+        at
     }
 
     fn hearing(&self) -> impl Iterator<Item = usize> + '_ {
@@ -127,11 +131,8 @@ impl VirtualBus {
 
     /// Runs one instruction; pushes (delay before, status bytes) for each reply.
     fn execute(&mut self, now: Duration, id: u8, instruction: u8, params: &[u8], out: &mut Vec<(Duration, Vec<u8>)>) {
-        let targets: Vec<usize> = if id == BROADCAST_ID {
-            self.hearing().collect()
-        } else {
-            self.index(id).into_iter().collect()
-        };
+        let targets: Vec<usize> =
+            if id == BROADCAST_ID { self.hearing().collect() } else { self.index(id).into_iter().collect() };
         for &i in &targets {
             self.servos[i].on_instruction(now);
         }
@@ -236,8 +237,11 @@ impl VirtualBus {
             inst::BULK_WRITE if id == BROADCAST_ID => {
                 let mut rest = params;
                 while rest.len() >= 5 {
-                    let (sid, addr, len) =
-                        (rest[0], u16::from_le_bytes([rest[1], rest[2]]), usize::from(u16::from_le_bytes([rest[3], rest[4]])));
+                    let (sid, addr, len) = (
+                        rest[0],
+                        u16::from_le_bytes([rest[1], rest[2]]),
+                        usize::from(u16::from_le_bytes([rest[3], rest[4]])),
+                    );
                     let Some(data) = rest.get(5..5 + len) else { break };
                     if let Some(i) = self.index(sid) {
                         let _ = self.servos[i].write(now, addr, data);
@@ -296,7 +300,9 @@ enum ReplyKind {
 }
 
 /// Serves `bus` on `port` (the master side of a pseudo-terminal) until `stop`: decodes what the host writes,
-/// executes it, and writes each reply when it is due (pacing by Return Delay Time and wire time when `paced`).
+/// executes it, and writes each reply when it is due. When `paced`, replies come when they would on a real bus
+/// at the bus's baud rate (instruction and reply wire time, Return Delay Time, one exchange at a time); else at
+/// once.
 pub fn serve<P: std::io::Read + std::io::Write + ?Sized>(
     bus: &mut VirtualBus,
     port: &mut P,
@@ -306,11 +312,15 @@ pub fn serve<P: std::io::Read + std::io::Write + ?Sized>(
     let start = std::time::Instant::now();
     let mut buf = [0u8; 4096];
     let mut replies = Vec::new();
+    // On a real bus the next instruction cannot start before the previous exchange has left the wire.
+    let mut busy_until = start;
     while !stop.load(std::sync::atomic::Ordering::Relaxed) {
         match port.read(&mut buf) {
             Ok(n) if n > 0 => {
-                let received = std::time::Instant::now();
-                bus.receive(received - start, &buf[..n], &mut replies);
+                let received =
+                    if paced { busy_until.max(std::time::Instant::now()) } else { std::time::Instant::now() };
+                let occupied = bus.receive(received - start, &buf[..n], &mut replies);
+                busy_until = received + occupied;
                 for r in replies.drain(..) {
                     if paced {
                         let due = received + r.after;
@@ -370,7 +380,7 @@ impl std::io::Read for MemoryPort {
 impl std::io::Write for MemoryPort {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
         let now = self.start.elapsed();
-        self.bus.receive(now, buf, &mut self.replies);
+        let _ = self.bus.receive(now, buf, &mut self.replies);
         for r in self.replies.drain(..) {
             self.pending.extend(r.bytes);
         }

@@ -35,10 +35,7 @@ impl Pty {
                 Ok(meta) if meta.file_type().is_symlink() => std::fs::remove_file(link)
                     .map_err(|e| PtyError(format!("replacing the old link {}: {e}", link.display())))?,
                 Ok(_) => {
-                    return Err(PtyError(format!(
-                        "{} exists and is not a symlink; not replacing it",
-                        link.display()
-                    )));
+                    return Err(PtyError(format!("{} exists and is not a symlink; not replacing it", link.display())));
                 }
                 Err(_) => {}
             }

@@ -150,7 +150,13 @@ impl<L: ServoLink> Actuators<L> {
         self.receive(id, reply, timeout, data)
     }
 
-    fn receive(&mut self, id: u8, reply: usize, timeout_us: u32, data: &mut [u8]) -> Result<(), ActuatorError<L::Error>> {
+    fn receive(
+        &mut self,
+        id: u8,
+        reply: usize,
+        timeout_us: u32,
+        data: &mut [u8],
+    ) -> Result<(), ActuatorError<L::Error>> {
         self.decoder.clear();
         let mut got = 0;
         // One receive of the expected size normally suffices; tolerate a split reply once.
@@ -223,12 +229,11 @@ impl<L: ServoLink> Actuators<L> {
         let reply = 8 + ACTUATOR_COUNT * (usize::from(len) + 4);
         let timeout = self.timeout_us(n + reply);
         let mut params = [0u8; 8 + ACTUATOR_COUNT * 14];
-        self.receive(packet::BROADCAST_ID, reply, timeout, &mut params[..reply - 11])
-            .map_err(|e| match e {
-                // The combined reply's per-servo error bytes are parsed below; only a hard failure is final.
-                ActuatorError::Servo { error, .. } => ActuatorError::Servo { id: ids[0], error },
-                e => e,
-            })?;
+        self.receive(packet::BROADCAST_ID, reply, timeout, &mut params[..reply - 11]).map_err(|e| match e {
+            // The combined reply's per-servo error bytes are parsed below; only a hard failure is final.
+            ActuatorError::Servo { error, .. } => ActuatorError::Servo { id: ids[0], error },
+            e => e,
+        })?;
         // params: [ID][DATA 10][CRC 2] then [ERR][ID][DATA 10][CRC 2] ... the last block without its CRC.
         let mut out = [ServoReading::default(); ACTUATOR_COUNT];
         let mut at = 0;
@@ -255,7 +260,10 @@ impl<L: ServoLink> Actuators<L> {
     }
 
     /// Writes every actuator's Goal Current, then Goal Position, with one Sync Write each.
-    pub fn write_commands(&mut self, commands: &[ActuatorCommand; ACTUATOR_COUNT]) -> Result<(), ActuatorError<L::Error>> {
+    pub fn write_commands(
+        &mut self,
+        commands: &[ActuatorCommand; ACTUATOR_COUNT],
+    ) -> Result<(), ActuatorError<L::Error>> {
         let ids = self.cfg.ids;
         let mut data = [0u8; 4 * ACTUATOR_COUNT];
         for (chunk, c) in data.chunks_exact_mut(2).zip(commands) {

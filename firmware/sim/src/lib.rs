@@ -18,12 +18,12 @@ use dexmouse_dynamixel::virtual_bus::{Reply, VirtualBus};
 use dexmouse_dynamixel::virtual_servo::VirtualServo;
 use dexmouse_firmware_core::actuators::{ActuatorConfig, ActuatorError, Actuators, ServoLink};
 use dexmouse_firmware_core::{ControlConfig, GloveCore, Sensors};
-use dexmouse_protocol::glove::GloveChannel;
 use dexmouse_protocol::codec::decode;
 use dexmouse_protocol::frame::{FrameDecoder, MAX_FRAME, encode_message};
+use dexmouse_protocol::glove::GloveChannel;
 use dexmouse_protocol::link::{GloveMessage, HostMessage};
-use operator::{OperatorFinger, ThumbAbduction};
 pub use operator::Script;
+use operator::{OperatorFinger, ThumbAbduction};
 
 /// The simulator's firmware version.
 pub const FIRMWARE_VERSION: [u8; 3] = [0, 1, 0];
@@ -109,7 +109,7 @@ impl SimLink {
 impl ServoLink for SimLink {
     type Error = std::convert::Infallible;
     fn send(&mut self, bytes: &[u8]) -> Result<(), Self::Error> {
-        self.bus.receive(self.now, bytes, &mut self.replies);
+        let _ = self.bus.receive(self.now, bytes, &mut self.replies);
         for r in self.replies.drain(..) {
             self.pending.extend(r.bytes);
         }

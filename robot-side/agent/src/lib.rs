@@ -72,10 +72,10 @@ pub enum RobotError {
     Config(String),
 }
 
-/// A simulated hand for `profile`, holding an object that stops every flexion joint at `object_at` of its
-/// finger's travel (as a fraction of the glove channel; 0 or less: no object).
-pub fn sim_hand_for(profile: &Profile, object_at: f32) -> SimHand {
-    let joints = profile
+/// Where an object placed at `object_at` of each finger's travel (a fraction of the glove channel; 0 or less:
+/// no object) stops each joint of `profile`: `Some(angle)` for the flexion joints it blocks.
+pub fn object_contacts_rad(profile: &Profile, object_at: f32) -> Vec<Option<f32>> {
+    profile
         .joints
         .iter()
         .map(|j| {
@@ -84,11 +84,22 @@ pub fn sim_hand_for(profile: &Profile, object_at: f32) -> SimHand {
                 let u = ((object_at - j.from) / (j.to - j.from)).clamp(0.0, 1.0);
                 j.open_rad + u * (j.closed_rad - j.open_rad)
             });
-            SimJoint {
-                limit: JointLimit { min_rad: j.min_rad, max_rad: j.max_rad },
-                start_rad: j.open_rad,
-                contact_rad: contact_rad.filter(|c| (c - j.open_rad).abs() > 1e-6),
-            }
+            contact_rad.filter(|c| (c - j.open_rad).abs() > 1e-6)
+        })
+        .collect()
+}
+
+/// A simulated hand for `profile`, holding an object that stops every flexion joint at `object_at` of its
+/// finger's travel (see [`object_contacts_rad`]).
+pub fn sim_hand_for(profile: &Profile, object_at: f32) -> SimHand {
+    let joints = profile
+        .joints
+        .iter()
+        .zip(object_contacts_rad(profile, object_at))
+        .map(|(j, contact_rad)| SimJoint {
+            limit: JointLimit { min_rad: j.min_rad, max_rad: j.max_rad },
+            start_rad: j.open_rad,
+            contact_rad,
         })
         .collect();
     SimHand::new(SimHandConfig {
@@ -255,8 +266,12 @@ pub fn run<H: HandDriver>(
             Ok(r) => {
                 let faulted = !r.faults.is_empty();
                 if faulted && !fault_logged {
-                    let list: Vec<String> = r.faults.iter().map(|f| format!("joint {} ({})", f.joint, f.reason)).collect();
-                    tracing::warn!("hand faults: {}; the other joints keep working (further faults only counted)", list.join(", "));
+                    let list: Vec<String> =
+                        r.faults.iter().map(|f| format!("joint {} ({})", f.joint, f.reason)).collect();
+                    tracing::warn!(
+                        "hand faults: {}; the other joints keep working (further faults only counted)",
+                        list.join(", ")
+                    );
                     fault_logged = true;
                 }
                 c.joint_faults += r.faults.len() as u64;

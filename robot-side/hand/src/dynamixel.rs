@@ -395,6 +395,11 @@ impl<P: Port> DynamixelHand<P> {
         &mut self.bus
     }
 
+    /// The bus timing in use (the configured baud rate and Return Delay Time).
+    pub fn timing(&self) -> BusTiming {
+        self.bus.timing()
+    }
+
     /// The configuration the hand was opened with.
     pub fn config(&self) -> &DynamixelHandConfig {
         &self.config

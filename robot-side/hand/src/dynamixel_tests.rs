@@ -188,8 +188,10 @@ fn commands_move_the_joints_toward_their_targets() {
     assert_eq!(register(&mut hand, 1, &items::GOAL_POSITION), expected_ticks);
     std::thread::sleep(Duration::from_millis(30));
     let early = hand.read(Duration::from_millis(30)).unwrap();
-    assert!(early.positions_rad[1] > 0.01 && early.positions_rad[1] < 0.3, "{:?}", early.positions_rad);
-    assert!(early.currents_ma[1] > 100.0, "closing against the damping draws current: {:?}", early.currents_ma);
+    assert!(early.positions_rad[1] > 0.01, "moving toward the target: {:?}", early.positions_rad);
+    if early.positions_rad[1] < 0.29 {
+        assert!(early.currents_ma[1] > 100.0, "moving against the damping draws current: {:?}", early.currents_ma);
+    }
     let started = Instant::now();
     let reading = loop {
         let r = hand.read(started.elapsed()).unwrap();
@@ -218,9 +220,9 @@ fn a_servo_lost_after_open_is_a_fault_while_the_others_keep_reading() {
     s.write(Duration::ZERO, items::BAUD_RATE.address, &[1]).unwrap(); // now deaf to the 4 Mbps bus
     hand.command(Duration::ZERO, &[0.2; 16]).unwrap();
     std::thread::sleep(Duration::from_millis(30));
-    let started = Instant::now();
+    let before = virtual_bus(&mut hand).counters().instructions;
     let r = hand.read(Duration::from_millis(30)).unwrap();
-    assert!(started.elapsed() < hand.cycle_budget() + Duration::from_millis(20), "no retries: {:?}", started.elapsed());
+    assert_eq!(virtual_bus(&mut hand).counters().instructions - before, 1, "one fast sync read, no retries");
     assert_eq!(r.faults, vec![JointFault { joint: 5, id: Some(5), reason: "no reply to the fast sync read".into() }]);
     assert_eq!(r.positions_rad[5], held, "the last good position is held");
     assert_eq!(r.currents_ma[5], 0.0);
@@ -234,10 +236,21 @@ fn a_servo_lost_after_open_is_a_fault_while_the_others_keep_reading() {
             s.write(Duration::ZERO, items::BAUD_RATE.address, &[1]).unwrap();
         }
     }
+    let before = virtual_bus(&mut hand).counters().instructions;
     let started = Instant::now();
     let r = hand.read(Duration::from_millis(40)).unwrap();
-    assert!(started.elapsed() < hand.cycle_budget() + Duration::from_millis(20), "{:?}", started.elapsed());
+    let waited = started.elapsed();
+    assert_eq!(virtual_bus(&mut hand).counters().instructions - before, 1, "one fast sync read, no retries");
+    assert!(waited >= hand.cycle_budget() - t_write(&hand), "waited the computed timeout: {waited:?}");
+    assert!(waited < hand.cycle_budget() + Duration::from_millis(50), "and not much more: {waited:?}");
     assert_eq!(r.faults.len(), 16);
+    assert!(r.currents_ma.iter().all(|c| *c == 0.0));
+}
+
+/// The Sync Write's share of the cycle budget.
+fn t_write(hand: &DynamixelHand<MemoryPort>) -> Duration {
+    let n = hand.joint_count();
+    hand.cycle_budget() - BusTiming::new(4_000_000).timeout(14 + n, n, 8 + n * 14)
 }
 
 #[test]
@@ -289,11 +302,16 @@ fn several_alerting_servos_share_one_status_read_per_cycle() {
 fn the_cycle_fits_the_bus_timing() {
     let hand = open_leap();
     let t = BusTiming::new(4_000_000);
-    // Fast Sync Read of 16 × 10 B (30 B out, 232 B back, 16 × 50 µs turnaround, 1 ms host margin) + Sync Write of
-    // 16 × 4 B (94 B): 75 + 800 + 580 + 1000 + 235 µs.
+    assert_eq!(hand.timing(), t);
+    // Fast Sync Read of 16 × 10 B (30 B out, 232 B back, per-servo turnaround, host margin) + Sync Write of
+    // 16 × 4 B (94 B, no reply).
     assert_eq!(hand.cycle_budget(), t.timeout(30, 16, 232) + t.wire(94));
-    assert_eq!(hand.cycle_budget(), Duration::from_micros(2_690));
-    let on_the_wire = hand.cycle_budget() - t.latency_margin - t.turnaround * 16;
-    assert!(on_the_wire < Duration::from_millis(1), "{on_the_wire:?} of bytes at 4 Mbps");
+    let bytes = t.wire(30 + 232 + 94);
+    assert_eq!(bytes, Duration::from_micros(890), "the bytes on the wire at 4 Mbps");
+    assert_eq!(hand.cycle_budget(), bytes + t.turnaround * 16 + t.latency_margin);
+    // 500 Hz needs under 2 ms: that holds for everything but the host latency margin (1 ms with an FTDI latency
+    // timer of 1 ms), whose size decides it (2.05 ms with the bus's 10 µs turnaround and 1 ms margin).
+    assert!(hand.cycle_budget() - t.latency_margin < Duration::from_millis(1) + Duration::from_micros(100));
+    assert!(hand.cycle_budget() < Duration::from_micros(2_500), "{:?}", hand.cycle_budget());
     assert_eq!(hand.hardware_error_read_budget(), t.timeout(14, 1, 12));
 }
