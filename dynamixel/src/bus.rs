@@ -144,6 +144,17 @@ impl BusTiming {
         Duration::from_nanos(bytes as u64 * 10_000_000_000 / u64::from(self.baud_bps.max(1)))
     }
 
+    /// How long to wait for the one combined reply of a fast group read from `servos` servos, `reply_bytes`
+    /// long: the servos answer in one chain, so the turnaround counts once, each servo's Return Delay Time still
+    /// counts.
+    pub fn fast_read_timeout(&self, request_bytes: usize, servos: usize, reply_bytes: usize) -> Duration {
+        self.wire(request_bytes)
+            + self.turnaround
+            + self.return_delay * servos as u32
+            + self.wire(reply_bytes)
+            + self.latency_margin
+    }
+
     /// How long to wait for `replies` status packets totalling `reply_bytes` after sending `request_bytes`.
     pub fn timeout(&self, request_bytes: usize, replies: usize, reply_bytes: usize) -> Duration {
         self.wire(request_bytes)
@@ -422,7 +433,7 @@ impl<P: Port> Bus<P> {
         }
         let n = packet::sync_read(&mut self.tx, inst::FAST_SYNC_READ, addr, len, ids)?;
         let reply_len = 8 + ids.len() * (l + 4);
-        let timeout = self.timing.timeout(n, ids.len(), reply_len);
+        let timeout = self.timing.fast_read_timeout(n, ids.len(), reply_len);
         let deadline = self.send(n)? + timeout;
         status[..ids.len()].fill(ReadStatus::Missing);
         let mut params = vec![0u8; reply_len];

@@ -29,8 +29,10 @@ fn timeouts_follow_the_baud_rate_and_the_packet_sizes() {
     assert_eq!(t.timeout(19, 5, 78), Duration::from_micros(970));
     let slow = BusTiming { return_delay: Duration::from_micros(500), ..t };
     assert_eq!(slow.timeout(19, 5, 78), Duration::from_micros(970 + 2500), "Return Delay Time per servo");
-    // Far below the 34 ms pad of the SDK-derived crates.
-    assert!(BusTiming::new(BAUD).timeout(30, 16, 232) < Duration::from_millis(2));
+    // Far below the 34 ms pad of the SDK-derived crates: a LEAP Hand's Fast Sync Read (16 servos) and the Sync
+    // Write queued before it fit one 500 Hz cycle even with a servo missing.
+    let t = BusTiming::new(BAUD);
+    assert!(t.fast_read_timeout(30, 16, 232) + t.wire(14 + 16 * 5) < Duration::from_millis(2));
 }
 
 #[test]

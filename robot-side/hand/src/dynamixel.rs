@@ -413,7 +413,8 @@ impl<P: Port> DynamixelHand<P> {
     pub fn cycle_budget(&self) -> Duration {
         let timing = self.bus.timing();
         let n = self.ids.len();
-        timing.timeout(group_read_request_len(n), n, fast_reply_len(n, BLOCK_LEN)) + timing.wire(sync_write_len(n, 4))
+        timing.fast_read_timeout(group_read_request_len(n), n, fast_reply_len(n, BLOCK_LEN))
+            + timing.wire(sync_write_len(n, 4))
     }
 
     /// The computed worst-case time of one Hardware Error Status read (a Read of 1 byte from one servo).

@@ -250,7 +250,7 @@ fn a_servo_lost_after_open_is_a_fault_while_the_others_keep_reading() {
 /// The Sync Write's share of the cycle budget.
 fn t_write(hand: &DynamixelHand<MemoryPort>) -> Duration {
     let n = hand.joint_count();
-    hand.cycle_budget() - BusTiming::new(4_000_000).timeout(14 + n, n, 8 + n * 14)
+    hand.cycle_budget() - BusTiming::new(4_000_000).fast_read_timeout(14 + n, n, 8 + n * 14)
 }
 
 #[test]
@@ -303,15 +303,14 @@ fn the_cycle_fits_the_bus_timing() {
     let hand = open_leap();
     let t = BusTiming::new(4_000_000);
     assert_eq!(hand.timing(), t);
-    // Fast Sync Read of 16 × 10 B (30 B out, 232 B back, per-servo turnaround, host margin) + Sync Write of
-    // 16 × 4 B (94 B, no reply).
-    assert_eq!(hand.cycle_budget(), t.timeout(30, 16, 232) + t.wire(94));
+    // Fast Sync Read of 16 × 10 B (30 B out, 232 B back in one chain: one turnaround, host margin) + Sync Write
+    // of 16 × 4 B (94 B, no reply).
+    assert_eq!(hand.cycle_budget(), t.fast_read_timeout(30, 16, 232) + t.wire(94));
     let bytes = t.wire(30 + 232 + 94);
     assert_eq!(bytes, Duration::from_micros(890), "the bytes on the wire at 4 Mbps");
-    assert_eq!(hand.cycle_budget(), bytes + t.turnaround * 16 + t.latency_margin);
-    // 500 Hz needs under 2 ms: that holds for everything but the host latency margin (1 ms with an FTDI latency
-    // timer of 1 ms), whose size decides it (2.05 ms with the bus's 10 µs turnaround and 1 ms margin).
-    assert!(hand.cycle_budget() - t.latency_margin < Duration::from_millis(1) + Duration::from_micros(100));
-    assert!(hand.cycle_budget() < Duration::from_micros(2_500), "{:?}", hand.cycle_budget());
+    assert_eq!(hand.cycle_budget(), bytes + t.turnaround + t.latency_margin);
+    // Even with a servo missing (the read waits its whole timeout) a cycle fits a 500 Hz period, with the 1 ms
+    // host margin of an FTDI adapter whose latency timer is 1 ms.
+    assert!(hand.cycle_budget() < Duration::from_millis(2), "{:?}", hand.cycle_budget());
     assert_eq!(hand.hardware_error_read_budget(), t.timeout(14, 1, 12));
 }
