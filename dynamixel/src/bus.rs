@@ -184,6 +184,19 @@ pub enum ReadStatus {
     Error(u8),
 }
 
+impl ReadStatus {
+    /// A reply with error byte `error` and `got` data bytes of the `want` asked for.
+    fn of(error: u8, got: usize, want: usize) -> Self {
+        if error != 0 {
+            ReadStatus::Error(error)
+        } else if got < want {
+            ReadStatus::Missing
+        } else {
+            ReadStatus::Ok
+        }
+    }
+}
+
 /// A Protocol 2.0 bus on a port.
 pub struct Bus<P: Port> {
     port: P,
@@ -400,13 +413,7 @@ impl<P: Port> Bus<P> {
                         if got >= l {
                             out[k * l..(k + 1) * l].copy_from_slice(&buf);
                         }
-                        status[k] = if err != 0 {
-                            ReadStatus::Error(err)
-                        } else if got < l {
-                            ReadStatus::Missing
-                        } else {
-                            ReadStatus::Ok
-                        };
+                        status[k] = ReadStatus::of(err, got, l);
                     }
                 }
                 Err(BusError::Timeout { .. }) => break,
@@ -498,13 +505,7 @@ impl<P: Port> Bus<P> {
                             if got >= l {
                                 out[offset..offset + l].copy_from_slice(&buf[..l]);
                             }
-                            status[k] = if err != 0 {
-                                ReadStatus::Error(err)
-                            } else if got < l {
-                                ReadStatus::Missing
-                            } else {
-                                ReadStatus::Ok
-                            };
+                            status[k] = ReadStatus::of(err, got, l);
                             break;
                         }
                         offset += l;

@@ -16,6 +16,8 @@ pub mod packet;
 #[cfg(feature = "std")]
 pub mod bus;
 #[cfg(feature = "std")]
+pub mod load;
+#[cfg(feature = "std")]
 pub mod virtual_bus;
 #[cfg(feature = "std")]
 pub mod virtual_servo;
