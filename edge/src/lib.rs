@@ -158,6 +158,7 @@ pub fn run(
     let keys = &config.keys;
     let mut glove_pub = TypedPublisher::<GloveSample>::declare(session, &keys.glove_state(), Qos::Control)?;
     let mut health = HealthReporter::new(session, keys, AGENT)?;
+    let _clock = dexmouse_net::clock::serve_clock(session, keys, AGENT)?;
     let shared = Arc::new(Mutex::new(Shared {
         writer: None,
         host_seq: 0,

@@ -7,6 +7,7 @@
 //! | `dexmouse/<rig>/hand/command` | `HandCommand` | robot, one per glove frame |
 //! | `dexmouse/<rig>/hand/state` | `HandState` | robot, at its loop rate |
 //! | `dexmouse/<rig>/health/<agent>` | `Health` | every agent, once a second |
+//! | `dexmouse/<rig>/clock/<agent>` | queryable: `ClockRequest` → `ClockReply` | every agent |
 
 use crate::NetError;
 
@@ -58,6 +59,11 @@ impl RigKeys {
     /// The health report of `agent`.
     pub fn health(&self, agent: &str) -> String {
         self.key(&format!("health/{agent}"))
+    }
+
+    /// The clock probe queryable of `agent`.
+    pub fn clock(&self, agent: &str) -> String {
+        self.key(&format!("clock/{agent}"))
     }
 
     /// Everything of this rig.

@@ -9,7 +9,9 @@
 //! - [`telemetry`]: counters, latency histograms, the once-a-second health report, and the stats file an agent
 //!   writes when it stops.
 //! - [`shutdown`]: the shutdown signal every `run` function takes.
+//! - [`clock`]: clock probes: every agent answers on its own key; a peer estimates offset and round trip.
 
+pub mod clock;
 pub mod keys;
 pub mod session;
 pub mod shutdown;
@@ -60,6 +62,10 @@ impl NetError {
 }
 
 /// Now, in nanoseconds since the Unix epoch: the clock every message's `stamp_ns` is on.
+///
+/// For tests, [`clock::CLOCK_OFFSET_ENV`] shifts this process's clock by a fixed number of nanoseconds, as a
+/// machine whose clock is off would be.
 pub fn unix_now_ns() -> u64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0)
+    let ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0);
+    ns.saturating_add_signed(clock::injected_offset_ns())
 }

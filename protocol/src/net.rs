@@ -143,6 +143,24 @@ pub struct Health {
 }
 net_message!(Health, "dexmouse.Health");
 
+/// A clock probe: sent as the payload of a query to an agent's clock key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ClockRequest {
+    /// When the prober sent it, on the prober's clock (NTP's t1), ns since the Unix epoch.
+    pub t1_ns: u64,
+}
+
+/// An agent's answer to a [`ClockRequest`]: NTP's four timestamps but the last, which the prober takes on receipt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ClockReply {
+    /// The request's t1, echoed.
+    pub t1_ns: u64,
+    /// When the agent received the request, on the agent's clock.
+    pub t2_ns: u64,
+    /// When the agent sent this reply, on the agent's clock.
+    pub t3_ns: u64,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

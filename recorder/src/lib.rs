@@ -16,6 +16,7 @@
 //! - [`read`]: reading a recording back (per-channel counts), for summaries and tests.
 
 pub mod read;
+pub mod ros2;
 pub mod writer;
 
 use std::path::PathBuf;
@@ -102,6 +103,7 @@ pub fn run(
         .wait()
         .map_err(|e| NetError::Zenoh { context: "subscribing to the rig".into(), source: e })?;
     let mut health = HealthReporter::new(session, &config.keys, AGENT)?;
+    let _clock = dexmouse_net::clock::serve_clock(session, &config.keys, AGENT)?;
 
     let result = write_loop(&config, &rx, &mut sink, &mut health, &dropped, shutdown);
     // Stop receiving, then write what is still queued.

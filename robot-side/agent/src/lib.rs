@@ -147,6 +147,7 @@ pub fn run<H: HandDriver>(
     let mut state_pub = TypedPublisher::<HandState>::declare(session, &keys.hand_state(), Qos::State)?;
     let mut feedback_pub = TypedPublisher::<FeedbackCommand>::declare(session, &keys.glove_feedback(), Qos::Control)?;
     let mut health = HealthReporter::new(session, keys, AGENT)?;
+    let _clock = dexmouse_net::clock::serve_clock(session, keys, AGENT)?;
 
     let mut c = Counters::default();
     let (tx, rx) = sync_channel::<Received<GloveSample>>(256);

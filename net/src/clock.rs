@@ -1,0 +1,125 @@
+//! Clock alignment across machines, NTP style.
+//!
+//! Every agent answers probes on `dexmouse/<rig>/clock/<agent>` ([`ClockResponder`]): it stamps a request's arrival
+//! (t2) and its reply's departure (t3) on its own clock. A prober (the recorder) stamps the send (t1) and the
+//! arrival of the reply (t4) on its clock and estimates, for the agent, the offset
+//! `θ = ((t2 − t1) + (t3 − t4)) / 2` (agent clock minus prober clock) and the round trip `δ = (t4 − t1) − (t3 − t2)`.
+//! The estimate with the smallest round trip of several is the best: its error is at most `δ / 2`.
+
+use std::sync::OnceLock;
+use std::time::Duration;
+
+use dexmouse_protocol::codec::{decode, encode_to_vec};
+use dexmouse_protocol::net::{ClockReply, ClockRequest};
+use zenoh::Wait;
+
+use crate::{NetError, RigKeys, unix_now_ns};
+
+/// The environment variable that shifts this process's clock by a signed number of nanoseconds (for tests of
+/// clock alignment, as `libfaketime` would).
+pub const CLOCK_OFFSET_ENV: &str = "DEXMOUSE_CLOCK_OFFSET_NS";
+
+/// The injected clock offset in ns (0 unless [`CLOCK_OFFSET_ENV`] is set to an integer).
+pub fn injected_offset_ns() -> i64 {
+    static OFFSET: OnceLock<i64> = OnceLock::new();
+    *OFFSET.get_or_init(|| std::env::var(CLOCK_OFFSET_ENV).ok().and_then(|v| v.trim().parse().ok()).unwrap_or(0))
+}
+
+/// Answers clock probes for one agent while it lives.
+pub struct ClockResponder {
+    _queryable: zenoh::query::Queryable<()>,
+}
+
+/// Declares the clock queryable of `agent` on `keys`' rig.
+pub fn serve_clock(session: &zenoh::Session, keys: &RigKeys, agent: &str) -> Result<ClockResponder, NetError> {
+    let key = keys.clock(agent);
+    let queryable = session
+        .declare_queryable(key.clone())
+        .callback(move |query| {
+            let t2_ns = unix_now_ns();
+            let Some(request) = query.payload().and_then(|p| decode::<ClockRequest>(&p.to_bytes()).ok()) else {
+                return;
+            };
+            let reply = ClockReply { t1_ns: request.t1_ns, t2_ns, t3_ns: unix_now_ns() };
+            let _ = query.reply(query.key_expr().clone(), encode_to_vec(&reply)).wait();
+        })
+        .wait()
+        .map_err(NetError::zenoh(format!("declaring the clock queryable {key}")))?;
+    Ok(ClockResponder { _queryable: queryable })
+}
+
+/// One estimate of an agent's clock.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct ClockEstimate {
+    /// The agent's clock minus the prober's, ns.
+    pub offset_ns: i64,
+    /// The probe's round trip, excluding the agent's own processing, ns.
+    pub rtt_ns: u64,
+    /// When the estimate was made, on the prober's clock, ns since the Unix epoch.
+    pub at_ns: u64,
+}
+
+impl ClockEstimate {
+    /// The estimate from NTP's four timestamps.
+    pub fn from_timestamps(t1_ns: u64, t2_ns: u64, t3_ns: u64, t4_ns: u64) -> Self {
+        let (t1, t2, t3, t4) = (i128::from(t1_ns), i128::from(t2_ns), i128::from(t3_ns), i128::from(t4_ns));
+        let offset = ((t2 - t1) + (t3 - t4)) / 2;
+        let rtt = ((t4 - t1) - (t3 - t2)).max(0);
+        Self { offset_ns: offset as i64, rtt_ns: rtt as u64, at_ns: t4_ns }
+    }
+
+    /// A time on the agent's clock, on the prober's.
+    pub fn to_local_ns(&self, agent_ns: u64) -> u64 {
+        agent_ns.saturating_add_signed(-self.offset_ns)
+    }
+}
+
+/// Probes `key` `samples` times and keeps the estimate with the smallest round trip; `None` if nothing answered
+/// within `timeout` per probe.
+pub fn probe(
+    session: &zenoh::Session,
+    key: &str,
+    samples: usize,
+    timeout: Duration,
+) -> Result<Option<ClockEstimate>, NetError> {
+    let mut best: Option<ClockEstimate> = None;
+    for _ in 0..samples {
+        let t1_ns = unix_now_ns();
+        let replies = session
+            .get(key)
+            .payload(encode_to_vec(&ClockRequest { t1_ns }))
+            .timeout(timeout)
+            .wait()
+            .map_err(NetError::zenoh(format!("probing the clock at {key}")))?;
+        while let Ok(reply) = replies.recv() {
+            let t4_ns = unix_now_ns();
+            let Ok(sample) = reply.result() else { continue };
+            let Ok(r) = decode::<ClockReply>(&sample.payload().to_bytes()) else { continue };
+            if r.t1_ns != t1_ns {
+                continue;
+            }
+            let e = ClockEstimate::from_timestamps(r.t1_ns, r.t2_ns, r.t3_ns, t4_ns);
+            if best.is_none_or(|b| e.rtt_ns < b.rtt_ns) {
+                best = Some(e);
+            }
+        }
+    }
+    Ok(best)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn offset_and_round_trip_from_four_timestamps() {
+        // The agent's clock is 50 ms ahead; 1 ms each way; 0.2 ms inside the agent.
+        let e = ClockEstimate::from_timestamps(1_000_000_000, 1_051_000_000, 1_051_200_000, 1_002_200_000);
+        assert_eq!(e.offset_ns, 50_000_000);
+        assert_eq!(e.rtt_ns, 2_000_000);
+        assert_eq!(e.to_local_ns(1_051_000_000), 1_001_000_000);
+        // An asymmetric path errs by half the asymmetry, bounded by half the round trip.
+        let e = ClockEstimate::from_timestamps(0, 3_000_000, 3_000_000, 4_000_000);
+        assert_eq!((e.offset_ns, e.rtt_ns), (1_000_000, 4_000_000));
+    }
+}
