@@ -1,17 +1,20 @@
 #!/usr/bin/env bash
 # Runs the whole test suite: unit tests of every crate and the end-to-end tests in tests/.
 #
-# The end-to-end tests check recordings with an independent reader, the `mcap` package from PyPI; this script
-# installs it into a virtual environment under target/ (once) and points the tests at it. Extra arguments go to
+# Some tests check our work against independent implementations from PyPI: the `mcap` reader and its ROS 2
+# decoder, and ROBOTIS's `dynamixel-sdk`. This script installs them (scripts/requirements-test.txt) into a virtual
+# environment under target/, again whenever that list changes, and points the tests at it. Extra arguments go to
 # `cargo test`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 venv=target/pyenv
-if ! "$venv/bin/python" -c "import mcap" 2>/dev/null; then
-    echo "scripts/test.sh: installing the Python mcap reader into $venv" >&2
-    python3 -m venv "$venv"
-    "$venv/bin/pip" install --quiet --disable-pip-version-check -r scripts/requirements-test.txt
+requirements=scripts/requirements-test.txt
+if ! cmp -s "$requirements" "$venv/installed-requirements.txt"; then
+    echo "scripts/test.sh: installing the Python test tools ($(tr '\n' ' ' < "$requirements")) into $venv" >&2
+    [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+    "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$requirements"
+    cp "$requirements" "$venv/installed-requirements.txt"
 fi
 export DEXMOUSE_PYTHON="$PWD/$venv/bin/python"
 log=target/test-output.log

@@ -37,6 +37,8 @@ enum Command {
     Robot(RobotArgs),
     /// Record every stream of a rig into MCAP.
     Record(RecordArgs),
+    /// Recover a recording whose recorder died: a complete, indexed copy of everything readable.
+    Recover(RecoverArgs),
     /// Run the whole loop on this machine (simulated glove and hand) and print a summary.
     Demo(demo::DemoArgs),
 }
@@ -112,6 +114,16 @@ struct EdgeArgs {
     zenoh: ZenohArgs,
 }
 
+/// Flags of `recover`.
+#[derive(Args)]
+struct RecoverArgs {
+    /// The cut-off recording.
+    file: PathBuf,
+    /// Where the recovered copy goes (default: beside FILE, NAME.recovered.mcap).
+    #[arg(short = 'o', long = "output", value_name = "OUT")]
+    output: Option<PathBuf>,
+}
+
 /// Flags of the recorder.
 #[derive(Args)]
 struct RecordArgs {
@@ -183,6 +195,7 @@ fn main() -> ExitCode {
         Command::Edge(args) => edge(args, &shutdown),
         Command::Robot(args) => robot(args, &shutdown),
         Command::Record(args) => record(args, &shutdown),
+        Command::Recover(args) => recover(args),
         Command::Demo(args) => demo::run(args, &shutdown),
     };
     match result {
@@ -379,6 +392,21 @@ fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         }
     };
     write_stats(stats, args.stats.as_ref())
+}
+
+fn recover(args: RecoverArgs) -> anyhow::Result<()> {
+    use dexmouse_recorder::recover;
+    let output = args.output.unwrap_or_else(|| recover::default_output(&args.file));
+    let r = recover::recover(&args.file, &output)?;
+    println!("recovered {} messages ({} metadata records) into {}", r.messages, r.metadata, output.display());
+    for (topic, n) in &r.per_topic {
+        println!("  {topic}: {n}");
+    }
+    match &r.stopped_at {
+        Some(why) => println!("the input was cut off; reading stopped at: {why}"),
+        None => println!("the input was complete"),
+    }
+    Ok(())
 }
 
 fn record(args: RecordArgs, shutdown: &Shutdown) -> anyhow::Result<()> {

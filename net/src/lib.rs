@@ -66,6 +66,7 @@ impl NetError {
 /// For tests, [`clock::CLOCK_OFFSET_ENV`] shifts this process's clock by a fixed number of nanoseconds, as a
 /// machine whose clock is off would be.
 pub fn unix_now_ns() -> u64 {
-    let ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0);
+    let ns =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0);
     ns.saturating_add_signed(clock::injected_offset_ns())
 }

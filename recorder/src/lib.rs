@@ -14,8 +14,10 @@
 //! - [`run`]: the subscription and the writer loop.
 //! - [`writer`]: the MCAP side: channels, headers, flushing.
 //! - [`read`]: reading a recording back (per-channel counts), for summaries and tests.
+//! - [`recover`]: a complete, indexed copy of a recording whose writer died.
 
 pub mod read;
+pub mod recover;
 pub mod ros2;
 pub mod writer;
 

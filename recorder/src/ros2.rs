@@ -286,14 +286,15 @@ impl Default for CdrWriter {
     }
 }
 
-macro_rules! primitive {
-    ($(#[$doc:meta])* $name:ident: $ty:ty) => {
+// Writers of the fixed-size primitives: aligned to their size, little-endian.
+macro_rules! primitives {
+    ($($(#[$doc:meta])* $name:ident: $ty:ty;)*) => {$(
         $(#[$doc])*
         pub fn $name(&mut self, value: $ty) {
             self.align(core::mem::size_of::<$ty>());
             self.buf.extend_from_slice(&value.to_le_bytes());
         }
-    };
+    )*};
 }
 
 impl CdrWriter {
@@ -306,9 +307,9 @@ impl CdrWriter {
         Self::with_capacity(0)
     }
 
-    /// A writer with room for `payload_bytes` after the header.
+    /// A writer with room for `payload_bytes` after the header (a hint, at most 64 MiB; the buffer grows as needed).
     pub fn with_capacity(payload_bytes: usize) -> Self {
-        let mut buf = Vec::with_capacity(payload_bytes.saturating_add(Self::HEADER_LEN));
+        let mut buf = Vec::with_capacity(payload_bytes.min(64 << 20) + Self::HEADER_LEN);
         buf.extend_from_slice(&Self::ENCAPSULATION);
         Self { buf }
     }
@@ -326,46 +327,28 @@ impl CdrWriter {
         }
     }
 
-    primitive!(
+    primitives! {
         /// An `int8`.
-        i8: i8
-    );
-    primitive!(
+        i8: i8;
         /// A `uint8` (also `byte` and `char`).
-        u8: u8
-    );
-    primitive!(
+        u8: u8;
         /// An `int16`.
-        i16: i16
-    );
-    primitive!(
+        i16: i16;
         /// A `uint16`.
-        u16: u16
-    );
-    primitive!(
+        u16: u16;
         /// An `int32`.
-        i32: i32
-    );
-    primitive!(
+        i32: i32;
         /// A `uint32`.
-        u32: u32
-    );
-    primitive!(
+        u32: u32;
         /// An `int64`.
-        i64: i64
-    );
-    primitive!(
+        i64: i64;
         /// A `uint64`.
-        u64: u64
-    );
-    primitive!(
+        u64: u64;
         /// A `float32`.
-        f32: f32
-    );
-    primitive!(
+        f32: f32;
         /// A `float64`.
-        f64: f64
-    );
+        f64: f64;
+    }
 
     /// A `bool`: one byte, 0 or 1.
     pub fn bool(&mut self, value: bool) {
@@ -448,11 +431,9 @@ pub fn joint_state(
     velocity: &[f64],
     effort: &[f64],
 ) -> Vec<u8> {
-    let mut w = CdrWriter::with_capacity(
-        32 + frame_id.len()
-            + names.iter().map(|n| n.len() + 8).sum::<usize>()
-            + 8 * (position_rad.len() + velocity.len() + effort.len()),
-    );
+    let strings = names.iter().fold(frame_id.len(), |n, name| n.saturating_add(name.len() + 8));
+    let floats = position_rad.len().saturating_add(velocity.len()).saturating_add(effort.len()).saturating_mul(8);
+    let mut w = CdrWriter::with_capacity(strings.saturating_add(floats).saturating_add(32));
     write_header(&mut w, header, frame_id);
     w.string_sequence(names);
     w.f64_sequence(position_rad);
@@ -463,7 +444,7 @@ pub fn joint_state(
 
 /// A `geometry_msgs/msg/PoseStamped` ([`POSE_STAMPED`]): position in m, orientation as a quaternion x, y, z, w.
 pub fn pose_stamped(header: &Header, frame_id: &str, position_m: [f64; 3], orientation_xyzw: [f64; 4]) -> Vec<u8> {
-    let mut w = CdrWriter::with_capacity(80 + frame_id.len());
+    let mut w = CdrWriter::with_capacity(frame_id.len() + 80);
     write_header(&mut w, header, frame_id);
     for v in position_m.into_iter().chain(orientation_xyzw) {
         w.f64(v);
@@ -474,7 +455,9 @@ pub fn pose_stamped(header: &Header, frame_id: &str, position_m: [f64; 3], orien
 /// A `sensor_msgs/msg/CompressedImage` ([`COMPRESSED_IMAGE`]): `format` (e.g. `jpeg`, `png`) and the encoded
 /// image.
 pub fn compressed_image(header: &Header, frame_id: &str, format: &str, data: &[u8]) -> Vec<u8> {
-    let mut w = CdrWriter::with_capacity(24 + frame_id.len() + format.len() + data.len());
+    let mut w = CdrWriter::with_capacity(
+        frame_id.len().saturating_add(format.len()).saturating_add(data.len()).saturating_add(24),
+    );
     write_header(&mut w, header, frame_id);
     w.string(format);
     w.byte_sequence(data);

@@ -16,174 +16,46 @@ use dexmouse_protocol::link::{FeedbackFlags, GloveState};
 use dexmouse_protocol::net::{FeedbackCommand, GloveSample, Header};
 use dexmouse_recorder::ros2::{self, Ros2Schema};
 use mcap::records::MessageHeader;
+use serde_json::Value;
 
-/// The values parsed from the script's output.
-#[derive(Debug, Clone, PartialEq)]
-enum Json {
-    Null,
-    Bool(bool),
-    /// A number, as written (so that 64-bit integers stay exact).
-    Num(String),
-    Str(String),
-    Arr(Vec<Json>),
-    Obj(Vec<(String, Json)>),
+/// Typed access to the script's JSON output; a missing field or a wrong type fails the test with the value.
+trait JsonExt {
+    fn field(&self, key: &str) -> &Value;
+    fn path(&self, keys: &str) -> &Value;
+    fn arr(&self) -> &[Value];
+    fn num<T: std::str::FromStr>(&self) -> T;
+    fn nums<T: std::str::FromStr>(&self) -> Vec<T>;
+    fn text(&self) -> &str;
+    fn texts(&self) -> Vec<&str>;
+    fn flag(&self) -> bool;
 }
 
-impl Json {
-    fn get(&self, key: &str) -> &Json {
-        match self {
-            Json::Obj(fields) => fields.iter().find(|(k, _)| k == key).map(|(_, v)| v),
-            _ => None,
-        }
-        .unwrap_or_else(|| panic!("no field {key:?} in {self:?}"))
+impl JsonExt for Value {
+    fn field(&self, key: &str) -> &Value {
+        self.get(key).unwrap_or_else(|| panic!("no field {key:?} in {self}"))
     }
-    fn path(&self, keys: &str) -> &Json {
-        keys.split('.').fold(self, Json::get)
+    fn path(&self, keys: &str) -> &Value {
+        keys.split('.').fold(self, |v, k| v.field(k))
     }
-    fn arr(&self) -> &[Json] {
-        match self {
-            Json::Arr(items) => items,
-            _ => panic!("not an array: {self:?}"),
-        }
+    fn arr(&self) -> &[Value] {
+        self.as_array().unwrap_or_else(|| panic!("not an array: {self}"))
     }
     fn num<T: std::str::FromStr>(&self) -> T {
-        match self {
-            Json::Num(n) => n.parse().unwrap_or_else(|_| panic!("{n} does not fit")),
-            _ => panic!("not a number: {self:?}"),
-        }
+        assert!(self.is_number(), "not a number: {self}");
+        // serde_json prints integers exactly and floats in their shortest round-tripping form.
+        self.to_string().parse().unwrap_or_else(|_| panic!("{self} does not fit"))
     }
     fn nums<T: std::str::FromStr>(&self) -> Vec<T> {
-        self.arr().iter().map(Json::num).collect()
+        self.arr().iter().map(|v| v.num()).collect()
     }
-    fn str(&self) -> &str {
-        match self {
-            Json::Str(s) => s,
-            _ => panic!("not a string: {self:?}"),
-        }
+    fn text(&self) -> &str {
+        self.as_str().unwrap_or_else(|| panic!("not a string: {self}"))
     }
-    fn strs(&self) -> Vec<&str> {
-        self.arr().iter().map(Json::str).collect()
+    fn texts(&self) -> Vec<&str> {
+        self.arr().iter().map(|v| v.text()).collect()
     }
-    fn bool(&self) -> bool {
-        match self {
-            Json::Bool(b) => *b,
-            _ => panic!("not a bool: {self:?}"),
-        }
-    }
-}
-
-/// A small JSON parser, enough for what `json.dump` writes.
-struct Parser<'a> {
-    s: &'a [u8],
-    i: usize,
-}
-
-impl Parser<'_> {
-    fn parse(text: &str) -> Json {
-        let mut p = Parser { s: text.as_bytes(), i: 0 };
-        let v = p.value();
-        p.ws();
-        assert_eq!(p.i, p.s.len(), "trailing characters after the JSON value");
-        v
-    }
-    fn ws(&mut self) {
-        while self.s.get(self.i).is_some_and(u8::is_ascii_whitespace) {
-            self.i += 1;
-        }
-    }
-    fn eat(&mut self, c: u8) -> bool {
-        self.ws();
-        let hit = self.s.get(self.i) == Some(&c);
-        self.i += usize::from(hit);
-        hit
-    }
-    fn expect(&mut self, c: u8) {
-        assert!(self.eat(c), "expected {:?} at {}", c as char, self.i);
-    }
-    fn value(&mut self) -> Json {
-        self.ws();
-        let rest = &self.s[self.i..];
-        for (word, v) in [("null", Json::Null), ("true", Json::Bool(true)), ("false", Json::Bool(false))] {
-            if rest.starts_with(word.as_bytes()) {
-                self.i += word.len();
-                return v;
-            }
-        }
-        match rest.first() {
-            Some(b'{') => Json::Obj(self.items(b'{', b'}', |p| {
-                let k = p.string();
-                p.expect(b':');
-                (k, p.value())
-            })),
-            Some(b'[') => Json::Arr(self.items(b'[', b']', Parser::value)),
-            Some(b'"') => Json::Str(self.string()),
-            _ => {
-                let n = rest.iter().take_while(|c| c.is_ascii_digit() || b"+-.eE".contains(c)).count();
-                assert!(n > 0, "unexpected character at {}", self.i);
-                self.i += n;
-                Json::Num(String::from_utf8(rest[..n].to_vec()).unwrap())
-            }
-        }
-    }
-    fn items<T>(&mut self, open: u8, close: u8, mut f: impl FnMut(&mut Self) -> T) -> Vec<T> {
-        self.expect(open);
-        let mut out = Vec::new();
-        if self.eat(close) {
-            return out;
-        }
-        loop {
-            out.push(f(self));
-            if self.eat(close) {
-                return out;
-            }
-            self.expect(b',');
-        }
-    }
-    fn hex4(&mut self) -> u32 {
-        let h = std::str::from_utf8(&self.s[self.i..self.i + 4]).unwrap();
-        self.i += 4;
-        u32::from_str_radix(h, 16).unwrap()
-    }
-    fn string(&mut self) -> String {
-        self.expect(b'"');
-        let mut out = String::new();
-        loop {
-            let c = self.s[self.i];
-            self.i += 1;
-            match c {
-                b'"' => return out,
-                b'\\' => {
-                    let e = self.s[self.i];
-                    self.i += 1;
-                    let ch = match e {
-                        b'n' => '\n',
-                        b't' => '\t',
-                        b'r' => '\r',
-                        b'b' => '\u{8}',
-                        b'f' => '\u{c}',
-                        b'u' => {
-                            let mut code = self.hex4();
-                            if (0xD800..0xDC00).contains(&code) {
-                                assert_eq!(&self.s[self.i..self.i + 2], b"\\u", "lone surrogate");
-                                self.i += 2;
-                                code = 0x10000 + ((code - 0xD800) << 10) + (self.hex4() - 0xDC00);
-                            }
-                            char::from_u32(code).unwrap()
-                        }
-                        other => other as char,
-                    };
-                    out.push(ch);
-                }
-                _ => {
-                    // Copy a run of UTF-8 bytes up to the next quote or escape.
-                    let start = self.i - 1;
-                    while !matches!(self.s[self.i], b'"' | b'\\') {
-                        self.i += 1;
-                    }
-                    out.push_str(std::str::from_utf8(&self.s[start..self.i]).unwrap());
-                }
-            }
-        }
+    fn flag(&self) -> bool {
+        self.as_bool().unwrap_or_else(|| panic!("not a bool: {self}"))
     }
 }
 
@@ -222,7 +94,7 @@ impl Recording {
     }
 }
 
-fn decode_with_python(path: &Path) -> Json {
+fn decode_with_python(path: &Path) -> Value {
     let python = std::env::var("DEXMOUSE_PYTHON").unwrap_or_else(|_| "python3".to_owned());
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/ros2_decode.py");
     let out = Command::new(&python).arg(&script).arg(path).output().unwrap_or_else(|e| {
@@ -235,21 +107,22 @@ fn decode_with_python(path: &Path) -> Json {
         out.status,
         String::from_utf8_lossy(&out.stderr)
     );
-    Parser::parse(std::str::from_utf8(&out.stdout).expect("the script prints UTF-8"))
+    serde_json::from_slice(&out.stdout).expect("the script prints JSON")
 }
 
-fn assert_stamp(msg: &Json, header: &Header, frame_id: &str) {
+fn assert_stamp(msg: &Value, header: &Header, frame_id: &str) {
     let (sec, nanosec) = ros2::ros_time(header.stamp_ns);
     assert_eq!(msg.path("header.stamp.sec").num::<i32>(), sec);
     assert_eq!(msg.path("header.stamp.nanosec").num::<u32>(), nanosec);
-    assert_eq!(msg.path("header.frame_id").str(), frame_id);
+    assert_eq!(msg.path("header.frame_id").text(), frame_id);
 }
 
 #[test]
 fn every_ros2_message_decodes_with_mcap_ros2_support() {
     let joints = Header { seq: 5, stamp_ns: 1_700_000_000_123_456_789 };
     let names = ["index", "thumb_abduction", "jöint ✋"];
-    let (position_rad, velocity, effort) = ([0.0, -1.5707963267948966, 3.25e-7], [1.0, -2.5, 0.1], [12.0, 0.0, -7.75]);
+    let (position_rad, velocity, effort) =
+        ([0.0, -std::f64::consts::FRAC_PI_2, 3.25e-7], [1.0, -2.5, 0.1], [12.0, 0.0, -7.75]);
 
     let pose = Header { seq: 6, stamp_ns: 1_700_000_000_500_000_000 };
     let (position_m, orientation) = ([0.1, -0.2, 1.5], [0.0, 0.0, std::f64::consts::FRAC_1_SQRT_2, 0.5f64.sqrt()]);
@@ -301,8 +174,8 @@ fn every_ros2_message_decodes_with_mcap_ros2_support() {
     drop(rec);
 
     let decoded = decode_with_python(&file.0);
-    let messages = decoded.get("messages").arr();
-    let mut topics: Vec<&str> = messages.iter().map(|m| m.get("topic").str()).collect();
+    let messages = decoded.field("messages").arr();
+    let mut topics: Vec<&str> = messages.iter().map(|m| m.field("topic").text()).collect();
     topics.sort_unstable(); // The reader yields them in log time order.
     assert_eq!(
         topics,
@@ -310,23 +183,23 @@ fn every_ros2_message_decodes_with_mcap_ros2_support() {
     );
     for m in messages {
         assert!(
-            m.get("reencoded_equal").bool(),
+            m.field("reencoded_equal").flag(),
             "{}: mcap_ros2 encodes the decoded values differently",
-            m.path("topic").str()
+            m.path("topic").text()
         );
     }
     let by_topic = |topic: &str| {
-        let m = messages.iter().find(|m| m.get("topic").str() == topic).unwrap();
-        (m.get("schema").str().to_owned(), m.get("message"))
+        let m = messages.iter().find(|m| m.field("topic").text() == topic).unwrap();
+        (m.field("schema").text().to_owned(), m.field("message"))
     };
 
     let (schema, msg) = by_topic("/joint_states");
     assert_eq!(schema, "sensor_msgs/msg/JointState");
     assert_stamp(msg, &joints, "base_link");
-    assert_eq!(msg.get("name").strs(), names);
-    assert_eq!(msg.get("position").nums::<f64>(), position_rad);
-    assert_eq!(msg.get("velocity").nums::<f64>(), velocity);
-    assert_eq!(msg.get("effort").nums::<f64>(), effort);
+    assert_eq!(msg.field("name").texts(), names);
+    assert_eq!(msg.field("position").nums::<f64>(), position_rad);
+    assert_eq!(msg.field("velocity").nums::<f64>(), velocity);
+    assert_eq!(msg.field("effort").nums::<f64>(), effort);
 
     let (schema, msg) = by_topic("/pose");
     assert_eq!(schema, "geometry_msgs/msg/PoseStamped");
@@ -339,48 +212,48 @@ fn every_ros2_message_decodes_with_mcap_ros2_support() {
     let (schema, msg) = by_topic("/camera/compressed");
     assert_eq!(schema, "sensor_msgs/msg/CompressedImage");
     assert_stamp(msg, &image, "camera_optical");
-    assert_eq!(msg.get("format").str(), "jpeg");
-    assert_eq!(msg.get("data").nums::<u8>(), image_data);
+    assert_eq!(msg.field("format").text(), "jpeg");
+    assert_eq!(msg.field("data").nums::<u8>(), image_data);
 
     let (schema, msg) = by_topic("/glove/state");
     assert_eq!(schema, "dexmouse_msgs/msg/GloveState");
     assert_stamp(msg, &sample.header, "");
     let s = &sample.state;
-    assert_eq!(msg.get("stream_seq").num::<u64>(), sample.header.seq);
-    assert_eq!(msg.get("device_id").num::<u32>(), sample.device_id);
-    assert_eq!(msg.get("seq").num::<u32>(), s.seq);
-    assert_eq!(msg.get("glove_time_us").num::<u64>(), s.glove_time_us);
-    assert_eq!(msg.get("position_ticks").nums::<i32>(), s.position_ticks);
-    assert_eq!(msg.get("velocity_ticks_per_s").nums::<i32>(), s.velocity_ticks_per_s);
-    assert_eq!(msg.get("current_ma").nums::<i16>(), s.current_ma);
-    assert_eq!(msg.get("goal_current_ma").nums::<u16>(), s.goal_current_ma);
-    assert_eq!(msg.get("penetration_ticks").nums::<i32>(), s.penetration_ticks);
-    assert_eq!(msg.get("thumb_abduction_raw_ticks").num::<u16>(), s.thumb_abduction_raw_ticks);
-    assert_eq!(msg.get("thumb_abduction_ticks").num::<f64>(), f64::from(s.thumb_abduction_ticks));
-    assert_eq!(msg.get("feedback_seq").num::<u32>(), s.feedback_seq);
-    assert_eq!(msg.get("feedback_engaged_mask").num::<u8>(), s.feedback.engaged_mask);
-    assert!(msg.get("feedback_stale").bool());
+    assert_eq!(msg.field("stream_seq").num::<u64>(), sample.header.seq);
+    assert_eq!(msg.field("device_id").num::<u32>(), sample.device_id);
+    assert_eq!(msg.field("seq").num::<u32>(), s.seq);
+    assert_eq!(msg.field("glove_time_us").num::<u64>(), s.glove_time_us);
+    assert_eq!(msg.field("position_ticks").nums::<i32>(), s.position_ticks);
+    assert_eq!(msg.field("velocity_ticks_per_s").nums::<i32>(), s.velocity_ticks_per_s);
+    assert_eq!(msg.field("current_ma").nums::<i16>(), s.current_ma);
+    assert_eq!(msg.field("goal_current_ma").nums::<u16>(), s.goal_current_ma);
+    assert_eq!(msg.field("penetration_ticks").nums::<i32>(), s.penetration_ticks);
+    assert_eq!(msg.field("thumb_abduction_raw_ticks").num::<u16>(), s.thumb_abduction_raw_ticks);
+    assert_eq!(msg.field("thumb_abduction_ticks").num::<f64>(), f64::from(s.thumb_abduction_ticks));
+    assert_eq!(msg.field("feedback_seq").num::<u32>(), s.feedback_seq);
+    assert_eq!(msg.field("feedback_engaged_mask").num::<u8>(), s.feedback.engaged_mask);
+    assert!(msg.field("feedback_stale").flag());
 
     let (schema, msg) = by_topic("/glove/feedback");
     assert_eq!(schema, "dexmouse_msgs/msg/ForceFeedback");
     assert_stamp(msg, &feedback.header, "");
-    assert_eq!(msg.get("stream_seq").num::<u64>(), feedback.header.seq);
-    assert_eq!(msg.get("glove_seq").num::<u32>(), feedback.glove_seq);
-    assert_eq!(msg.get("glove_stamp_ns").num::<u64>(), feedback.glove_stamp_ns);
-    let has: Vec<bool> = msg.get("has_robot_position").arr().iter().map(Json::bool).collect();
+    assert_eq!(msg.field("stream_seq").num::<u64>(), feedback.header.seq);
+    assert_eq!(msg.field("glove_seq").num::<u32>(), feedback.glove_seq);
+    assert_eq!(msg.field("glove_stamp_ns").num::<u64>(), feedback.glove_stamp_ns);
+    let has: Vec<bool> = msg.field("has_robot_position").arr().iter().map(JsonExt::flag).collect();
     assert_eq!(has, feedback.robot_position_ticks.map(|p| p.is_some()));
-    assert_eq!(msg.get("robot_position_ticks").nums::<i32>(), feedback.robot_position_ticks.map(|p| p.unwrap_or(0)));
+    assert_eq!(msg.field("robot_position_ticks").nums::<i32>(), feedback.robot_position_ticks.map(|p| p.unwrap_or(0)));
 
     let (schema, msg) = by_topic("/glove/joint_states");
     assert_eq!(schema, "sensor_msgs/msg/JointState");
     assert_stamp(msg, &sample.header, "");
-    assert_eq!(msg.get("name").strs(), ["index", "middle", "ring", "little", "thumb_flexion", "thumb_abduction"]);
+    assert_eq!(msg.field("name").texts(), ["index", "middle", "ring", "little", "thumb_flexion", "thumb_abduction"]);
     let rad = f64::from(RAD_PER_TICK);
     let mut expected: Vec<f64> = s.position_ticks.iter().map(|&t| f64::from(t) * rad).collect();
     expected.push(f64::from(s.thumb_abduction_ticks) * rad);
-    assert_eq!(msg.get("position").nums::<f64>(), expected);
-    assert!(msg.get("velocity").arr().is_empty());
+    assert_eq!(msg.field("position").nums::<f64>(), expected);
+    assert!(msg.field("velocity").arr().is_empty());
     let mut expected: Vec<f64> = s.current_ma.iter().map(|&c| f64::from(c)).collect();
     expected.push(0.0);
-    assert_eq!(msg.get("effort").nums::<f64>(), expected);
+    assert_eq!(msg.field("effort").nums::<f64>(), expected);
 }
