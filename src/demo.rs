@@ -228,7 +228,8 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let startup = Duration::from_secs(20);
     let mut agents = Vec::new();
     let out = args.out.display().to_string();
-    let record_args = ["record".into(), "--rig".into(), rig.clone(), "--out".into(), out];
+    let record_args =
+        ["record".into(), "--rig".into(), rig.clone(), "--out".into(), out, "--task".into(), "demo".into()];
     let mut recorder = spawn("recorder", &[&record_args[..], &common(p_rec, &[])].concat(), &work)?;
 
     // The demo watches the rig's health like any other peer would.

@@ -37,6 +37,10 @@ enum Command {
     Robot(RobotArgs),
     /// Record every stream of a rig into MCAP.
     Record(RecordArgs),
+    /// Report on a recording or a dataset folder: channels, rates, gaps, clock offsets; episodes, tasks, outcomes.
+    Inspect(InspectArgs),
+    /// Control the recorder's episodes from any machine of the rig.
+    Episode(EpisodeArgs),
     /// Recover a recording whose recorder died: a complete, indexed copy of everything readable.
     Recover(RecoverArgs),
     /// Run the whole loop on this machine (simulated glove and hand) and print a summary.
@@ -114,6 +118,31 @@ struct EdgeArgs {
     zenoh: ZenohArgs,
 }
 
+/// Flags of `inspect`.
+#[derive(Args)]
+struct InspectArgs {
+    /// An MCAP file or a dataset folder.
+    path: PathBuf,
+}
+
+/// Flags of `episode`.
+#[derive(Args)]
+struct EpisodeArgs {
+    /// start, stop, discard, mark or rerecord.
+    action: String,
+    /// The rig whose recorder to talk to.
+    #[arg(long)]
+    rig: String,
+    /// The task label (start).
+    #[arg(long)]
+    task: Option<String>,
+    /// success or failure (mark; with stop, marks the episode before finishing it).
+    #[arg(long)]
+    outcome: Option<String>,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
 /// Flags of `recover`.
 #[derive(Args)]
 struct RecoverArgs {
@@ -130,9 +159,18 @@ struct RecordArgs {
     /// The rig to record.
     #[arg(long)]
     rig: String,
-    /// The folder recordings go to.
+    /// The dataset folder: one MCAP file per episode and index.jsonl (numbering continues after what is there).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
+    /// The task label of episodes started without one.
+    #[arg(long, default_value = "unlabelled")]
+    task: String,
+    /// Wait for a start command (keys, `dexmouse episode start`) instead of starting the first episode at once.
+    #[arg(long)]
+    wait: bool,
+    /// The collection mode recorded with each episode: attached or teleoperation.
+    #[arg(long, default_value = "attached")]
+    collection_mode: String,
     /// Write the recorder's stats as JSON here when it stops.
     #[arg(long, value_name = "FILE")]
     stats: Option<PathBuf>,
@@ -196,6 +234,10 @@ fn main() -> ExitCode {
         Command::Robot(args) => robot(args, &shutdown),
         Command::Record(args) => record(args, &shutdown),
         Command::Recover(args) => recover(args),
+        Command::Episode(args) => episode(args),
+        Command::Inspect(args) => {
+            dexmouse_recorder::inspect::inspect(&args.path).map(|r| print!("{r}")).map_err(anyhow::Error::from)
+        }
         Command::Demo(args) => demo::run(args, &shutdown),
     };
     match result {
@@ -394,6 +436,30 @@ fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     write_stats(stats, args.stats.as_ref())
 }
 
+fn episode(args: EpisodeArgs) -> anyhow::Result<()> {
+    use dexmouse_recorder::control::{Command as C, send};
+    let keys = RigKeys::new(&args.rig)?;
+    let outcome = args.outcome.as_deref().map(str::parse).transpose().map_err(anyhow::Error::msg)?;
+    let mut commands = match args.action.as_str() {
+        "start" => vec![C::Start { task: args.task.clone() }],
+        "stop" => vec![C::Stop],
+        "discard" => vec![C::Discard],
+        "rerecord" => vec![C::Rerecord],
+        "mark" => vec![C::Mark { outcome: outcome.context("mark needs --outcome success|failure")? }],
+        other => anyhow::bail!("unknown episode action {other:?}: use start, stop, discard, mark or rerecord"),
+    };
+    if let (Some(outcome), "stop") = (outcome, args.action.as_str()) {
+        commands.insert(0, C::Mark { outcome });
+    }
+    let session = args.zenoh.open()?;
+    for command in &commands {
+        let reply = send(&session, &keys, command, Duration::from_secs(5)).map_err(anyhow::Error::msg)?;
+        println!("{reply}");
+    }
+    let _ = session.close().wait();
+    Ok(())
+}
+
 fn recover(args: RecoverArgs) -> anyhow::Result<()> {
     use dexmouse_recorder::recover;
     let output = args.output.unwrap_or_else(|| recover::default_output(&args.file));
@@ -410,7 +476,15 @@ fn recover(args: RecoverArgs) -> anyhow::Result<()> {
 }
 
 fn record(args: RecordArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
-    let config = dexmouse_recorder::RecorderConfig::new(RigKeys::new(&args.rig)?, args.out);
+    anyhow::ensure!(
+        ["attached", "teleoperation"].contains(&args.collection_mode.as_str()),
+        "--collection-mode {:?}: expected attached or teleoperation",
+        args.collection_mode
+    );
+    let mut config = dexmouse_recorder::RecorderConfig::new(RigKeys::new(&args.rig)?, args.out);
+    config.task = args.task;
+    config.start_at_once = !args.wait;
+    config.mode = args.collection_mode;
     let session = args.zenoh.open()?;
     let (path, mut stats) = dexmouse_recorder::run(config, &session, shutdown)?;
     let _ = session.close().wait();

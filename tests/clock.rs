@@ -54,3 +54,52 @@ fn an_agents_clock_offset_is_measured_within_a_millisecond() {
     assert!((raw_median - offset_ns).abs() < 2_000_000, "raw skew {raw_median} ns");
     assert!(corrected_median.abs() < 1_000_000, "corrected skew {corrected_median} ns");
 }
+
+#[test]
+fn recorded_streams_line_up_although_the_robots_clock_is_off() {
+    let dir = TempDir::new("clock-rec");
+    let (p_robot, p_rec) = (free_port(), free_port());
+    let offset_ns: i64 = -80_000_000;
+    let mut args = s(&["robot", "--rig", "skew", "--hand", "leap"]);
+    args.extend(net_args(p_robot, &[]));
+    let mut robot = dexmouse()
+        .args(&args)
+        .env(CLOCK_OFFSET_ENV, offset_ns.to_string())
+        .stderr(std::fs::File::create(dir.path().join("robot.log")).unwrap())
+        .spawn()
+        .unwrap();
+    let data = dir.path().join("data");
+    let mut rec_args = s(&["record", "--rig", "skew", "--out", &data.display().to_string()]);
+    rec_args.extend(net_args(p_rec, &[p_robot]));
+    let recorder = common::Proc::spawn("recorder", dir.path(), &rec_args);
+    std::thread::sleep(Duration::from_millis(3000));
+    let mut recorder = recorder;
+    recorder.stop();
+    let _ = robot.kill();
+    let _ = robot.wait();
+
+    let out = std::process::Command::new(common::python())
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_mcap.py"))
+        .args([data.join("episode-000001.mcap").to_str().unwrap(), "--decode"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let py: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    // The recorder measured the robot's clock and recorded its estimates.
+    let clocks = py["decoded"]["/dexmouse/skew/recorder/clock"].as_array().unwrap();
+    let robot_clock: Vec<i64> =
+        clocks.iter().filter(|c| c["agent"] == "robot").map(|c| c["offset_ns"].as_i64().unwrap()).collect();
+    assert!(!robot_clock.is_empty(), "{clocks:?}");
+    for o in &robot_clock {
+        assert!((o - offset_ns).abs() < 1_000_000, "estimated {o} ns, injected {offset_ns} ns");
+    }
+    // Publish times are on the recorder's clock: they line up with the arrival times within a millisecond, though
+    // the robot stamped them 80 ms behind.
+    let states = py["decoded"]["/dexmouse/skew/hand/state"].as_array().unwrap();
+    assert!(states.len() > 200, "{}", states.len());
+    let mut lead: Vec<i64> =
+        states.iter().map(|m| m["log_time"].as_i64().unwrap() - m["publish_time"].as_i64().unwrap()).collect();
+    lead.sort_unstable();
+    let median = lead[lead.len() / 2];
+    assert!((0..1_000_000).contains(&median), "publish time {median} ns before arrival (median)");
+}

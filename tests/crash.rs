@@ -65,3 +65,123 @@ fn a_killed_recording_is_recovered_losing_at_most_a_second() {
     assert!(status.status.success());
     assert!(file.with_file_name(format!("{}.recovered.mcap", file.file_stem().unwrap().to_string_lossy())).exists());
 }
+
+/// A full disk: the recorder stops with a clear error naming the file and the cause, and the episode finished
+/// before is intact (file and index). Uses a 400 KB tmpfs (the tests run as root, as CI does).
+#[test]
+fn a_full_disk_is_a_clear_error_and_earlier_episodes_stay_intact() {
+    use dexmouse_net::{Qos, TypedPublisher};
+    use dexmouse_protocol::net::CameraFrame;
+
+    let dir = TempDir::new("full-disk");
+    let disk = dir.path().join("disk");
+    std::fs::create_dir_all(&disk).unwrap();
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=400k", "tmpfs"])
+        .arg(&disk)
+        .status()
+        .unwrap();
+    assert!(mounted.success(), "mounting a small tmpfs needs root");
+    struct Unmount(std::path::PathBuf);
+    impl Drop for Unmount {
+        fn drop(&mut self) {
+            let _ = std::process::Command::new("umount").arg(&self.0).status();
+        }
+    }
+    let _unmount = Unmount(disk.clone());
+
+    let p_rec = free_port();
+    let data = disk.join("data");
+    let mut recorder = Proc::spawn(
+        "recorder",
+        dir.path(),
+        &[
+            s(&["record", "--rig", "full", "--out", &data.display().to_string(), "--task", "first"]),
+            net_args(p_rec, &[]),
+        ]
+        .concat(),
+    );
+    let session = zenoh_args(free_port(), &[p_rec]).open().unwrap();
+    let keys = RigKeys::new("full").unwrap();
+    let mut camera = TypedPublisher::<CameraFrame>::declare(&session, &keys.camera("c"), Qos::Telemetry).unwrap();
+    // Publish only once this peer is connected to the recorder (its health report reaches us).
+    let healthy = Arc::new(Mutex::new(false));
+    let flag = healthy.clone();
+    let _health = subscribe::<dexmouse_protocol::net::Health, _>(&session, &keys.health("recorder"), move |_| {
+        *flag.lock().unwrap() = true;
+    })
+    .unwrap();
+    wait_for(Duration::from_secs(20), "the recorder's health", || (*healthy.lock().unwrap()).then_some(()));
+    wait_for(Duration::from_secs(20), "the first episode", || data.join("episode-000001.mcap").exists().then_some(()));
+    // JPEG-like data does not compress: random bytes.
+    let mut x: u64 = 0x2545_F491_4F6C_DD1D;
+    let mut frame = |camera: &mut TypedPublisher<CameraFrame>, size: usize| CameraFrame {
+        header: camera.next_header(now_ns()),
+        camera: "c".into(),
+        format: "jpeg".into(),
+        data: (0..size)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                (x >> 32) as u8
+            })
+            .collect(),
+    };
+    // A small first episode, finished properly.
+    for _ in 0..5 {
+        let f = frame(&mut camera, 1000);
+        camera.put(&f).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let stop = dexmouse()
+        .args(["episode", "stop", "--rig", "full", "--no-multicast-scouting", "--connect", &common::endpoint(p_rec)])
+        .output()
+        .unwrap();
+    assert!(stop.status.success(), "{}", String::from_utf8_lossy(&stop.stderr));
+    let start = dexmouse()
+        .args([
+            "episode",
+            "start",
+            "--rig",
+            "full",
+            "--task",
+            "second",
+            "--no-multicast-scouting",
+            "--connect",
+            &common::endpoint(p_rec),
+        ])
+        .output()
+        .unwrap();
+    assert!(start.status.success(), "{}", String::from_utf8_lossy(&start.stderr));
+    // Then frames until the disk is full and the recorder gives up.
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    while recorder.is_running() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the recorder kept running on a full disk: {}",
+            recorder.log_text()
+        );
+        let f = frame(&mut camera, 30_000);
+        let _ = camera.put(&f);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let status = recorder.child.wait().unwrap();
+    assert!(!status.success());
+    let log = recorder.log_text();
+    assert!(log.contains("No space left on device") && log.contains("episode-000002.mcap"), "{log}");
+    assert!(!log.contains("panicked"), "{log}");
+    // Episode 1 is whole: in the index, and read completely by the independent reader.
+    let index = std::fs::read_to_string(data.join("index.jsonl")).unwrap();
+    assert_eq!(index.lines().count(), 1, "{index}");
+    assert!(index.contains("\"task\":\"first\""));
+    let py = std::process::Command::new(python())
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_mcap.py"))
+        .arg(data.join("episode-000001.mcap"))
+        .output()
+        .unwrap();
+    assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
+    let py: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+    assert_eq!(py["has_summary"], true);
+    assert_eq!(py["counts"]["/dexmouse/full/camera/c"], 5);
+}

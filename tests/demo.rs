@@ -6,27 +6,15 @@
 mod common;
 
 use std::collections::BTreeMap;
-use std::path::Path;
 
 use common::{TempDir, python, run_demo};
-use dexmouse_protocol::codec::decode;
 use dexmouse_protocol::glove::GloveChannel;
-use dexmouse_protocol::net::{GloveSample, HandCommand, HandState};
+use dexmouse_protocol::link::{FeedbackFlags, GloveState};
 use dexmouse_retarget::Profile;
 use serde_json::Value;
 
 fn counts(v: &Value) -> BTreeMap<String, u64> {
     v.as_object().unwrap().iter().map(|(k, n)| (k.clone(), n.as_u64().unwrap())).collect()
-}
-
-fn messages(path: &Path) -> BTreeMap<String, Vec<Vec<u8>>> {
-    let bytes = std::fs::read(path).unwrap();
-    let mut out: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
-    for m in mcap::MessageStream::new(&bytes).unwrap() {
-        let m = m.unwrap();
-        out.entry(m.channel.topic.clone()).or_default().push(m.data.into_owned());
-    }
-    out
 }
 
 #[test]
@@ -55,63 +43,99 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
         assert!(rss[agent].as_f64().unwrap() > 1.0, "{agent}: {rss:?}");
     }
 
-    // The recording holds every channel, with exactly what was published.
+    // The recording holds every channel, with exactly what was published, plus what the recorder derives: the
+    // glove as a JointState and its clock estimates.
     let recorded = counts(&s["recorded_messages"]);
     let published = counts(&s["published_messages"]);
-    assert_eq!(recorded, published);
+    for (topic, n) in &published {
+        assert_eq!(recorded.get(topic), Some(n), "{topic}: recorded {recorded:?}");
+    }
+    assert_eq!(recorded["/dexmouse/demo/glove/joints"], published["/dexmouse/demo/glove/state"]);
+    assert!(recorded["/dexmouse/demo/recorder/clock"] >= 3, "clock estimates for edge, robot, recorder");
+    assert_eq!(recorded.len(), published.len() + 2, "{recorded:?}");
     for topic in ["glove/state", "glove/feedback", "hand/command", "hand/state", "health/edge", "health/robot"] {
         assert!(recorded.contains_key(&format!("/dexmouse/demo/{topic}")), "{topic} missing: {recorded:?}");
     }
 
-    // An independent reader (Python `mcap`) reads the same file completely.
+    // The independent readers (Python `mcap` and `mcap-ros2-support`) decode every message of the file.
     let path = s["recording"].as_str().unwrap();
     let out = std::process::Command::new(python())
         .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_mcap.py"))
-        .arg(path)
+        .args([path, "--decode"])
         .output()
         .unwrap();
     assert!(
         out.status.success(),
-        "the Python mcap reader failed (scripts/test.sh installs it): {}",
+        "the Python readers failed (scripts/test.sh installs them): {}",
         String::from_utf8_lossy(&out.stderr)
     );
     let py: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(counts(&py["counts"]), recorded);
+    assert!(py["encodings"].as_object().unwrap().values().all(|e| e == "cdr"), "{}", py["encodings"]);
     assert_eq!(py["has_summary"], true, "the file was finished cleanly");
     assert_eq!(py["statistics_count"].as_u64().unwrap(), recorded.values().sum::<u64>());
     assert!(py["sequences_increase"].as_object().unwrap().values().all(|v| v == true), "{py}");
+    let meta = &py["metadata"];
+    let episode = &meta["episode"];
+    assert_eq!((episode["task"].as_str(), episode["rig"].as_str()), (Some("demo"), Some("demo")));
+    assert_eq!(episode["mode"], "attached");
+    assert_eq!(meta["hand"]["profile"], "blue-robin");
+    assert!(meta["config/robot"]["json"].as_str().unwrap().contains("blue-robin"), "{meta}");
+    assert!(meta["config/edge"]["json"].as_str().unwrap().contains("feedback_timeout_ms"), "{meta}");
 
-    // The hand follows the glove: every command is the profile's retargeting of the glove frame it answers, and
-    // the measured index finger travels from open to the object.
-    let msgs = messages(Path::new(path));
+    // The hand follows the glove: command k is the profile's retargeting of glove frame k (the robot answers
+    // every frame, in order), and the measured index finger travels from open to the object.
     let profile = Profile::load("blue-robin").unwrap();
-    let gloves: BTreeMap<u32, GloveSample> = msgs["/dexmouse/demo/glove/state"]
-        .iter()
-        .map(|b| decode::<GloveSample>(b).unwrap())
-        .map(|g| (g.state.seq, g))
-        .collect();
+    let gloves = py["decoded"]["/dexmouse/demo/glove/state"].as_array().unwrap();
+    let commands = py["decoded"]["/dexmouse/demo/hand/command"].as_array().unwrap();
+    assert_eq!(gloves.len(), commands.len());
+    let names: Vec<&str> = commands[0]["name"].as_array().unwrap().iter().map(|n| n.as_str().unwrap()).collect();
+    assert_eq!(names, profile.joint_names(), "the hand's joints are named after the profile");
     let mut expected = vec![0.0; profile.joint_count()];
-    let mut checked = 0;
-    for b in &msgs["/dexmouse/demo/hand/command"] {
-        let cmd = decode::<HandCommand>(b).unwrap();
-        let glove = &gloves[&cmd.glove_seq];
-        profile.retarget(&glove.state, &mut expected);
-        for (got, want) in cmd.targets_rad.iter().zip(&expected) {
-            // The safety layer may only have slowed a target down, never moved it elsewhere.
-            assert!((got - want).abs() < 0.2, "seq {}: {got} vs {want}", cmd.glove_seq);
+    for (g, cmd) in gloves.iter().zip(commands) {
+        let mut state = sample_state();
+        for (i, t) in g["position_ticks"].as_array().unwrap().iter().enumerate() {
+            state.position_ticks[i] = t.as_i64().unwrap() as i32;
         }
-        checked += 1;
+        state.thumb_abduction_ticks = g["thumb_abduction_ticks"].as_f64().unwrap() as f32;
+        profile.retarget(&state, &mut expected);
+        for (got, want) in cmd["position"].as_array().unwrap().iter().zip(&expected) {
+            // The safety layer may only have slowed a target down, never moved it elsewhere.
+            assert!((got.as_f64().unwrap() as f32 - want).abs() < 0.2, "glove {}: {got} vs {want}", g["seq"]);
+        }
     }
-    assert_eq!(checked, glove);
     let index = profile.feedback_joint(GloveChannel::Index).unwrap();
-    let positions: Vec<f32> = msgs["/dexmouse/demo/hand/state"]
+    let positions: Vec<f32> = py["decoded"]["/dexmouse/demo/hand/state"]
+        .as_array()
+        .unwrap()
         .iter()
-        .map(|b| decode::<HandState>(b).unwrap().positions_rad[index])
+        .map(|m| m["position"][index].as_f64().unwrap() as f32)
         .collect();
     let (lo, hi) = positions.iter().fold((f32::MAX, f32::MIN), |(lo, hi), &q| (lo.min(q), hi.max(q)));
     let joint = &profile.joints[index];
     assert!((lo - joint.open_rad).abs() < 0.05, "the index opened: {lo}");
     assert!(hi > joint.open_rad + 0.4 * (joint.closed_rad - joint.open_rad), "the index closed: {hi}");
+    // Publish times are the sources' stamps on the recorder's clock: they precede their arrival by the delivery.
+    for m in gloves {
+        let lead_ns = m["log_time"].as_i64().unwrap() - m["publish_time"].as_i64().unwrap();
+        assert!((-1_000_000..50_000_000).contains(&lead_ns), "publish time {lead_ns} ns before arrival");
+    }
+}
+
+fn sample_state() -> GloveState {
+    GloveState {
+        seq: 0,
+        glove_time_us: 0,
+        position_ticks: [0; 5],
+        velocity_ticks_per_s: [0; 5],
+        current_ma: [0; 5],
+        goal_current_ma: [0; 5],
+        penetration_ticks: [0; 5],
+        thumb_abduction_raw_ticks: 0,
+        thumb_abduction_ticks: 0.0,
+        feedback_seq: 0,
+        feedback: FeedbackFlags::default(),
+    }
 }
 
 #[test]

@@ -159,6 +159,16 @@ pub fn run(
     let mut glove_pub = TypedPublisher::<GloveSample>::declare(session, &keys.glove_state(), Qos::Control)?;
     let mut health = HealthReporter::new(session, keys, AGENT)?;
     let _clock = dexmouse_net::clock::serve_clock(session, keys, AGENT)?;
+    let described = serde_json::json!({
+        "agent": AGENT,
+        "rig": keys.rig(),
+        "port": config.port.display().to_string(),
+        "baud": config.baud,
+        "feedback_timeout_ms": config.feedback_timeout.as_millis() as u64,
+        "protocol_version": PROTOCOL_VERSION,
+        "version": env!("CARGO_PKG_VERSION"),
+    });
+    let _config = dexmouse_net::clock::serve_static(session, &keys.config(AGENT), described.to_string().into_bytes())?;
     let shared = Arc::new(Mutex::new(Shared {
         writer: None,
         host_seq: 0,

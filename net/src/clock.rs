@@ -33,6 +33,7 @@ pub struct ClockResponder {
 /// Declares the clock queryable of `agent` on `keys`' rig.
 pub fn serve_clock(session: &zenoh::Session, keys: &RigKeys, agent: &str) -> Result<ClockResponder, NetError> {
     let key = keys.clock(agent);
+    let own = key.clone();
     let queryable = session
         .declare_queryable(key.clone())
         .callback(move |query| {
@@ -41,7 +42,8 @@ pub fn serve_clock(session: &zenoh::Session, keys: &RigKeys, agent: &str) -> Res
                 return;
             };
             let reply = ClockReply { t1_ns: request.t1_ns, t2_ns, t3_ns: unix_now_ns() };
-            let _ = query.reply(query.key_expr().clone(), encode_to_vec(&reply)).wait();
+            // Answer on our own key, not the query's (which may be a wildcard): the key names the agent.
+            let _ = query.reply(own.clone(), encode_to_vec(&reply)).wait();
         })
         .wait()
         .map_err(NetError::zenoh(format!("declaring the clock queryable {key}")))?;
@@ -105,6 +107,77 @@ pub fn probe(
         }
     }
     Ok(best)
+}
+
+/// Probes every agent of `keys`' rig at once (`dexmouse/<rig>/clock/*`), `samples` times, and keeps for each
+/// agent the estimate with the smallest round trip.
+pub fn probe_all(
+    session: &zenoh::Session,
+    keys: &RigKeys,
+    samples: usize,
+    timeout: Duration,
+) -> Result<std::collections::BTreeMap<String, ClockEstimate>, NetError> {
+    let mut best = std::collections::BTreeMap::<String, ClockEstimate>::new();
+    let prefix = keys.clock("");
+    for _ in 0..samples {
+        let t1_ns = unix_now_ns();
+        let replies = session
+            .get(keys.clock("*"))
+            .payload(encode_to_vec(&ClockRequest { t1_ns }))
+            .timeout(timeout)
+            .wait()
+            .map_err(NetError::zenoh("probing the rig's clocks"))?;
+        while let Ok(reply) = replies.recv() {
+            let t4_ns = unix_now_ns();
+            let Ok(sample) = reply.result() else { continue };
+            let Some(agent) = sample.key_expr().as_str().strip_prefix(prefix.as_str()) else { continue };
+            let Ok(r) = decode::<ClockReply>(&sample.payload().to_bytes()) else { continue };
+            if r.t1_ns != t1_ns {
+                continue;
+            }
+            let e = ClockEstimate::from_timestamps(r.t1_ns, r.t2_ns, r.t3_ns, t4_ns);
+            let slot = best.entry(agent.to_owned()).or_insert(e);
+            if e.rtt_ns < slot.rtt_ns {
+                *slot = e;
+            }
+        }
+    }
+    Ok(best)
+}
+
+/// Answers queries on `key` with fixed bytes (an agent's configuration, a hand's description) while it lives.
+pub struct StaticReply {
+    _queryable: zenoh::query::Queryable<()>,
+}
+
+/// Declares a queryable on `key` that answers every query with `payload`.
+pub fn serve_static(session: &zenoh::Session, key: &str, payload: Vec<u8>) -> Result<StaticReply, NetError> {
+    let own = key.to_owned();
+    let queryable = session
+        .declare_queryable(key.to_owned())
+        .callback(move |query| {
+            let _ = query.reply(own.clone(), payload.clone()).wait();
+        })
+        .wait()
+        .map_err(NetError::zenoh(format!("declaring the queryable {key}")))?;
+    Ok(StaticReply { _queryable: queryable })
+}
+
+/// Asks `selector` and returns every answer as (key, bytes), waiting at most `timeout`.
+pub fn query_all(
+    session: &zenoh::Session,
+    selector: &str,
+    timeout: Duration,
+) -> Result<Vec<(String, Vec<u8>)>, NetError> {
+    let replies =
+        session.get(selector).timeout(timeout).wait().map_err(NetError::zenoh(format!("querying {selector}")))?;
+    let mut out = Vec::new();
+    while let Ok(reply) = replies.recv() {
+        if let Ok(sample) = reply.result() {
+            out.push((sample.key_expr().as_str().to_owned(), sample.payload().to_bytes().into_owned()));
+        }
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

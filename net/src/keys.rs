@@ -6,8 +6,13 @@
 //! | `dexmouse/<rig>/glove/feedback` | `FeedbackCommand` | robot, one per glove frame |
 //! | `dexmouse/<rig>/hand/command` | `HandCommand` | robot, one per glove frame |
 //! | `dexmouse/<rig>/hand/state` | `HandState` | robot, at its loop rate |
+//! | `dexmouse/<rig>/wrist/pose` | `WristPose` | edge (the pose tracker) |
+//! | `dexmouse/<rig>/camera/<name>` | `CameraFrame` | edge (cameras) |
 //! | `dexmouse/<rig>/health/<agent>` | `Health` | every agent, once a second |
 //! | `dexmouse/<rig>/clock/<agent>` | queryable: `ClockRequest` → `ClockReply` | every agent |
+//! | `dexmouse/<rig>/config/<agent>` | queryable: the agent's configuration as JSON | every agent |
+//! | `dexmouse/<rig>/hand/info` | queryable: the hand's profile and joint names as JSON | robot |
+//! | `dexmouse/<rig>/recorder/episode` | queryable: episode control (`?action=start;task=…`) | recorder |
 
 use crate::NetError;
 
@@ -66,9 +71,54 @@ impl RigKeys {
         self.key(&format!("clock/{agent}"))
     }
 
+    /// The configuration queryable of `agent`.
+    pub fn config(&self, agent: &str) -> String {
+        self.key(&format!("config/{agent}"))
+    }
+
+    /// The hand's description (profile, joint names), a queryable of the robot agent.
+    pub fn hand_info(&self) -> String {
+        self.key("hand/info")
+    }
+
+    /// The recorder's episode control queryable.
+    pub fn episode_control(&self) -> String {
+        self.key("recorder/episode")
+    }
+
+    /// The recorder's own channel of clock estimates (a topic in recordings, not published).
+    pub fn recorder_clock(&self) -> String {
+        self.key("recorder/clock")
+    }
+
+    /// The wrist pose.
+    pub fn wrist_pose(&self) -> String {
+        self.key("wrist/pose")
+    }
+
+    /// Camera `name`'s frames.
+    pub fn camera(&self, name: &str) -> String {
+        self.key(&format!("camera/{name}"))
+    }
+
+    /// The stream part of one of this rig's keys (`glove/state` for `dexmouse/<rig>/glove/state`).
+    pub fn stream<'k>(&self, key: &'k str) -> Option<&'k str> {
+        key.strip_prefix(ROOT)?.strip_prefix('/')?.strip_prefix(self.rig.as_str())?.strip_prefix('/')
+    }
+
     /// Everything of this rig.
     pub fn all(&self) -> String {
         self.key("**")
+    }
+}
+
+/// Which agent publishes `stream` (whose clock its stamps are on), for the streams this stack defines.
+pub fn publisher_of(stream: &str) -> Option<&str> {
+    match stream {
+        "glove/state" | "wrist/pose" => Some("edge"),
+        s if s.starts_with("camera/") => Some("edge"),
+        "glove/feedback" | "hand/command" | "hand/state" => Some("robot"),
+        _ => stream.strip_prefix("health/"),
     }
 }
 
@@ -82,6 +132,11 @@ mod tests {
         assert_eq!(k.glove_state(), "dexmouse/lab-1/glove/state");
         assert_eq!(k.health("edge"), "dexmouse/lab-1/health/edge");
         assert_eq!(k.all(), "dexmouse/lab-1/**");
+        assert_eq!(k.stream("dexmouse/lab-1/hand/state"), Some("hand/state"));
+        assert_eq!(k.stream("dexmouse/lab-2/hand/state"), None);
+        assert_eq!(publisher_of("glove/state"), Some("edge"));
+        assert_eq!(publisher_of("health/recorder"), Some("recorder"));
+        assert_eq!(publisher_of("camera/left"), None);
         for bad in ["", "a/b", "a*", "with space", "x?y"] {
             assert!(RigKeys::new(bad).is_err(), "{bad:?}");
         }

@@ -89,11 +89,13 @@ impl ZenohArgs {
 }
 
 /// What the agents change from Zenoh's defaults when no configuration file is given (the files in `deploy/zenoh/`
-/// carry the same settings). The real-time queue holds a few more batches and a message waits up to 5 ms for a
+/// carry the same settings). The real-time and interactive-high queues (control and state streams) hold a few more
+/// batches and a message waits up to 5 ms for a
 /// free batch before it is dropped: on a loaded machine Zenoh's transmit task can be descheduled for longer than
 /// the default 1 ms, which otherwise drops glove frames although nothing is congested.
 pub const TUNING: &[(&str, &str)] = &[
     ("transport/link/tx/queue/size/real_time", "4"),
+    ("transport/link/tx/queue/size/interactive_high", "4"),
     ("transport/link/tx/queue/congestion_control/drop/wait_before_drop", "5000"),
 ];
 

@@ -116,6 +116,34 @@ pub struct JointFault {
 }
 net_message!(HandState, "dexmouse.HandState");
 
+/// The pose of the operator's wrist (a VIVE tracker, or the attached robot's mount), published by the edge.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WristPose {
+    /// Sequence and capture time.
+    pub header: Header,
+    /// The frame the pose is in (e.g. `vive_world`).
+    pub frame_id: String,
+    /// Position, m.
+    pub position_m: [f64; 3],
+    /// Orientation as a unit quaternion x, y, z, w.
+    pub orientation_xyzw: [f64; 4],
+}
+net_message!(WristPose, "dexmouse.WristPose");
+
+/// One compressed camera frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CameraFrame {
+    /// Sequence and capture time.
+    pub header: Header,
+    /// The camera's name (its frame id).
+    pub camera: String,
+    /// The compression (`jpeg`, `png`).
+    pub format: String,
+    /// The compressed image.
+    pub data: Vec<u8>,
+}
+net_message!(CameraFrame, "dexmouse.CameraFrame");
+
 /// The state of a link an agent depends on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum LinkState {

@@ -1,36 +1,47 @@
-//! The recorder: every stream of a rig, from any Zenoh peer, into an MCAP file.
+//! The recorder: every stream of a rig, from any Zenoh peer, into a dataset of MCAP episodes.
 //!
-//! It subscribes to `dexmouse/<rig>/**`, gives each key its own channel (the MCAP topic is the key with a leading
-//! `/`), and writes each sample with log time = its receive time here, and, for DEX-Mouse messages, publish time =
-//! the source's capture stamp and sequence = the source's sequence number, both read from the message's
-//! [`Header`]. Samples of other publishers are recorded raw with the encoding they carried, publish time = log
-//! time and a per-channel counter as sequence. Nothing received is dropped for not being understood.
+//! It subscribes to `dexmouse/<rig>/**` and writes each episode to its own file, one channel per stream: log time
+//! = receive time here; for DEX-Mouse messages, translated to ROS 2 ([`translate`]), publish time = the source's
+//! capture stamp brought onto the recorder's clock with the latest estimate of the source's clock ([`clock`
+//! probes](dexmouse_net::clock), recorded on their own channel), and sequence = the source's sequence number
+//! (gaps counted per stream). Samples of other publishers are recorded raw. Nothing received during an episode is
+//! dropped for not being understood.
 //!
-//! Zenoh's receive callback only copies the sample into a bounded queue (a full queue drops and counts, it never
-//! blocks Zenoh); a writer loop drains it into the file and flushes it every second, closing the current chunk, so
-//! a crash loses at most the last second. Ctrl-C finishes the file (summary and index) cleanly.
+//! Zenoh's receive callback only copies each sample into a bounded queue (a full queue drops and counts, it never
+//! blocks Zenoh); the writer loop drains it and flushes every second, closing the chunk, so a crash loses at most
+//! the last second ([`recover`] rebuilds the file). Episodes are started, stopped, discarded and marked through
+//! [`control`]; Ctrl-C finishes the current one cleanly.
 //!
 //! # Layout
-//! - [`run`]: the subscription and the writer loop.
-//! - [`writer`]: the MCAP side: channels, headers, flushing.
-//! - [`read`]: reading a recording back (per-channel counts), for summaries and tests.
-//! - [`recover`]: a complete, indexed copy of a recording whose writer died.
+//! - [`run`]: the subscription, the clock prober, the writer loop and its episodes.
+//! - [`translate`], [`ros2`], [`dexmouse_msgs`]: what is written for each stream.
+//! - [`writer`]: one MCAP file. [`episode`]: the dataset folder and its index.
+//! - [`control`]: episode commands. [`read`], [`recover`], [`inspect`]: reading recordings back.
 
+pub mod control;
+pub mod dexmouse_msgs;
+pub mod episode;
+pub mod inspect;
 pub mod read;
 pub mod recover;
 pub mod ros2;
+pub mod translate;
 pub mod writer;
 
+use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, TrySendError, sync_channel};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, TrySendError, channel, sync_channel};
 use std::time::{Duration, Instant};
 
+use dexmouse_net::clock::{ClockEstimate, probe_all, query_all};
 use dexmouse_net::telemetry::{AgentStats, HealthReporter};
 use dexmouse_net::zenoh::Wait;
 use dexmouse_net::{NetError, RigKeys, Shutdown, unix_now_ns};
-use dexmouse_protocol::net::{Header, LinkState};
+use dexmouse_protocol::net::LinkState;
+use episode::{Dataset, EpisodeEntry, Outcome};
+use translate::{Record, SchemaRef, Translator};
 use writer::{McapSink, Sample};
 
 /// The agent's name in health reports.
@@ -41,18 +52,36 @@ pub const AGENT: &str = "recorder";
 pub struct RecorderConfig {
     /// The rig to record.
     pub keys: RigKeys,
-    /// The folder recordings go to (created if missing).
+    /// The dataset folder (created if missing; numbering continues after what is there).
     pub out_dir: PathBuf,
+    /// The task label of episodes started without one.
+    pub task: String,
+    /// Start the first episode at once (else wait for a start command).
+    pub start_at_once: bool,
+    /// The collection mode written into each episode's metadata (`attached` or `teleoperation`).
+    pub mode: String,
     /// Samples that may wait between Zenoh and the disk before new ones are dropped (and counted).
     pub queue_capacity: usize,
     /// Flush (close the current chunk and write it out) at least this often.
     pub flush_interval: Duration,
+    /// Probe the agents' clocks this often.
+    pub clock_interval: Duration,
 }
 
 impl RecorderConfig {
-    /// Defaults: a queue of 65 536 samples, flushed every second.
+    /// Defaults: task "unlabelled", first episode at once, attached mode, a queue of 65 536 samples, flushed every
+    /// second, clocks probed every 2 s.
     pub fn new(keys: RigKeys, out_dir: PathBuf) -> Self {
-        Self { keys, out_dir, queue_capacity: 65_536, flush_interval: Duration::from_secs(1) }
+        Self {
+            keys,
+            out_dir,
+            task: "unlabelled".into(),
+            start_at_once: true,
+            mode: "attached".into(),
+            queue_capacity: 65_536,
+            flush_interval: Duration::from_secs(1),
+            clock_interval: Duration::from_secs(2),
+        }
     }
 }
 
@@ -72,16 +101,281 @@ pub enum RecorderError {
     },
 }
 
-/// Runs the recorder until `shutdown`; returns the recording's path and the recorder's stats.
+/// What the prober thread hands the writer.
+enum Probe {
+    Clocks(BTreeMap<String, ClockEstimate>),
+    Hand { profile: String, names: Vec<String> },
+}
+
+/// The episode being recorded.
+struct Current {
+    id: u64,
+    sink: McapSink,
+    task: String,
+    start_ns: u64,
+    outcome: Option<Outcome>,
+    /// Agents whose configuration is in this episode's metadata.
+    described: std::collections::HashSet<String>,
+    /// Whether the hand's description is.
+    hand_described: bool,
+}
+
+/// Everything the writer loop owns.
+struct Recorder<'a> {
+    config: &'a RecorderConfig,
+    session: &'a dexmouse_net::Session,
+    dataset: Dataset,
+    current: Option<Current>,
+    translator: Translator,
+    clocks: HashMap<String, ClockEstimate>,
+    hand_profile: Option<String>,
+    hand_asked: Option<Instant>,
+    last_file: Option<PathBuf>,
+    recorded: u64,
+    outside_episodes: u64,
+    episodes: u64,
+}
+
+impl Recorder<'_> {
+    fn start(&mut self, task: Option<String>) -> Result<serde_json::Value, String> {
+        if let Some(c) = &self.current {
+            return Err(format!("episode {} is already recording", c.id));
+        }
+        let (id, path) = self.dataset.next_episode();
+        let mut sink = McapSink::create(&path).map_err(|e| e.to_string())?;
+        let task = task.unwrap_or_else(|| self.config.task.clone());
+        let start_ns = unix_now_ns();
+        let meta = BTreeMap::from([
+            ("episode".to_owned(), id.to_string()),
+            ("task".to_owned(), task.clone()),
+            ("rig".to_owned(), self.config.keys.rig().to_owned()),
+            ("mode".to_owned(), self.config.mode.clone()),
+            ("software_version".to_owned(), concat!("dexmouse ", env!("CARGO_PKG_VERSION")).to_owned()),
+            ("start_ns".to_owned(), start_ns.to_string()),
+        ]);
+        sink.metadata("episode", meta).map_err(|e| e.to_string())?;
+        for (agent, e) in self.clocks.clone() {
+            self.write_clock(&mut sink, &agent, &e).map_err(|e| e.to_string())?;
+        }
+        tracing::info!("episode {id} ({task:?}) recording to {}", path.display());
+        self.current = Some(Current {
+            id,
+            sink,
+            task: task.clone(),
+            start_ns,
+            outcome: None,
+            described: Default::default(),
+            hand_described: false,
+        });
+        // The configurations of the agents already running; agents that join later are described when their
+        // first health report arrives.
+        let configs =
+            query_all(self.session, &self.config.keys.config("*"), Duration::from_millis(300)).unwrap_or_default();
+        self.describe(configs).map_err(|e| e.to_string())?;
+        self.describe_hand().map_err(|e| e.to_string())?;
+        Ok(serde_json::json!({ "ok": true, "episode": id, "task": task, "file": path.display().to_string() }))
+    }
+
+    fn stop(&mut self) -> Result<serde_json::Value, String> {
+        let c = self.current.take().ok_or("no episode is recording")?;
+        let path = c.sink.path().to_path_buf();
+        let summary = c.sink.finish().map_err(|e| e.to_string())?;
+        let end_ns = unix_now_ns();
+        let entry = EpisodeEntry {
+            id: c.id,
+            file: path.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
+            task: c.task,
+            outcome: c.outcome,
+            rig: self.config.keys.rig().to_owned(),
+            start_ns: c.start_ns,
+            end_ns,
+            duration_s: end_ns.saturating_sub(c.start_ns) as f64 / 1e9,
+            streams: summary.streams,
+        };
+        let gaps: u64 = entry.streams.values().map(|s| s.gaps).sum();
+        tracing::info!(
+            "episode {} finished: {:.1} s, {} messages on {} channels, {gaps} gaps",
+            c.id,
+            entry.duration_s,
+            summary.messages,
+            summary.channels
+        );
+        let reply = serde_json::json!({ "ok": true, "episode": c.id, "messages": summary.messages, "gaps": gaps,
+            "duration_s": entry.duration_s, "file": path.display().to_string() });
+        self.dataset.add(entry).map_err(|e| e.to_string())?;
+        self.last_file = Some(path);
+        self.episodes += 1;
+        Ok(reply)
+    }
+
+    fn discard(&mut self) -> Result<serde_json::Value, String> {
+        if let Some(c) = self.current.take() {
+            let path = c.sink.path().to_path_buf();
+            let _ = c.sink.finish();
+            let _ = std::fs::remove_file(&path);
+            tracing::info!("episode {} discarded", c.id);
+            return Ok(serde_json::json!({ "ok": true, "discarded": c.id }));
+        }
+        match self.dataset.discard_last().map_err(|e| e.to_string())? {
+            Some(id) => {
+                tracing::info!("episode {id} discarded");
+                Ok(serde_json::json!({ "ok": true, "discarded": id }))
+            }
+            None => Err("no episode to discard".into()),
+        }
+    }
+
+    fn execute(&mut self, command: control::Command) -> Result<serde_json::Value, String> {
+        use control::Command;
+        match command {
+            Command::Start { task } => self.start(task),
+            Command::Stop => self.stop(),
+            Command::Toggle if self.current.is_some() => self.stop(),
+            Command::Toggle => self.start(None),
+            Command::Discard => self.discard(),
+            Command::Mark { outcome } => match &mut self.current {
+                Some(c) => {
+                    c.outcome = Some(outcome);
+                    Ok(serde_json::json!({ "ok": true, "episode": c.id, "outcome": outcome }))
+                }
+                None => match self.dataset.mark_last(outcome).map_err(|e| e.to_string())? {
+                    Some(id) => Ok(serde_json::json!({ "ok": true, "episode": id, "outcome": outcome })),
+                    None => Err("no episode to mark".into()),
+                },
+            },
+            Command::Rerecord => {
+                let task = match &self.current {
+                    Some(c) => Some(c.task.clone()),
+                    None => self.dataset.entries().last().map(|e| e.task.clone()),
+                };
+                self.discard()?;
+                self.start(task)
+            }
+            Command::Quit => Ok(serde_json::json!({ "ok": true, "quitting": true })),
+        }
+    }
+
+    fn write_clock(&mut self, sink: &mut McapSink, agent: &str, e: &ClockEstimate) -> Result<(), RecorderError> {
+        let rec = Record {
+            topic: format!("/{}", self.config.keys.recorder_clock()),
+            schema: Some(SchemaRef {
+                name: dexmouse_msgs::CLOCK_ESTIMATE.name,
+                encoding: ros2::SCHEMA_ENCODING,
+                text: dexmouse_msgs::CLOCK_ESTIMATE.text.as_str(),
+            }),
+            message_encoding: ros2::MESSAGE_ENCODING.to_owned(),
+            data: dexmouse_msgs::clock_estimate(agent, e),
+            seq: None,
+            stamp_ns: Some(e.at_ns),
+            source: None,
+        };
+        sink.write(&rec, e.at_ns, e.at_ns)
+    }
+
+    fn on_probe(&mut self, p: Probe) -> Result<(), RecorderError> {
+        match p {
+            Probe::Clocks(estimates) => {
+                for (agent, e) in estimates {
+                    if let Some(mut c) = self.current.take() {
+                        let r = self.write_clock(&mut c.sink, &agent, &e);
+                        self.current = Some(c);
+                        r?;
+                    }
+                    self.clocks.insert(agent, e);
+                }
+            }
+            Probe::Hand { profile, names } => {
+                self.translator.set_hand_names(names);
+                self.hand_profile = Some(profile);
+                self.describe_hand()?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes agents' configurations (query answers `(key, json)`) into the current episode's metadata, once each.
+    fn describe(&mut self, configs: Vec<(String, Vec<u8>)>) -> Result<(), RecorderError> {
+        let prefix = self.config.keys.config("");
+        let Some(c) = self.current.as_mut() else { return Ok(()) };
+        for (key, json) in configs {
+            let agent = key.strip_prefix(&prefix).unwrap_or(&key).to_owned();
+            if c.described.insert(agent.clone()) {
+                let entry = BTreeMap::from([("json".to_owned(), String::from_utf8_lossy(&json).into_owned())]);
+                c.sink.metadata(&format!("config/{agent}"), entry)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the hand's description into the current episode's metadata, once known.
+    fn describe_hand(&mut self) -> Result<(), RecorderError> {
+        let (Some(c), Some(profile)) = (self.current.as_mut(), self.hand_profile.as_ref()) else { return Ok(()) };
+        if !c.hand_described {
+            c.hand_described = true;
+            let entry = BTreeMap::from([
+                ("profile".to_owned(), profile.clone()),
+                ("joint_names".to_owned(), self.translator.hand_names().join(",")),
+            ]);
+            c.sink.metadata("hand", entry)?;
+        }
+        Ok(())
+    }
+
+    fn on_sample(&mut self, s: &Sample) -> Result<(), RecorderError> {
+        if self.current.is_none() {
+            self.outside_episodes += 1;
+            return Ok(());
+        }
+        // An agent seen for the first time in this episode: record how it is configured.
+        if let Some(agent) = self.config.keys.stream(&s.key).and_then(|st| st.strip_prefix("health/")) {
+            if self.current.as_ref().is_some_and(|c| !c.described.contains(agent)) {
+                let answers = query_all(self.session, &self.config.keys.config(agent), Duration::from_millis(300))
+                    .unwrap_or_default();
+                if answers.is_empty() {
+                    // Not every publisher describes itself; do not ask again in this episode.
+                    if let Some(c) = self.current.as_mut() {
+                        c.described.insert(agent.to_owned());
+                    }
+                }
+                self.describe(answers)?;
+            }
+        }
+        // The hand's joint names are needed before its first JointState: ask the robot (at most once a second).
+        let is_hand = self.config.keys.stream(&s.key).is_some_and(|st| st.starts_with("hand/"));
+        if is_hand
+            && !self.translator.has_hand_names()
+            && self.hand_asked.is_none_or(|t| t.elapsed() > Duration::from_secs(1))
+        {
+            self.hand_asked = Some(Instant::now());
+            let info =
+                query_all(self.session, &self.config.keys.hand_info(), Duration::from_millis(300)).unwrap_or_default();
+            if let Some((profile, names)) = info.first().and_then(|(_, b)| hand_info(b)) {
+                self.on_probe(Probe::Hand { profile, names })?;
+            }
+        }
+        let Some(c) = self.current.as_mut() else { return Ok(()) };
+        for rec in self.translator.translate(s) {
+            let publish_ns = match (rec.stamp_ns, rec.source.as_deref().and_then(|a| self.clocks.get(a))) {
+                (Some(stamp), Some(clock)) => clock.to_local_ns(stamp),
+                (Some(stamp), None) => stamp,
+                (None, _) => s.received_ns,
+            };
+            c.sink.write(&rec, s.received_ns, publish_ns)?;
+            self.recorded += 1;
+        }
+        Ok(())
+    }
+}
+
+/// Runs the recorder until `shutdown` (or a quit command); returns the last episode's file (or the dataset folder)
+/// and the recorder's stats.
 pub fn run(
     config: RecorderConfig,
     session: &dexmouse_net::Session,
     shutdown: &Shutdown,
 ) -> Result<(PathBuf, AgentStats), RecorderError> {
-    let path = config.out_dir.join(format!("{}-{}.mcap", config.keys.rig(), utc_timestamp(unix_now_ns())));
-    let mut sink = McapSink::create(&path)?;
-    tracing::info!("recording dexmouse/{}/** to {}", config.keys.rig(), path.display());
-
+    let dataset = Dataset::open(&config.out_dir)?;
+    tracing::info!("recording dexmouse/{}/** into the dataset {}", config.keys.rig(), config.out_dir.display());
     let (tx, rx) = sync_channel::<Sample>(config.queue_capacity);
     let dropped = Arc::new(AtomicU64::new(0));
     let drop_logged = Arc::new(AtomicBool::new(false));
@@ -106,30 +400,100 @@ pub fn run(
         .map_err(|e| NetError::Zenoh { context: "subscribing to the rig".into(), source: e })?;
     let mut health = HealthReporter::new(session, &config.keys, AGENT)?;
     let _clock = dexmouse_net::clock::serve_clock(session, &config.keys, AGENT)?;
+    let (control_tx, control_rx) = channel::<control::Request>();
+    let _control = control::serve(session, &config.keys, control_tx.clone())?;
+    let _keyboard = if std::io::IsTerminal::is_terminal(&std::io::stdin()) {
+        let k = control::keyboard::start(control_tx.clone());
+        if k.is_some() {
+            tracing::info!("{}", control::keyboard::HELP);
+        }
+        k
+    } else {
+        None
+    };
+    let (probe_tx, probe_rx) = channel::<Probe>();
+    let prober = {
+        let (session, keys, stop, interval) =
+            (session.clone(), config.keys.clone(), shutdown.clone(), config.clock_interval);
+        std::thread::spawn(move || {
+            let mut have_names = false;
+            loop {
+                if let Ok(e) = probe_all(&session, &keys, 5, Duration::from_millis(200)) {
+                    if !e.is_empty() && probe_tx.send(Probe::Clocks(e)).is_err() {
+                        break;
+                    }
+                }
+                if !have_names {
+                    let info = query_all(&session, &keys.hand_info(), Duration::from_millis(200)).unwrap_or_default();
+                    if let Some((profile, names)) = info.first().and_then(|(_, b)| hand_info(b)) {
+                        have_names = probe_tx.send(Probe::Hand { profile, names }).is_ok();
+                    }
+                }
+                if stop.sleep(interval) {
+                    break;
+                }
+            }
+        })
+    };
 
-    let result = write_loop(&config, &rx, &mut sink, &mut health, &dropped, shutdown);
-    // Stop receiving, then write what is still queued.
-    drop(subscriber);
-    while let Ok(s) = rx.try_recv() {
-        sink.write(s)?;
+    let mut rec = Recorder {
+        config: &config,
+        session,
+        dataset,
+        current: None,
+        translator: Translator::new(config.keys.clone()),
+        clocks: HashMap::new(),
+        hand_profile: None,
+        hand_asked: None,
+        last_file: None,
+        recorded: 0,
+        outside_episodes: 0,
+        episodes: 0,
+    };
+    // Give the first clock probe (and the hand's description) a moment, so the first episode starts aligned.
+    if let Ok(p) = probe_rx.recv_timeout(Duration::from_millis(500)) {
+        rec.on_probe(p)?;
     }
-    let summary = sink.finish()?;
+    if config.start_at_once {
+        rec.start(None).map_err(|reason| RecorderError::Io { path: config.out_dir.display().to_string(), reason })?;
+    }
+    let result = write_loop(&mut rec, &rx, &control_rx, &probe_rx, &mut health, &dropped, shutdown);
+    drop(subscriber);
+    // Write what is still queued, then finish the episode.
+    while let Ok(s) = rx.try_recv() {
+        rec.on_sample(&s)?;
+    }
+    if rec.current.is_some() {
+        rec.stop().map_err(|reason| RecorderError::Io { path: config.out_dir.display().to_string(), reason })?;
+    }
+    shutdown.trigger();
+    let _ = prober.join();
     result?;
 
     let mut stats = AgentStats::new(AGENT);
-    stats.counters.insert("recorded".into(), summary.messages);
+    stats.counters.insert("recorded".into(), rec.recorded);
     stats.counters.insert("dropped".into(), dropped.load(Ordering::Relaxed));
-    stats.counters.insert("channels".into(), summary.channels);
+    stats.counters.insert("outside_episodes".into(), rec.outside_episodes);
+    stats.counters.insert("episodes".into(), rec.episodes);
     let (health_key, health_count) = health.published();
     stats.published.insert(health_key, health_count);
-    tracing::info!("wrote {} messages on {} channels to {}", summary.messages, summary.channels, path.display());
+    let path = rec.last_file.clone().unwrap_or_else(|| config.out_dir.clone());
     Ok((path, stats))
 }
 
+/// The robot's `hand/info`: its profile's name and joint names.
+fn hand_info(json: &[u8]) -> Option<(String, Vec<String>)> {
+    let v: serde_json::Value = serde_json::from_slice(json).ok()?;
+    let names =
+        v.get("joint_names")?.as_array()?.iter().map(|n| n.as_str().map(str::to_owned)).collect::<Option<_>>()?;
+    Some((v.get("profile")?.as_str()?.to_owned(), names))
+}
+
 fn write_loop(
-    config: &RecorderConfig,
+    rec: &mut Recorder<'_>,
     rx: &Receiver<Sample>,
-    sink: &mut McapSink,
+    control_rx: &Receiver<control::Request>,
+    probe_rx: &Receiver<Probe>,
     health: &mut HealthReporter,
     dropped: &AtomicU64,
     shutdown: &Shutdown,
@@ -137,57 +501,43 @@ fn write_loop(
     let mut last_flush = Instant::now();
     while !shutdown.is_triggered() {
         match rx.recv_timeout(Duration::from_millis(50)) {
-            Ok(s) => sink.write(s)?,
+            Ok(s) => rec.on_sample(&s)?,
             Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => break,
         }
+        while let Ok(p) = probe_rx.try_recv() {
+            rec.on_probe(p)?;
+        }
+        while let Ok(request) = control_rx.try_recv() {
+            let quit = request.command == control::Command::Quit;
+            let result = rec.execute(request.command.clone());
+            request.answer(result);
+            if quit {
+                return Ok(());
+            }
+        }
         let now = Instant::now();
-        if now.duration_since(last_flush) >= config.flush_interval {
-            sink.flush()?;
+        if now.duration_since(last_flush) >= rec.config.flush_interval {
+            if let Some(c) = rec.current.as_mut() {
+                c.sink.flush()?;
+            }
             last_flush = now;
         }
-        health.tick(now, LinkState::Up, || {
+        let link = if rec.current.is_some() { LinkState::Up } else { LinkState::Stale };
+        health.tick(now, link, || {
             vec![
-                ("recorded".to_owned(), sink.messages()),
+                ("recorded".to_owned(), rec.recorded),
                 ("dropped".to_owned(), dropped.load(Ordering::Relaxed)),
-                ("channels".to_owned(), sink.channel_count()),
+                ("episodes".to_owned(), rec.episodes),
+                ("recording".to_owned(), u64::from(rec.current.is_some())),
             ]
         });
     }
     Ok(())
 }
 
-/// Reads the [`Header`] that begins every DEX-Mouse message.
-pub fn dexmouse_header(encoding: &str, payload: &[u8]) -> Option<Header> {
+/// Reads the [`dexmouse_protocol::net::Header`] that begins every DEX-Mouse message.
+pub fn dexmouse_header(encoding: &str, payload: &[u8]) -> Option<dexmouse_protocol::net::Header> {
     encoding.strip_prefix(dexmouse_protocol::net::ENCODING_PREFIX)?.strip_prefix(';')?;
-    dexmouse_protocol::codec::decode_prefix::<Header>(payload).ok().map(|(h, _)| h)
-}
-
-/// `YYYYMMDDTHHMMSSZ` for a Unix time in ns (UTC, proleptic Gregorian).
-pub fn utc_timestamp(unix_ns: u64) -> String {
-    let secs = unix_ns / 1_000_000_000;
-    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
-    // Howard Hinnant's civil_from_days.
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
-    format!("{year:04}{month:02}{day:02}T{:02}{:02}{:02}Z", rem / 3600, rem % 3600 / 60, rem % 60)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn timestamps_are_utc_calendar_dates() {
-        assert_eq!(utc_timestamp(0), "19700101T000000Z");
-        assert_eq!(utc_timestamp(951_782_400_000_000_000), "20000229T000000Z");
-        assert_eq!(utc_timestamp(1_798_761_599_000_000_000), "20261231T235959Z");
-    }
+    dexmouse_protocol::codec::decode_prefix::<dexmouse_protocol::net::Header>(payload).ok().map(|(h, _)| h)
 }

@@ -1,4 +1,4 @@
-//! The MCAP side of the recorder.
+//! The MCAP side of the recorder: one file, one channel per topic, counts and gaps per stream.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -7,7 +7,8 @@ use std::path::{Path, PathBuf};
 
 use mcap::records::MessageHeader;
 
-use crate::{RecorderError, dexmouse_header};
+use crate::RecorderError;
+use crate::translate::Record;
 
 /// A sample as it arrived.
 #[derive(Debug, Clone)]
@@ -27,20 +28,33 @@ struct Channel {
     next_seq: u32,
 }
 
+/// What one stream of a recording holds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct StreamCount {
+    /// Messages written.
+    pub count: u64,
+    /// Sequence numbers missing between consecutive messages (lost on the way).
+    pub gaps: u64,
+}
+
 /// What was written.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SinkSummary {
     /// Messages written.
     pub messages: u64,
     /// Channels created.
     pub channels: u64,
+    /// Per topic.
+    pub streams: BTreeMap<String, StreamCount>,
 }
 
-/// An MCAP file being written: one channel per key.
+/// An MCAP file being written: one channel per topic.
 pub struct McapSink {
     path: PathBuf,
     writer: mcap::Writer<BufWriter<File>>,
     channels: HashMap<String, Channel>,
+    streams: BTreeMap<String, StreamCount>,
+    last_seq: HashMap<String, u64>,
     messages: u64,
 }
 
@@ -57,15 +71,34 @@ impl McapSink {
         let file = File::create(path).map_err(|e| io_err(format!("cannot create the recording: {e}")))?;
         let writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Lz4))
-            .profile("")
+            .profile("ros2")
             .library(concat!("dexmouse-recorder ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
             .map_err(|e| io_err(format!("cannot start the recording: {e}")))?;
-        Ok(Self { path: path.to_path_buf(), writer, channels: HashMap::new(), messages: 0 })
+        Ok(Self {
+            path: path.to_path_buf(),
+            writer,
+            channels: HashMap::new(),
+            streams: BTreeMap::new(),
+            last_seq: HashMap::new(),
+            messages: 0,
+        })
     }
 
-    fn err(&self, what: &str, e: impl std::fmt::Display) -> RecorderError {
-        RecorderError::Io { path: self.path.display().to_string(), reason: format!("{what}: {e}") }
+    fn err(&self, what: &str, e: impl std::error::Error) -> RecorderError {
+        // The mcap crate's errors hide their cause ("I/O error from writing"): name it (e.g. no space left).
+        let mut reason = format!("{what}: {e}");
+        let mut source = e.source();
+        while let Some(cause) = source {
+            reason.push_str(&format!(": {cause}"));
+            source = cause.source();
+        }
+        RecorderError::Io { path: self.path.display().to_string(), reason }
+    }
+
+    /// The file.
+    pub fn path(&self) -> &Path {
+        &self.path
     }
 
     /// Messages written so far.
@@ -78,35 +111,47 @@ impl McapSink {
         self.channels.len() as u64
     }
 
-    /// Writes one sample, creating its channel on first sight.
-    pub fn write(&mut self, s: Sample) -> Result<(), RecorderError> {
-        let header = dexmouse_header(&s.encoding, &s.payload);
-        if !self.channels.contains_key(&s.key) {
-            let (message_encoding, type_name) = match s.encoding.split_once(';') {
-                Some((prefix, ty)) if header.is_some() => (prefix.strip_prefix("application/").unwrap_or(prefix), ty),
-                _ => (s.encoding.as_str(), ""),
+    /// Per-topic counts and gaps so far.
+    pub fn streams(&self) -> &BTreeMap<String, StreamCount> {
+        &self.streams
+    }
+
+    /// Writes a metadata record.
+    pub fn metadata(&mut self, name: &str, entries: BTreeMap<String, String>) -> Result<(), RecorderError> {
+        let m = mcap::records::Metadata { name: name.to_owned(), metadata: entries };
+        self.writer.write_metadata(&m).map_err(|e| self.err("writing metadata", e))
+    }
+
+    /// Writes one record received at `log_time_ns`, with `publish_time_ns` on the recorder's clock.
+    pub fn write(&mut self, rec: &Record, log_time_ns: u64, publish_time_ns: u64) -> Result<(), RecorderError> {
+        if !self.channels.contains_key(&rec.topic) {
+            let schema_id = match rec.schema {
+                Some(s) => self
+                    .writer
+                    .add_schema(s.name, s.encoding, s.text.as_bytes())
+                    .map_err(|e| self.err("adding a schema", e))?,
+                None => 0,
             };
-            let mut metadata = BTreeMap::new();
-            metadata.insert("zenoh_key".to_owned(), s.key.clone());
-            metadata.insert("zenoh_encoding".to_owned(), s.encoding.clone());
-            if !type_name.is_empty() {
-                metadata.insert("type".to_owned(), type_name.to_owned());
-            }
-            let topic = format!("/{}", s.key);
             let id = self
                 .writer
-                .add_channel(0, &topic, message_encoding, &metadata)
+                .add_channel(schema_id, &rec.topic, &rec.message_encoding, &BTreeMap::new())
                 .map_err(|e| self.err("adding a channel", e))?;
-            self.channels.insert(s.key.clone(), Channel { id, next_seq: 0 });
+            self.channels.insert(rec.topic.clone(), Channel { id, next_seq: 0 });
         }
-        let Some(ch) = self.channels.get_mut(&s.key) else { return Ok(()) };
-        let (sequence, publish_time) = match header {
-            Some(h) => (h.seq as u32, h.stamp_ns),
-            None => (ch.next_seq, s.received_ns),
-        };
+        let Some(ch) = self.channels.get_mut(&rec.topic) else { return Ok(()) };
+        let sequence = rec.seq.map_or(ch.next_seq, |s| s as u32);
         ch.next_seq = ch.next_seq.wrapping_add(1);
-        let mh = MessageHeader { channel_id: ch.id, sequence, log_time: s.received_ns, publish_time };
-        self.writer.write_to_known_channel(&mh, &s.payload).map_err(|e| self.err("writing", e))?;
+        let channel_id = ch.id;
+        let stream = self.streams.entry(rec.topic.clone()).or_default();
+        stream.count += 1;
+        if let Some(seq) = rec.seq {
+            if let Some(last) = self.last_seq.insert(rec.topic.clone(), seq) {
+                // A source that restarted counts from 0 again: not a gap.
+                stream.gaps += seq.saturating_sub(last).saturating_sub(1);
+            }
+        }
+        let mh = MessageHeader { channel_id, sequence, log_time: log_time_ns, publish_time: publish_time_ns };
+        self.writer.write_to_known_channel(&mh, &rec.data).map_err(|e| self.err("writing", e))?;
         self.messages += 1;
         Ok(())
     }
@@ -119,64 +164,79 @@ impl McapSink {
     /// Writes the summary and index and closes the file.
     pub fn finish(mut self) -> Result<SinkSummary, RecorderError> {
         self.writer.finish().map_err(|e| self.err("finishing", e))?;
-        Ok(SinkSummary { messages: self.messages, channels: self.channels.len() as u64 })
+        Ok(SinkSummary { messages: self.messages, channels: self.channels.len() as u64, streams: self.streams })
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use dexmouse_net::RigKeys;
     use dexmouse_protocol::codec::encode_to_vec;
     use dexmouse_protocol::net::{Header, Health, LinkState, NetMessage};
 
     use super::*;
+    use crate::translate::Translator;
 
     #[test]
-    fn our_messages_keep_their_stamps_and_foreign_ones_are_kept_raw() {
+    fn our_messages_become_ros2_and_foreign_ones_are_kept_raw() {
         let path = std::env::temp_dir().join(format!("dexmouse-sink-{}.mcap", std::process::id()));
         let mut sink = McapSink::create(&path).unwrap();
-        let health = Health {
-            header: Header { seq: 7, stamp_ns: 1_000 },
+        let t = Translator::new(RigKeys::new("r").unwrap());
+        let health = |seq| Health {
+            header: Header { seq, stamp_ns: 1_000 + seq },
             agent: "edge".into(),
             link: LinkState::Up,
             uptime_s: 1.0,
-            counters: vec![],
+            counters: vec![("frames".into(), 3)],
         };
-        let ours = |received_ns| Sample {
-            key: "dexmouse/r/health/edge".into(),
-            encoding: Health::ENCODING.into(),
-            payload: encode_to_vec(&health),
-            received_ns,
-        };
-        sink.write(ours(5_000)).unwrap();
-        for i in 0..3 {
-            let foreign = Sample {
-                key: "dexmouse/r/other".into(),
-                encoding: "text/plain".into(),
-                payload: format!("hello {i}").into_bytes(),
-                received_ns: 9_000 + i,
+        for seq in [0u64, 1, 4] {
+            let s = Sample {
+                key: "dexmouse/r/health/edge".into(),
+                encoding: Health::ENCODING.into(),
+                payload: encode_to_vec(&health(seq)),
+                received_ns: 5_000 + seq,
             };
-            sink.write(foreign).unwrap();
+            for rec in t.translate(&s) {
+                assert_eq!(rec.source.as_deref(), Some("edge"));
+                sink.write(&rec, s.received_ns, rec.stamp_ns.unwrap()).unwrap();
+            }
         }
-        // A payload claiming to be ours but too short for a header is still recorded, raw.
-        sink.write(Sample { payload: vec![0xFF], ..ours(6_000) }).unwrap();
+        let foreign = Sample {
+            key: "dexmouse/r/other".into(),
+            encoding: "text/plain".into(),
+            payload: b"hello".to_vec(),
+            received_ns: 9_000,
+        };
+        for rec in t.translate(&foreign) {
+            sink.write(&rec, foreign.received_ns, foreign.received_ns).unwrap();
+        }
+        // A payload claiming to be ours but malformed is still recorded, raw.
+        let bad = Sample {
+            key: "dexmouse/r/health/robot".into(),
+            encoding: Health::ENCODING.into(),
+            payload: vec![0xFF],
+            received_ns: 9_500,
+        };
+        for rec in t.translate(&bad) {
+            assert!(rec.schema.is_none());
+            sink.write(&rec, 9_500, 9_500).unwrap();
+        }
         sink.flush().unwrap();
-        assert_eq!(sink.finish().unwrap(), SinkSummary { messages: 5, channels: 2 });
+        let summary = sink.finish().unwrap();
+        assert_eq!((summary.messages, summary.channels), (5, 3));
+        assert_eq!(summary.streams["/dexmouse/r/health/edge"], StreamCount { count: 3, gaps: 2 });
 
         let bytes = std::fs::read(&path).unwrap();
         let msgs: Vec<_> = mcap::MessageStream::new(&bytes).unwrap().map(Result::unwrap).collect();
-        assert_eq!(msgs.len(), 5);
         let first = &msgs[0];
-        assert_eq!(first.channel.topic, "/dexmouse/r/health/edge");
-        assert_eq!(first.channel.message_encoding, "postcard");
-        assert_eq!(first.channel.metadata["type"], "dexmouse.Health");
-        assert_eq!((first.sequence, first.publish_time, first.log_time), (7, 1_000, 5_000));
-        let foreign: Vec<_> = msgs.iter().filter(|m| m.channel.topic == "/dexmouse/r/other").collect();
-        assert_eq!(foreign.len(), 3);
-        assert_eq!(foreign[2].channel.message_encoding, "text/plain");
-        assert_eq!((foreign[2].sequence, foreign[2].publish_time), (2, 9_002));
-        assert_eq!(&foreign[2].data[..], b"hello 2");
-        let short = msgs.iter().find(|m| m.data.len() == 1).unwrap();
-        assert_eq!(short.publish_time, 6_000);
+        assert_eq!(first.channel.message_encoding, "cdr");
+        let schema = first.channel.schema.as_ref().unwrap();
+        assert_eq!((schema.name.as_str(), schema.encoding.as_str()), ("dexmouse_msgs/msg/Health", "ros2msg"));
+        assert!(std::str::from_utf8(&schema.data).unwrap().contains("MSG: std_msgs/Header"));
+        assert_eq!((first.sequence, first.publish_time, first.log_time), (0, 1_000, 5_000));
+        let raw = msgs.iter().find(|m| m.channel.topic == "/dexmouse/r/other").unwrap();
+        assert_eq!((raw.channel.message_encoding.as_str(), &raw.data[..]), ("text/plain", &b"hello"[..]));
+        assert!(raw.channel.schema.is_none());
         std::fs::remove_file(&path).unwrap();
     }
 }

@@ -148,6 +148,20 @@ pub fn run<H: HandDriver>(
     let mut feedback_pub = TypedPublisher::<FeedbackCommand>::declare(session, &keys.glove_feedback(), Qos::Control)?;
     let mut health = HealthReporter::new(session, keys, AGENT)?;
     let _clock = dexmouse_net::clock::serve_clock(session, keys, AGENT)?;
+    let described = serde_json::json!({
+        "agent": AGENT,
+        "rig": keys.rig(),
+        "hand": profile.name,
+        "joints": n,
+        "rate_hz": config.rate_hz,
+        "stale_after_ms": config.stale_after.as_millis() as u64,
+        "feedback": config.feedback,
+        "max_velocity_rad_s": config.max_velocity_rad_s,
+        "version": env!("CARGO_PKG_VERSION"),
+    });
+    let _config = dexmouse_net::clock::serve_static(session, &keys.config(AGENT), described.to_string().into_bytes())?;
+    let info = serde_json::json!({ "profile": profile.name, "joint_names": profile.joint_names() });
+    let _info = dexmouse_net::clock::serve_static(session, &keys.hand_info(), info.to_string().into_bytes())?;
 
     let mut c = Counters::default();
     let (tx, rx) = sync_channel::<Received<GloveSample>>(256);

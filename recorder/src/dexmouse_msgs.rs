@@ -1,0 +1,88 @@
+//! The recorder's own ROS 2 types beyond [`crate::ros2`]: agent health and the clock estimates it makes.
+
+use std::sync::LazyLock;
+
+use dexmouse_net::clock::ClockEstimate;
+use dexmouse_protocol::net::{Header, Health, LinkState};
+
+use crate::ros2::{CdrWriter, FORCE_FEEDBACK, write_header};
+
+/// A schema whose text is built once at start-up (its dependencies are those of every type with a header).
+pub struct OwnedSchema {
+    /// The type's name.
+    pub name: &'static str,
+    /// The ros2msg text with its dependencies.
+    pub text: LazyLock<String>,
+}
+
+/// `type` text followed by the `std_msgs/Header` dependencies, as in every schema of [`crate::ros2`].
+fn with_header_deps(own: &str) -> String {
+    let deps = FORCE_FEEDBACK.text.find("\n=====").map_or("", |i| &FORCE_FEEDBACK.text[i..]);
+    format!("{own}{deps}")
+}
+
+/// `dexmouse_msgs/msg/Health`: an agent's once-a-second report.
+pub static HEALTH: OwnedSchema = OwnedSchema {
+    name: "dexmouse_msgs/msg/Health",
+    text: LazyLock::new(|| {
+        with_header_deps(
+            "# An agent's health, published once a second on dexmouse/<rig>/health/<agent>.
+std_msgs/Header header
+uint64 stream_seq
+string agent
+# 0 up, 1 down (retrying), 2 connected but stale.
+uint8 link
+float64 uptime_s
+# Monotonic counters, by name.
+string[] counter_names
+uint64[] counter_values
+",
+        )
+    }),
+};
+
+/// `dexmouse_msgs/msg/ClockEstimate`: one estimate of an agent's clock against the recorder's.
+pub static CLOCK_ESTIMATE: OwnedSchema = OwnedSchema {
+    name: "dexmouse_msgs/msg/ClockEstimate",
+    text: LazyLock::new(|| {
+        with_header_deps(
+            "# The recorder's estimate of an agent's clock (NTP's four timestamps, best round trip of several).
+# stamp: when the estimate was made, on the recorder's clock.
+std_msgs/Header header
+string agent
+# The agent's clock minus the recorder's, ns. Publish times of the agent's streams are corrected by it.
+int64 offset_ns
+# The probe's round trip, ns: the estimate's error is at most half of it.
+uint64 rtt_ns
+",
+        )
+    }),
+};
+
+/// Encodes a [`Health`] as [`HEALTH`].
+pub fn health(h: &Health) -> Vec<u8> {
+    let mut w = CdrWriter::new();
+    write_header(&mut w, &h.header, "");
+    w.u64(h.header.seq);
+    w.string(&h.agent);
+    w.u8(match h.link {
+        LinkState::Up => 0,
+        LinkState::Down => 1,
+        LinkState::Stale => 2,
+    });
+    w.f64(h.uptime_s);
+    let names: Vec<&str> = h.counters.iter().map(|(k, _)| k.as_str()).collect();
+    w.string_sequence(&names);
+    w.sequence(&h.counters, |w, (_, v)| w.u64(*v));
+    w.finish()
+}
+
+/// Encodes a clock estimate of `agent` as [`CLOCK_ESTIMATE`].
+pub fn clock_estimate(agent: &str, e: &ClockEstimate) -> Vec<u8> {
+    let mut w = CdrWriter::new();
+    write_header(&mut w, &Header { seq: 0, stamp_ns: e.at_ns }, "");
+    w.string(agent);
+    w.i64(e.offset_ns);
+    w.u64(e.rtt_ns);
+    w.finish()
+}
