@@ -57,6 +57,6 @@ fn an_unwritable_recording_folder_is_a_clear_error() {
     let out = file.join("sub");
     fails_with(
         &["record", "--rig", "r", "--out", out.to_str().unwrap(), "--no-multicast-scouting"],
-        "recording folder",
+        "cannot create the dataset folder",
     );
 }

@@ -136,7 +136,8 @@ mod tests {
         assert_eq!(k.stream("dexmouse/lab-2/hand/state"), None);
         assert_eq!(publisher_of("glove/state"), Some("edge"));
         assert_eq!(publisher_of("health/recorder"), Some("recorder"));
-        assert_eq!(publisher_of("camera/left"), None);
+        assert_eq!(publisher_of("camera/left"), Some("edge"));
+        assert_eq!(publisher_of("other/stream"), None);
         for bad in ["", "a/b", "a*", "with space", "x?y"] {
             assert!(RigKeys::new(bad).is_err(), "{bad:?}");
         }

@@ -130,6 +130,7 @@ struct Recorder<'a> {
     clocks: HashMap<String, ClockEstimate>,
     hand_profile: Option<String>,
     hand_asked: Option<Instant>,
+    clock_asked: HashMap<String, Instant>,
     last_file: Option<PathBuf>,
     recorded: u64,
     outside_episodes: u64,
@@ -353,6 +354,18 @@ impl Recorder<'_> {
                 self.on_probe(Probe::Hand { profile, names })?;
             }
         }
+        // A source whose clock is not yet known: measure it now rather than at the next periodic probe, so its
+        // stamps are corrected from (nearly) its first message on.
+        if let Some(agent) = self.config.keys.stream(&s.key).and_then(dexmouse_net::keys::publisher_of) {
+            let asked = self.clock_asked.get(agent).is_some_and(|t| t.elapsed() < Duration::from_secs(1));
+            if !self.clocks.contains_key(agent) && !asked {
+                self.clock_asked.insert(agent.to_owned(), Instant::now());
+                let key = self.config.keys.clock(agent);
+                if let Ok(Some(e)) = dexmouse_net::clock::probe(self.session, &key, 3, Duration::from_millis(200)) {
+                    self.on_probe(Probe::Clocks(BTreeMap::from([(agent.to_owned(), e)])))?;
+                }
+            }
+        }
         let Some(c) = self.current.as_mut() else { return Ok(()) };
         for rec in self.translator.translate(s) {
             let publish_ns = match (rec.stamp_ns, rec.source.as_deref().and_then(|a| self.clocks.get(a))) {
@@ -445,6 +458,7 @@ pub fn run(
         clocks: HashMap::new(),
         hand_profile: None,
         hand_asked: None,
+        clock_asked: HashMap::new(),
         last_file: None,
         recorded: 0,
         outside_episodes: 0,
