@@ -89,14 +89,15 @@ impl ZenohArgs {
 }
 
 /// What the agents change from Zenoh's defaults when no configuration file is given (the files in `deploy/zenoh/`
-/// carry the same settings). The real-time and interactive-high queues (control and state streams) hold a few more
-/// batches and a message waits up to 5 ms for a
-/// free batch before it is dropped: on a loaded machine Zenoh's transmit task can be descheduled for longer than
-/// the default 1 ms, which otherwise drops glove frames although nothing is congested.
+/// carry the same settings). The real-time and interactive-high queues (control and state streams) hold 8 batches
+/// instead of 2, and a message waits up to 20 ms instead of 1 ms for a free batch before it is dropped: on a loaded
+/// machine Zenoh's transmit task can be descheduled for longer than that, which otherwise drops samples although
+/// nothing is congested (measured in BENCHMARKS.md: a 1 kHz load lost 7–13 of 135 600 samples a minute with smaller
+/// settings, none with these). A put waits only while the transport is stalled, never in steady state.
 pub const TUNING: &[(&str, &str)] = &[
-    ("transport/link/tx/queue/size/real_time", "4"),
-    ("transport/link/tx/queue/size/interactive_high", "4"),
-    ("transport/link/tx/queue/congestion_control/drop/wait_before_drop", "5000"),
+    ("transport/link/tx/queue/size/real_time", "8"),
+    ("transport/link/tx/queue/size/interactive_high", "8"),
+    ("transport/link/tx/queue/congestion_control/drop/wait_before_drop", "20000"),
 ];
 
 fn json_list(items: &[String]) -> String {

@@ -544,6 +544,11 @@ fn write_loop(
                 ("dropped".to_owned(), dropped.load(Ordering::Relaxed)),
                 ("episodes".to_owned(), rec.episodes),
                 ("recording".to_owned(), u64::from(rec.current.is_some())),
+                // Sequence gaps in the current episode, over all streams: lost samples, live.
+                (
+                    "gaps".to_owned(),
+                    rec.current.as_ref().map_or(0, |c| c.sink.streams().values().map(|s| s.gaps).sum()),
+                ),
             ]
         });
     }
