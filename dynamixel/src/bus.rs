@@ -404,24 +404,8 @@ impl<P: Port> Bus<P> {
         let n = packet::sync_read(&mut self.tx, inst::SYNC_READ, addr, len, ids)?;
         let timeout = self.timing.timeout(n, ids.len(), ids.len() * status_len(l));
         let deadline = self.send(n)? + timeout;
-        status[..ids.len()].fill(ReadStatus::Missing);
-        let mut buf = vec![0u8; l];
-        for _ in 0..ids.len() {
-            match self.receive(BROADCAST_ID, deadline, &mut buf) {
-                Ok((id, err, got)) => {
-                    if let Some(k) = ids.iter().position(|&x| x == id) {
-                        if got >= l {
-                            out[k * l..(k + 1) * l].copy_from_slice(&buf);
-                        }
-                        status[k] = ReadStatus::of(err, got, l);
-                    }
-                }
-                Err(BusError::Timeout { .. }) => break,
-                Err(BusError::Crc { .. }) => continue,
-                Err(e) => return Err(e),
-            }
-        }
-        Ok(())
+        let slots: Vec<(u8, usize)> = ids.iter().map(|&id| (id, l)).collect();
+        self.collect(deadline, &slots, out, status)
     }
 
     /// Fast Sync Read (one combined status) of `len` bytes at `addr` from `ids` into `out` (`len` bytes per id);
@@ -493,15 +477,27 @@ impl<P: Port> Bus<P> {
         let reply: usize = items.iter().map(|&(_, _, l)| status_len(usize::from(l))).sum();
         let timeout = self.timing.timeout(n, items.len(), reply);
         let deadline = self.send(n)? + timeout;
-        status[..items.len()].fill(ReadStatus::Missing);
-        let mut buf = vec![0u8; items.iter().map(|&(_, _, l)| usize::from(l)).max().unwrap_or(0)];
-        for _ in 0..items.len() {
+        let slots: Vec<(u8, usize)> = items.iter().map(|&(id, _, l)| (id, usize::from(l))).collect();
+        self.collect(deadline, &slots, out, status)
+    }
+
+    /// Collects one status per slot `(id, len)` until `deadline`, each slot's data into its place in `out`
+    /// (slots back to back), its outcome into `status`.
+    fn collect(
+        &mut self,
+        deadline: Instant,
+        slots: &[(u8, usize)],
+        out: &mut [u8],
+        status: &mut [ReadStatus],
+    ) -> Result<(), BusError> {
+        status[..slots.len()].fill(ReadStatus::Missing);
+        let mut buf = vec![0u8; slots.iter().map(|&(_, l)| l).max().unwrap_or(0)];
+        for _ in 0..slots.len() {
             match self.receive(BROADCAST_ID, deadline, &mut buf) {
                 Ok((id, err, got)) => {
                     let mut offset = 0;
-                    for (k, &(iid, _, l)) in items.iter().enumerate() {
-                        let l = usize::from(l);
-                        if iid == id {
+                    for (k, &(slot_id, l)) in slots.iter().enumerate() {
+                        if slot_id == id {
                             if got >= l {
                                 out[offset..offset + l].copy_from_slice(&buf[..l]);
                             }
