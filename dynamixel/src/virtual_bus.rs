@@ -189,38 +189,29 @@ impl VirtualBus {
                     }
                 }
             }
-            inst::SYNC_READ | inst::FAST_SYNC_READ if id == BROADCAST_ID => {
-                let (Some(addr), Some(len)) = (u16_at(params, 0), u16_at(params, 2)) else { return };
-                let ids = &params[4..];
+            inst::SYNC_READ | inst::FAST_SYNC_READ | inst::BULK_READ | inst::FAST_BULK_READ if id == BROADCAST_ID => {
+                // A Sync Read is a Bulk Read of the same range from every listed servo.
+                let reads: Vec<(u8, u16, u16)> = if matches!(instruction, inst::SYNC_READ | inst::FAST_SYNC_READ) {
+                    let (Some(addr), Some(len)) = (u16_at(params, 0), u16_at(params, 2)) else { return };
+                    params[4..].iter().map(|&sid| (sid, addr, len)).collect()
+                } else {
+                    params
+                        .chunks_exact(5)
+                        .map(|it| (it[0], u16::from_le_bytes([it[1], it[2]]), u16::from_le_bytes([it[3], it[4]])))
+                        .collect()
+                };
+                let fast = matches!(instruction, inst::FAST_SYNC_READ | inst::FAST_BULK_READ);
                 let mut blocks = Vec::new();
-                for &sid in ids {
+                for (sid, addr, len) in reads {
                     let Some(i) = self.index(sid) else { continue };
                     let (err, data) = match self.servos[i].read(addr, len) {
                         Ok(d) => (0, d),
                         Err(e) => (e, vec![0; usize::from(len)]),
                     };
-                    if instruction == inst::SYNC_READ {
-                        self.reply(i, err, &data, ReplyKind::Read, out);
-                    } else {
+                    if fast {
                         blocks.push((i, err, data));
-                    }
-                }
-                self.fast_reply(blocks, out);
-            }
-            inst::BULK_READ | inst::FAST_BULK_READ if id == BROADCAST_ID => {
-                let mut blocks = Vec::new();
-                for item in params.chunks_exact(5) {
-                    let (sid, addr, len) =
-                        (item[0], u16::from_le_bytes([item[1], item[2]]), u16::from_le_bytes([item[3], item[4]]));
-                    let Some(i) = self.index(sid) else { continue };
-                    let (err, data) = match self.servos[i].read(addr, len) {
-                        Ok(d) => (0, d),
-                        Err(e) => (e, vec![0; usize::from(len)]),
-                    };
-                    if instruction == inst::BULK_READ {
-                        self.reply(i, err, &data, ReplyKind::Read, out);
                     } else {
-                        blocks.push((i, err, data));
+                        self.reply(i, err, &data, ReplyKind::Read, out);
                     }
                 }
                 self.fast_reply(blocks, out);
