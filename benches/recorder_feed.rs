@@ -127,8 +127,10 @@ fn main() {
             let w = WristPose {
                 header: wrist_pub.next_header(now_ns),
                 frame_id: "vive_world".into(),
+                source_id: "sim:bench".into(),
                 position_m: [0.1, 0.2, 0.3],
                 orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+                tracked: true,
             };
             let _ = wrist_pub.put(&w);
         }

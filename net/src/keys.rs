@@ -6,7 +6,7 @@
 //! | `dexmouse/<rig>/glove/feedback` | `FeedbackCommand` | robot, one per glove frame |
 //! | `dexmouse/<rig>/hand/command` | `HandCommand` | robot, one per glove frame |
 //! | `dexmouse/<rig>/hand/state` | `HandState` | robot, at its loop rate |
-//! | `dexmouse/<rig>/wrist/pose` | `WristPose` | edge (the pose tracker) |
+//! | `dexmouse/<rig>/wrist/pose` | `WristPose` | tracker (`dexmouse sim-tracker`, or the VIVE bridge) |
 //! | `dexmouse/<rig>/camera/<name>` | `CameraFrame` | edge (cameras) |
 //! | `dexmouse/<rig>/health/<agent>` | `Health` | every agent, once a second |
 //! | `dexmouse/<rig>/clock/<agent>` | queryable: `ClockRequest` → `ClockReply` | every agent |
@@ -115,7 +115,8 @@ impl RigKeys {
 /// Which agent publishes `stream` (whose clock its stamps are on), for the streams this stack defines.
 pub fn publisher_of(stream: &str) -> Option<&str> {
     match stream {
-        "glove/state" | "wrist/pose" => Some("edge"),
+        "glove/state" => Some("edge"),
+        "wrist/pose" => Some("tracker"),
         s if s.starts_with("camera/") => Some("edge"),
         "glove/feedback" | "hand/command" | "hand/state" => Some("robot"),
         _ => stream.strip_prefix("health/"),

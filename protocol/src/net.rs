@@ -116,17 +116,22 @@ pub struct JointFault {
 }
 net_message!(HandState, "dexmouse.HandState");
 
-/// The pose of the operator's wrist (a VIVE tracker, or the attached robot's mount), published by the edge.
+/// The pose of the operator's wrist: a tracker (the VIVE Ultimate Tracker through `deploy/vive-bridge`, or the
+/// simulated tracker of `dexmouse sim-tracker`), published by the `tracker` agent.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct WristPose {
-    /// Sequence and capture time.
+    /// Sequence and capture time on the tracker's clock.
     pub header: Header,
     /// The frame the pose is in (e.g. `vive_world`).
     pub frame_id: String,
+    /// Which device measured it (e.g. `vive:LHR-1A2B3C4D`, `sim:circle`).
+    pub source_id: String,
     /// Position, m.
     pub position_m: [f64; 3],
     /// Orientation as a unit quaternion x, y, z, w.
     pub orientation_xyzw: [f64; 4],
+    /// False when the device reports the pose as not tracked (occluded, lost); consumers must not act on it.
+    pub tracked: bool,
 }
 net_message!(WristPose, "dexmouse.WristPose");
 
