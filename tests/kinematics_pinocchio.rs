@@ -85,7 +85,10 @@ fn compare(name: &str, urdf_text: &str, model: &ArmModel) {
             }
         }
     }
-    println!("{name}: worst |Δp| {worst_p:.2e} m, |ΔR| {worst_r:.2e}, |ΔJ| {worst_j:.2e} over {} configurations", configs.len());
+    println!(
+        "{name}: worst |Δp| {worst_p:.2e} m, |ΔR| {worst_r:.2e}, |ΔJ| {worst_j:.2e} over {} configurations",
+        configs.len()
+    );
     assert!(worst_p < 1e-9, "{name}: position differs by {worst_p:e} m");
     // Rotation-matrix entries differ by at most the angle between the rotations (to first order).
     assert!(worst_r < 1e-9, "{name}: rotation differs by {worst_r:e}");

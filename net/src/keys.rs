@@ -7,6 +7,9 @@
 //! | `dexmouse/<rig>/hand/command` | `HandCommand` | robot, one per glove frame |
 //! | `dexmouse/<rig>/hand/state` | `HandState` | robot, at its loop rate |
 //! | `dexmouse/<rig>/wrist/pose` | `WristPose` | tracker (`dexmouse sim-tracker`, or the VIVE bridge) |
+//! | `dexmouse/<rig>/arm/state` | `ArmState` | robot, at its state rate (100 Hz) |
+//! | `dexmouse/<rig>/robot/mode` | `RobotMode` | robot, on change and once a second |
+//! | `dexmouse/<rig>/robot/set-mode` | queryable: `?to=attached\|teleop\|hold` → JSON | robot |
 //! | `dexmouse/<rig>/camera/<name>` | `CameraFrame` | edge (cameras) |
 //! | `dexmouse/<rig>/health/<agent>` | `Health` | every agent, once a second |
 //! | `dexmouse/<rig>/clock/<agent>` | queryable: `ClockRequest` → `ClockReply` | every agent |
@@ -96,6 +99,21 @@ impl RigKeys {
         self.key("wrist/pose")
     }
 
+    /// The arm's state, published by the robot agent.
+    pub fn arm_state(&self) -> String {
+        self.key("arm/state")
+    }
+
+    /// The robot agent's mode, published on change and once a second.
+    pub fn robot_mode(&self) -> String {
+        self.key("robot/mode")
+    }
+
+    /// The robot agent's mode switch, a queryable (`?to=attached|teleop|hold`; no parameter: the current mode).
+    pub fn mode_control(&self) -> String {
+        self.key("robot/set-mode")
+    }
+
     /// Camera `name`'s frames.
     pub fn camera(&self, name: &str) -> String {
         self.key(&format!("camera/{name}"))
@@ -118,7 +136,7 @@ pub fn publisher_of(stream: &str) -> Option<&str> {
         "glove/state" => Some("edge"),
         "wrist/pose" => Some("tracker"),
         s if s.starts_with("camera/") => Some("edge"),
-        "glove/feedback" | "hand/command" | "hand/state" => Some("robot"),
+        "glove/feedback" | "hand/command" | "hand/state" | "arm/state" | "robot/mode" => Some("robot"),
         _ => stream.strip_prefix("health/"),
     }
 }

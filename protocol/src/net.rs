@@ -160,6 +160,76 @@ pub enum LinkState {
     Stale,
 }
 
+/// What the robot-side agent drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Mode {
+    /// The hand is strapped to the operator's forearm: the hand follows the glove, an arm (if any) holds.
+    Attached,
+    /// The hand is on the arm: the hand follows the glove and the arm follows the wrist pose, relative to the
+    /// pose held when the mode was entered (the clutch).
+    Teleop,
+    /// Nothing follows: the hand holds its last targets, the arm decelerates to a stop and holds.
+    Hold,
+}
+
+impl Mode {
+    /// Every mode.
+    pub const ALL: [Mode; 3] = [Mode::Attached, Mode::Teleop, Mode::Hold];
+
+    /// The mode's name on the command line and in replies (`attached`, `teleop`, `hold`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Attached => "attached",
+            Mode::Teleop => "teleop",
+            Mode::Hold => "hold",
+        }
+    }
+
+    /// The mode named `name` (also accepts `teleoperation`).
+    pub fn from_name(name: &str) -> Option<Mode> {
+        match name {
+            "attached" => Some(Mode::Attached),
+            "teleop" | "teleoperation" => Some(Mode::Teleop),
+            "hold" => Some(Mode::Hold),
+            _ => None,
+        }
+    }
+}
+
+/// The robot agent's mode, published when it changes and once a second.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotMode {
+    /// Sequence and the time of the report (for a change: the time it took effect).
+    pub header: Header,
+    /// The mode.
+    pub mode: Mode,
+    /// Why the agent is in it (`start`, `requested`, `pose lost`, ...).
+    pub reason: String,
+}
+net_message!(RobotMode, "dexmouse.RobotMode");
+
+/// The arm's state at the agent's state rate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArmState {
+    /// Sequence and the time the arm was read.
+    pub header: Header,
+    /// The arm model (`gen3`, `fr5`, or the URDF's robot name).
+    pub arm: String,
+    /// Measured joint positions, base to tip.
+    pub positions_rad: Vec<f64>,
+    /// Measured joint velocities.
+    pub velocities_rad_s: Vec<f64>,
+    /// The joint positions last commanded (after the interpolation and the limits): the action.
+    pub commanded_rad: Vec<f64>,
+    /// The tip's measured pose in the arm's base frame: position.
+    pub tip_position_m: [f64; 3],
+    /// The tip's measured orientation, x, y, z, w.
+    pub tip_orientation_xyzw: [f64; 4],
+    /// True while the teleoperation clutch is engaged (the arm follows the wrist pose).
+    pub engaged: bool,
+}
+net_message!(ArmState, "dexmouse.ArmState");
+
 /// An agent's health, published once a second on its own key.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Health {

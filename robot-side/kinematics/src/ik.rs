@@ -168,7 +168,12 @@ impl IkSolver {
 
     /// Joints reaching `target` (the tip's pose in the base frame), starting from `seed_rad`; written to
     /// `out_rad` on success. On failure `out_rad` is left as it was.
-    pub fn solve(&mut self, target: &Isometry3<f64>, seed_rad: &[f64], out_rad: &mut [f64]) -> Result<IkReport, IkError> {
+    pub fn solve(
+        &mut self,
+        target: &Isometry3<f64>,
+        seed_rad: &[f64],
+        out_rad: &mut [f64],
+    ) -> Result<IkReport, IkError> {
         let n = self.model.dof();
         self.model.check_joints(seed_rad)?;
         if out_rad.len() != n {

@@ -17,6 +17,7 @@ pub use ik::{IkConfig, IkError, IkFailure, IkFailureReason, IkReport, IkSolver, 
 pub use model::{
     ArmModel, DEFAULT_MAX_ACCELERATION_RAD_S2, FR5_URDF, GEN3_URDF, Joint, JointKind, pose_from_parts, pose_parts,
 };
+pub use nalgebra;
 pub use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 /// The most joints a chain may have.

@@ -121,8 +121,8 @@ impl ArmModel {
         }
         let path = std::path::Path::new(name_or_path);
         if path.extension().is_some_and(|e| e == "urdf") || path.exists() {
-            let text = std::fs::read_to_string(path)
-                .map_err(|e| KinematicsError::Io(format!("{}: {e}", path.display())))?;
+            let text =
+                std::fs::read_to_string(path).map_err(|e| KinematicsError::Io(format!("{}: {e}", path.display())))?;
             return Self::from_urdf(&text, None, None);
         }
         Self::builtin(name_or_path)

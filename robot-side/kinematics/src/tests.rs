@@ -93,10 +93,22 @@ fn urdf_errors_name_the_problem() {
     let cases = [
         ("<robot", "not valid XML"),
         ("<model/>", "not <robot>"),
-        (r#"<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="prismatic"><parent link="a"/><child link="b"/><limit lower="0" upper="1" velocity="1"/></joint></robot>"#, "prismatic"),
-        (r#"<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="revolute"><parent link="a"/><child link="b"/></joint></robot>"#, "needs <limit"),
-        (r#"<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0 x 0"/><limit lower="0" upper="1" velocity="1"/></joint></robot>"#, "not a number"),
-        (r#"<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint></robot>"#, "no movable joint"),
+        (
+            r#"<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="prismatic"><parent link="a"/><child link="b"/><limit lower="0" upper="1" velocity="1"/></joint></robot>"#,
+            "prismatic",
+        ),
+        (
+            r#"<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="revolute"><parent link="a"/><child link="b"/></joint></robot>"#,
+            "needs <limit",
+        ),
+        (
+            r#"<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0 x 0"/><limit lower="0" upper="1" velocity="1"/></joint></robot>"#,
+            "not a number",
+        ),
+        (
+            r#"<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint></robot>"#,
+            "no movable joint",
+        ),
     ];
     for (text, want) in cases {
         let e = ArmModel::from_urdf(text, None, None).unwrap_err().to_string();
@@ -151,7 +163,10 @@ fn check_solution(ik: &IkSolver, target: &Isometry3<f64>, q: &[f64]) {
         assert!(j.contains(*q), "joint {} at {q} is outside its limits", j.name);
     }
     let (d, a) = pose_error(&m.fk(q).unwrap(), target);
-    assert!(d <= ik.config().position_tolerance_m * 1.000001 && a <= ik.config().orientation_tolerance_rad * 1.000001, "{d} {a}");
+    assert!(
+        d <= ik.config().position_tolerance_m * 1.000001 && a <= ik.config().orientation_tolerance_rad * 1.000001,
+        "{d} {a}"
+    );
 }
 
 #[test]
@@ -239,7 +254,9 @@ fn ik_works_at_and_near_singular_configurations() {
     // Wrist singular (joint 6 at 0): a rotation about the aligned axes.
     let wrist = [0.3, 0.8, 0.0, 1.2, 0.0, 0.0, 0.0];
     let here = ik.model().fk(&wrist).unwrap();
-    let turned = Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.03, 0.0))) * here;
+    let turned =
+        Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.03, 0.0)))
+            * here;
     ik.solve(&turned, &wrist, &mut q).unwrap();
     check_solution(&ik, &turned, &q);
 }
@@ -272,7 +289,10 @@ fn ik_refuses_solutions_that_jump_from_the_seed() {
     let target = ik.model().fk(&goal).unwrap();
     let mut q = vec![0.0; 7];
     let e = ik.solve(&target, &seed, &mut q).unwrap_err();
-    assert!(matches!(e, IkError::Failed(IkFailure { reason: IkFailureReason::TooFarFromSeed | IkFailureReason::NotConverged, .. })));
+    assert!(matches!(
+        e,
+        IkError::Failed(IkFailure { reason: IkFailureReason::TooFarFromSeed | IkFailureReason::NotConverged, .. })
+    ));
 }
 
 #[test]

@@ -4,8 +4,8 @@ use std::collections::HashMap;
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
-use crate::model::{ArmModel, DEFAULT_MAX_ACCELERATION_RAD_S2, Joint, JointKind};
 use crate::KinematicsError;
+use crate::model::{ArmModel, DEFAULT_MAX_ACCELERATION_RAD_S2, Joint, JointKind};
 
 struct UrdfJoint {
     name: String,
@@ -146,14 +146,19 @@ pub(crate) fn chain(urdf: &str, base: Option<&str>, tip: Option<&str>) -> Result
             }
             "revolute" => JointKind::Revolute,
             "continuous" => JointKind::Continuous,
-            other => return Err(err(format!("joint {} is {other}; only revolute, continuous and fixed are supported", j.name))),
+            other => {
+                return Err(err(format!(
+                    "joint {} is {other}; only revolute, continuous and fixed are supported",
+                    j.name
+                )));
+            }
         };
         let axis = Unit::try_new(j.axis, 1e-12).ok_or_else(|| err(format!("joint {} has a zero axis", j.name)))?;
         let (lower_rad, upper_rad) = match kind {
             JointKind::Revolute => (j.lower, j.upper),
             JointKind::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
         };
-        if !(j.velocity > 0.0) {
+        if j.velocity.is_nan() || j.velocity <= 0.0 {
             return Err(err(format!("joint {} needs <limit velocity=...> above 0", j.name)));
         }
         joints.push(Joint {
