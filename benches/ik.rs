@@ -11,7 +11,7 @@
 
 use std::time::Instant;
 
-use dexmouse_kinematics::{ArmModel, GEN3_URDF, IkConfig, IkSolver, Isometry3, UnitQuaternion, Vector3, pose_error};
+use dexmouse_kinematics::{ArmModel, GEN3_URDF, IkConfig, IkSolver, Isometry3, Vector3, pose_error};
 use k::prelude::InverseKinematicsSolver;
 
 const TRIALS: usize = 2000;

@@ -17,7 +17,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use dexmouse_net::telemetry::AgentStats;
 use dexmouse_net::{RigKeys, Shutdown, ZenohArgs, subscribe};
-use dexmouse_protocol::net::Health;
+use dexmouse_protocol::net::{Health, Mode};
 use serde::Serialize;
 
 /// Flags of the demo.
@@ -51,6 +51,16 @@ pub struct DemoArgs {
     /// instead of the simulated hand (needs a hand with a driver configuration: leap).
     #[arg(long)]
     dynamixel_hand: bool,
+    /// attached: the hand on the operator's forearm; teleop: the hand on a simulated arm following the simulated
+    /// wrist tracker (the robot agent starts attached and is switched to teleop through its mode queryable).
+    #[arg(long, default_value = "attached", value_parser = ["attached", "teleop"])]
+    mode: String,
+    /// The arm in teleop mode: gen3, fr5 or a URDF file.
+    #[arg(long, default_value = "gen3")]
+    arm: String,
+    /// IK solves per second in teleop mode (20 as in the paper, up to 1000).
+    #[arg(long, default_value_t = 20.0)]
+    ik_rate_hz: f64,
 }
 
 /// The `sim-servos` arguments of a virtual Dynamixel hand for `hand`, with the object as walls.
@@ -123,6 +133,24 @@ pub struct Summary {
     pub published_messages: BTreeMap<String, u64>,
     /// Peak resident memory by agent, MiB.
     pub peak_rss_mb: BTreeMap<String, f64>,
+    /// attached or teleop.
+    pub mode: String,
+    /// Teleop: the distance between the tip's target and its measured position at each IK solve, p99 (mm).
+    pub arm_tracking_error_mm_p99: Option<f64>,
+    /// Teleop: the same, median (mm).
+    pub arm_tracking_error_mm_p50: Option<f64>,
+    /// Teleop: IK solve time, median (µs).
+    pub ik_solve_us_p50: Option<f64>,
+    /// Teleop: IK solve time, p99 (µs).
+    pub ik_solve_us_p99: Option<f64>,
+    /// Teleop: IK solves.
+    pub ik_solves: Option<u64>,
+    /// Teleop: IK solves without a solution.
+    pub ik_failures: Option<u64>,
+    /// Teleop: arm commands sent (at the arm's rate) and how many cycles ran late.
+    pub arm_cycles: Option<u64>,
+    /// Teleop: cycles that started after their time.
+    pub arm_late_cycles: Option<u64>,
 }
 
 struct Agent {
@@ -214,6 +242,8 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let link = work.join("glove");
     let (p_rec, p_robot, p_edge, p_demo) = (free_port()?, free_port()?, free_port()?, free_port()?);
+    let p_tracker = free_port()?;
+    let teleop = args.mode == "teleop";
     let common = |listen: u16, connect: &[u16]| {
         ZenohArgs {
             listen: vec![endpoint(listen)],
@@ -228,8 +258,18 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let startup = Duration::from_secs(20);
     let mut agents = Vec::new();
     let out = args.out.display().to_string();
-    let record_args =
-        ["record".into(), "--rig".into(), rig.clone(), "--out".into(), out, "--task".into(), "demo".into()];
+    let collection_mode = if teleop { "teleoperation" } else { "attached" };
+    let record_args = [
+        "record".into(),
+        "--rig".into(),
+        rig.clone(),
+        "--out".into(),
+        out,
+        "--task".into(),
+        "demo".into(),
+        "--collection-mode".into(),
+        collection_mode.into(),
+    ];
     let mut recorder = spawn("recorder", &[&record_args[..], &common(p_rec, &[])].concat(), &work)?;
 
     // The demo watches the rig's health like any other peer would.
@@ -254,6 +294,9 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let mut robot_args = vec!["robot".into(), "--rig".into(), rig.clone(), "--hand".into(), args.hand.clone()];
     if args.no_feedback {
         robot_args.push("--no-feedback".into());
+    }
+    if teleop {
+        robot_args.extend(["--arm".into(), args.arm.clone(), "--ik-rate-hz".into(), args.ik_rate_hz.to_string()]);
     }
     let mut servos = None;
     if args.dynamixel_hand {
@@ -291,12 +334,30 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let edge_args = ["edge".into(), "--rig".into(), rig.clone(), "--port".into(), link.display().to_string()];
     let mut edge = spawn("edge", &[&edge_args[..], &common(p_edge, &[p_rec, p_robot])].concat(), &work)?;
     wait_healthy(&mut edge, &seen, startup, shutdown)?;
+    let tracker = if teleop {
+        let tracker_args = ["sim-tracker".into(), "--rig".into(), rig.clone()];
+        let mut tracker =
+            spawn("tracker", &[&tracker_args[..], &common(p_tracker, &[p_rec, p_robot])].concat(), &work)?;
+        wait_healthy(&mut tracker, &seen, startup, shutdown)?;
+        // Switch the running robot agent, as `dexmouse mode --rig <rig> teleop` does.
+        let reply = dexmouse_robot::mode::request(&session, &keys, Some(Mode::Teleop), Duration::from_secs(5))
+            .map_err(anyhow::Error::msg)
+            .context("switching the robot agent to teleop")?;
+        eprintln!("dexmouse demo: robot mode {reply}");
+        Some(tracker)
+    } else {
+        None
+    };
 
     eprintln!("dexmouse demo: running the scripted grasp for {} s ...", args.seconds);
     shutdown.sleep(Duration::from_secs_f64(args.seconds));
 
     // Stop in the data's direction, the recorder last so it sees everything the others sent.
     let stop = Duration::from_secs(10);
+    if let Some(mut tracker) = tracker {
+        interrupt(&mut tracker, stop)?;
+        agents.push(tracker);
+    }
     interrupt(&mut edge, stop)?;
     agents.push(edge);
     interrupt(&mut robot, stop)?;
@@ -377,12 +438,22 @@ fn summarise(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> anyhow::Res
         recorded_messages,
         published_messages,
         peak_rss_mb: stats.iter().map(|(k, s)| ((*k).to_owned(), s.peak_rss_mb)).collect(),
+        mode: args.mode.clone(),
+        arm_tracking_error_mm_p99: robot.values.get("arm_tracking_error_mm_p99").copied(),
+        arm_tracking_error_mm_p50: robot.values.get("arm_tracking_error_mm_p50").copied(),
+        ik_solve_us_p50: robot.values.get("ik_solve_us_p50").copied(),
+        ik_solve_us_p99: robot.values.get("ik_solve_us_p99").copied(),
+        ik_solves: robot.counters.get("ik_solves").copied(),
+        ik_failures: robot.counters.get("ik_failures").copied(),
+        arm_cycles: robot.counters.get("arm_cycles").copied(),
+        arm_late_cycles: robot.counters.get("arm_late_cycles").copied(),
     })
 }
 
 fn print_summary(s: &Summary) {
     println!(
-        "DEX-Mouse demo: {:.1} s, hand {}, force feedback {}",
+        "DEX-Mouse demo ({}): {:.1} s, hand {}, force feedback {}",
+        s.mode,
         s.seconds,
         s.hand,
         if s.feedback { "on" } else { "off" }
@@ -410,6 +481,17 @@ fn print_summary(s: &Summary) {
         l("force_loop_p99")
     );
     println!("  penetration    max {:.0} ticks past the robot's finger", s.max_penetration_ticks);
+    if let (Some(solves), Some(failures)) = (s.ik_solves, s.ik_failures) {
+        let f = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.1}"));
+        println!(
+            "  arm (teleop)   IK {solves} solves, {failures} failures, solve p50 {} us, p99 {} us; tracking error p50 {} mm, p99 {} mm",
+            f(s.ik_solve_us_p50),
+            f(s.ik_solve_us_p99),
+            f(s.arm_tracking_error_mm_p50),
+            f(s.arm_tracking_error_mm_p99)
+        );
+        println!("                 {} arm cycles, {} late", s.arm_cycles.unwrap_or(0), s.arm_late_cycles.unwrap_or(0));
+    }
     println!("  recording      {}", s.recording);
     for (topic, n) in &s.recorded_messages {
         let published = s.published_messages.get(topic).map(|p| format!(" (published {p})")).unwrap_or_default();

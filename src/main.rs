@@ -3,6 +3,7 @@
 //! Each subcommand is a thin shell around a library's `run`: it parses flags, sets up logging and the shutdown
 //! signal, opens the devices and the Zenoh session, and maps the result to an exit code.
 
+mod arm_cli;
 mod demo;
 
 use std::path::PathBuf;
@@ -45,6 +46,14 @@ enum Command {
     Recover(RecoverArgs),
     /// Run the whole loop on this machine (simulated glove and hand) and print a summary.
     Demo(demo::DemoArgs),
+    /// Switch the robot agent between attached, teleop and hold (or print its mode).
+    Mode(arm_cli::ModeArgs),
+    /// Run the simulated wrist tracker (the rig's `tracker` agent without a VIVE tracker).
+    SimTracker(arm_cli::SimTrackerArgs),
+    /// Print an arm's end-effector pose for given joints.
+    Fk(arm_cli::FkArgs),
+    /// Solve an arm's joints for an end-effector pose.
+    Ik(arm_cli::IkArgs),
 }
 
 /// Flags of the simulated glove.
@@ -210,6 +219,18 @@ struct RobotArgs {
     /// Where the simulated hand's object stops the fingers, as a fraction of each finger's travel (0 = no object).
     #[arg(long, default_value_t = 0.5)]
     object_at: f32,
+    /// The mode at start: attached, teleop or hold.
+    #[arg(long, default_value = "attached")]
+    start_mode: String,
+    /// Drive a simulated arm for teleoperation: gen3, fr5 or a URDF file (overrides the rig config's [arm] model).
+    #[arg(long, value_name = "NAME|URDF")]
+    arm: Option<String>,
+    /// The rig config (TOML): [arm] and [teleop], e.g. deploy/rigs/gen3-teleop.toml.
+    #[arg(long, value_name = "FILE")]
+    rig_config: Option<PathBuf>,
+    /// IK solves per second in teleoperation (overrides the rig config; 20 as in the paper, up to 1000).
+    #[arg(long)]
+    ik_rate_hz: Option<f64>,
     /// Write the agent's stats as JSON here when it stops.
     #[arg(long, value_name = "FILE")]
     stats: Option<PathBuf>,
@@ -235,6 +256,10 @@ fn main() -> ExitCode {
         Command::Record(args) => record(args, &shutdown),
         Command::Recover(args) => recover(args),
         Command::Episode(args) => episode(args),
+        Command::Mode(args) => arm_cli::mode(args),
+        Command::SimTracker(args) => arm_cli::sim_tracker(args, &shutdown),
+        Command::Fk(args) => arm_cli::fk(args),
+        Command::Ik(args) => arm_cli::ik(args),
         Command::Inspect(args) => {
             dexmouse_recorder::inspect::inspect(&args.path).map(|r| print!("{r}")).map_err(anyhow::Error::from)
         }
@@ -381,6 +406,30 @@ fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let mut config = dexmouse_robot::RobotConfig::new(RigKeys::new(&args.rig)?, profile);
     config.stale_after = Duration::from_millis(args.stale_ms);
     config.feedback = !args.no_feedback;
+    config.start_mode = dexmouse_protocol::net::Mode::from_name(&args.start_mode)
+        .with_context(|| format!("--start-mode {:?}: use attached, teleop or hold", args.start_mode))?;
+    let rig = match &args.rig_config {
+        Some(path) => Some(dexmouse_robot::arm::RigConfig::load(path)?),
+        None => None,
+    };
+    let mut section = rig.as_ref().and_then(|r| r.arm.clone());
+    if let Some(name) = &args.arm {
+        let s = section.get_or_insert_with(|| dexmouse_robot::arm::ArmSection {
+            model: name.clone(),
+            start_rad: None,
+            state_rate_hz: 100,
+        });
+        if &s.model != name {
+            s.model = name.clone();
+            s.start_rad = None;
+        }
+    }
+    let mut teleop = rig.map(|r| r.teleop).unwrap_or_default();
+    if let Some(rate) = args.ik_rate_hz {
+        teleop.ik_rate_hz = rate;
+    }
+    config.arm = section.map(|s| dexmouse_robot::arm::ArmSetup::new(&s, teleop)).transpose()?;
+    let arm_driver = config.arm.as_ref().map(|a| Box::new(a.sim_arm()) as Box<dyn dexmouse_arm::ArmDriver>);
     let stats = match &args.port {
         Some(port) => {
             use dexmouse_hand::dynamixel::{DynamixelHand, DynamixelHandConfig};
@@ -420,7 +469,8 @@ fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
                 );
             }
             let session = args.zenoh.open()?;
-            let stats = dexmouse_robot::run(config, &session, hand, shutdown)?;
+            let stats =
+                dexmouse_robot::run(config, &session, dexmouse_robot::Devices { hand, arm: arm_driver }, shutdown)?;
             let _ = session.close().wait();
             stats
         }
@@ -428,7 +478,8 @@ fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
             config.rate_hz = args.rate_hz.unwrap_or(200);
             let hand = dexmouse_robot::sim_hand_for(&config.profile, args.object_at);
             let session = args.zenoh.open()?;
-            let stats = dexmouse_robot::run(config, &session, hand, shutdown)?;
+            let stats =
+                dexmouse_robot::run(config, &session, dexmouse_robot::Devices { hand, arm: arm_driver }, shutdown)?;
             let _ = session.close().wait();
             stats
         }

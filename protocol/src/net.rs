@@ -215,6 +215,8 @@ pub struct ArmState {
     pub header: Header,
     /// The arm model (`gen3`, `fr5`, or the URDF's robot name).
     pub arm: String,
+    /// The joints' names, base to tip (from the URDF).
+    pub joint_names: Vec<String>,
     /// Measured joint positions, base to tip.
     pub positions_rad: Vec<f64>,
     /// Measured joint velocities.

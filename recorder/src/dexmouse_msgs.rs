@@ -3,7 +3,7 @@
 use std::sync::LazyLock;
 
 use dexmouse_net::clock::ClockEstimate;
-use dexmouse_protocol::net::{Header, Health, LinkState};
+use dexmouse_protocol::net::{Header, Health, LinkState, RobotMode};
 
 use crate::ros2::{CdrWriter, FORCE_FEEDBACK, write_header};
 
@@ -58,6 +58,31 @@ uint64 rtt_ns
         )
     }),
 };
+
+/// `dexmouse_msgs/msg/RobotMode`: the robot agent's mode (attached, teleop, hold).
+pub static ROBOT_MODE: OwnedSchema = OwnedSchema {
+    name: "dexmouse_msgs/msg/RobotMode",
+    text: LazyLock::new(|| {
+        with_header_deps(
+            "# The robot agent's mode, published on change and once a second on dexmouse/<rig>/robot/mode.
+std_msgs/Header header
+# attached (the hand follows the glove), teleop (and the arm follows the wrist), hold (nothing follows).
+string mode
+# Why: start, requested, ...
+string reason
+",
+        )
+    }),
+};
+
+/// Encodes a [`RobotMode`] as [`ROBOT_MODE`].
+pub fn robot_mode(m: &RobotMode) -> Vec<u8> {
+    let mut w = CdrWriter::new();
+    write_header(&mut w, &m.header, "");
+    w.string(m.mode.name());
+    w.string(&m.reason);
+    w.finish()
+}
 
 /// Encodes a [`Health`] as [`HEALTH`].
 pub fn health(h: &Health) -> Vec<u8> {

@@ -132,6 +132,9 @@ struct Recorder<'a> {
     hand_asked: Option<Instant>,
     clock_asked: HashMap<String, Instant>,
     last_file: Option<PathBuf>,
+    /// The collection mode the robot agent last published (`attached`, `teleoperation`); episodes started after it
+    /// carry it instead of the configured one.
+    live_mode: Option<String>,
     recorded: u64,
     outside_episodes: u64,
     episodes: u64,
@@ -150,7 +153,7 @@ impl Recorder<'_> {
             ("episode".to_owned(), id.to_string()),
             ("task".to_owned(), task.clone()),
             ("rig".to_owned(), self.config.keys.rig().to_owned()),
-            ("mode".to_owned(), self.config.mode.clone()),
+            ("mode".to_owned(), self.live_mode.clone().unwrap_or_else(|| self.config.mode.clone())),
             ("software_version".to_owned(), concat!("dexmouse ", env!("CARGO_PKG_VERSION")).to_owned()),
             ("start_ns".to_owned(), start_ns.to_string()),
         ]);
@@ -323,6 +326,17 @@ impl Recorder<'_> {
     }
 
     fn on_sample(&mut self, s: &Sample) -> Result<(), RecorderError> {
+        if self.config.keys.stream(&s.key) == Some("robot/mode") {
+            use dexmouse_protocol::net::{Mode, RobotMode};
+            if let Ok(m) = dexmouse_protocol::codec::decode::<RobotMode>(&s.payload) {
+                match m.mode {
+                    Mode::Attached => self.live_mode = Some("attached".into()),
+                    Mode::Teleop => self.live_mode = Some("teleoperation".into()),
+                    // Holding says nothing about how the data is being collected.
+                    Mode::Hold => {}
+                }
+            }
+        }
         if self.current.is_none() {
             self.outside_episodes += 1;
             return Ok(());
@@ -460,6 +474,7 @@ pub fn run(
         hand_asked: None,
         clock_asked: HashMap::new(),
         last_file: None,
+        live_mode: None,
         recorded: 0,
         outside_episodes: 0,
         episodes: 0,

@@ -8,6 +8,8 @@
 //! | `hand/state`, `hand/command` | the same | `sensor_msgs/msg/JointState` (the profile's joint names) |
 //! | `wrist/pose` | the same | `geometry_msgs/msg/PoseStamped` |
 //! | `camera/<name>` | the same | `sensor_msgs/msg/CompressedImage` |
+//! | `arm/state` | `arm/state`, `arm/command` and `arm/tip` | `sensor_msgs/msg/JointState` (measured, commanded), `geometry_msgs/msg/PoseStamped` |
+//! | `robot/mode` | the same | `dexmouse_msgs/msg/RobotMode` |
 //! | `health/<agent>` | the same | `dexmouse_msgs/msg/Health` |
 //! | anything else | the same, raw | none; the sample's encoding as message encoding |
 
@@ -15,7 +17,8 @@ use dexmouse_net::RigKeys;
 use dexmouse_net::keys::publisher_of;
 use dexmouse_protocol::codec::decode;
 use dexmouse_protocol::net::{
-    CameraFrame, FeedbackCommand, GloveSample, HandCommand, HandState, Health, NetMessage, WristPose,
+    ArmState, CameraFrame, FeedbackCommand, GloveSample, HandCommand, HandState, Health, NetMessage, RobotMode,
+    WristPose,
 };
 
 use crate::dexmouse_msgs;
@@ -138,6 +141,27 @@ impl Translator {
             Some(CameraFrame::TYPE_NAME) => decode::<CameraFrame>(&s.payload).ok().map(|f| {
                 let data = ros2::compressed_image(&f.header, &f.camera, &f.format, &f.data);
                 vec![ros(ros2::COMPRESSED_IMAGE.into(), data, f.header, topic.clone())]
+            }),
+            Some(ArmState::TYPE_NAME) => decode::<ArmState>(&s.payload).ok().map(|a| {
+                let names: Vec<&str> = a.joint_names.iter().map(String::as_str).collect();
+                let base = format!("{}_base", a.arm);
+                let prefix = topic.strip_suffix("/state").unwrap_or(&topic).to_owned();
+                let measured = ros2::joint_state(&a.header, &base, &names, &a.positions_rad, &a.velocities_rad_s, &[]);
+                let commanded = ros2::joint_state(&a.header, &base, &names, &a.commanded_rad, &[], &[]);
+                let tip = ros2::pose_stamped(&a.header, &base, a.tip_position_m, a.tip_orientation_xyzw);
+                vec![
+                    ros(ros2::JOINT_STATE.into(), measured, a.header, topic.clone()),
+                    ros(ros2::JOINT_STATE.into(), commanded, a.header, format!("{prefix}/command")),
+                    ros(ros2::POSE_STAMPED.into(), tip, a.header, format!("{prefix}/tip")),
+                ]
+            }),
+            Some(RobotMode::TYPE_NAME) => decode::<RobotMode>(&s.payload).ok().map(|m| {
+                let schema = SchemaRef {
+                    name: dexmouse_msgs::ROBOT_MODE.name,
+                    encoding: ros2::SCHEMA_ENCODING,
+                    text: dexmouse_msgs::ROBOT_MODE.text.as_str(),
+                };
+                vec![ros(schema, dexmouse_msgs::robot_mode(&m), m.header, topic.clone())]
             }),
             Some(Health::TYPE_NAME) => decode::<Health>(&s.payload).ok().map(|h| {
                 let schema = SchemaRef {

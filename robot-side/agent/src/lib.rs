@@ -7,21 +7,36 @@
 //! the contact. Between glove frames it reads the hand at its loop rate and publishes its state. If the glove's
 //! stream goes stale the hand holds its last position.
 //!
+//! The agent has a [`Mode`]: **attached** (the hand follows the glove), **teleop** (the hand follows the glove and
+//! an arm follows the wrist pose, see [`arm`]) and **hold** (nothing follows). The mode is switched at runtime
+//! through a queryable ([`mode`]) and published, so recordings carry it. No switch jumps anything: the hand blends
+//! from where it is held to the glove's targets over [`RobotConfig::blend`], and the arm engages its clutch at its
+//! current pose or decelerates to a stop.
+//!
 //! # Layout
-//! - [`RobotConfig`] and [`run`]: the loop, event-driven on glove frames with a periodic tick.
+//! - [`RobotConfig`] and [`run`]: the hand loop, event-driven on glove frames with a periodic tick; the arm loop
+//!   runs beside it on its own thread.
+//! - [`mode`]: the shared mode, its queryable and its client.
+//! - [`arm`]: rig configs, the arm setup and the arm loop.
 //! - [`sim_hand_for`]: the simulated hand for a profile, holding an object.
 
-use std::sync::Arc;
+pub mod arm;
+pub mod mode;
+
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{RecvTimeoutError, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use dexmouse_arm::ArmDriver;
 use dexmouse_hand::{HandDriver, JointLimit, SafetyLimits, SimHand, SimHandConfig, SimJoint};
 use dexmouse_net::telemetry::{AgentStats, HealthReporter, LatencyHistogram};
 use dexmouse_net::typed::Received;
 use dexmouse_net::{NetError, Qos, RigKeys, Shutdown, TypedPublisher, subscribe, unix_now_ns};
 use dexmouse_protocol::glove::GloveChannel;
-use dexmouse_protocol::net::{FeedbackCommand, GloveSample, HandCommand, HandState, JointFault, LinkState};
+use dexmouse_protocol::net::{
+    FeedbackCommand, GloveSample, HandCommand, HandState, JointFault, LinkState, Mode, RobotMode,
+};
 use dexmouse_retarget::Profile;
 
 /// The agent's name in health reports.
@@ -42,10 +57,18 @@ pub struct RobotConfig {
     pub feedback: bool,
     /// The fastest any joint may be commanded to move.
     pub max_velocity_rad_s: f32,
+    /// The mode at start.
+    pub start_mode: Mode,
+    /// When the hand starts following the glove again (leaving hold, or the glove back after going stale), it
+    /// moves from where it was held to the glove's targets over this time.
+    pub blend: Duration,
+    /// The arm, for teleoperation.
+    pub arm: Option<arm::ArmSetup>,
 }
 
 impl RobotConfig {
-    /// Defaults: 200 Hz, stale after 100 ms, feedback on, joints at most 10 rad/s.
+    /// Defaults: 200 Hz, stale after 100 ms, feedback on, joints at most 10 rad/s, attached, a 0.5 s blend, no
+    /// arm.
     pub fn new(keys: RigKeys, profile: Profile) -> Self {
         Self {
             keys,
@@ -54,6 +77,9 @@ impl RobotConfig {
             stale_after: Duration::from_millis(100),
             feedback: true,
             max_velocity_rad_s: 10.0,
+            start_mode: Mode::Attached,
+            blend: Duration::from_millis(500),
+            arm: None,
         }
     }
 }
@@ -70,6 +96,24 @@ pub enum RobotError {
     /// The configuration is invalid.
     #[error("invalid configuration: {0}")]
     Config(String),
+    /// The arm driver failed to start.
+    #[error("arm: {0}")]
+    Arm(String),
+}
+
+/// What the agent drives: a hand, and an arm for teleoperation.
+pub struct Devices<H> {
+    /// The hand.
+    pub hand: H,
+    /// The arm (its kinematics and teleoperation are in [`RobotConfig::arm`]).
+    pub arm: Option<Box<dyn ArmDriver>>,
+}
+
+impl<H> Devices<H> {
+    /// A hand alone.
+    pub fn hand(hand: H) -> Self {
+        Self { hand, arm: None }
+    }
 }
 
 /// Where an object placed at `object_at` of each finger's travel (a fraction of the glove channel; 0 or less:
@@ -121,13 +165,58 @@ struct Counters {
     queue_drops: Arc<AtomicU64>,
 }
 
-/// Runs the robot agent with `hand` until `shutdown`; returns its stats.
+/// Runs the robot agent with `devices` until `shutdown`; returns its stats.
 pub fn run<H: HandDriver>(
     config: RobotConfig,
     session: &dexmouse_net::Session,
-    hand: H,
+    devices: Devices<H>,
     shutdown: &Shutdown,
 ) -> Result<AgentStats, RobotError> {
+    let Devices { hand, arm: arm_driver } = devices;
+    let arm_setup = match (&config.arm, arm_driver) {
+        (Some(setup), Some(driver)) => Some((setup.clone(), driver)),
+        (None, None) => None,
+        (Some(_), None) => return Err(RobotError::Config("an arm is configured but no arm driver was given".into())),
+        (None, Some(_)) => return Err(RobotError::Config("an arm driver was given without its configuration".into())),
+    };
+    let mode = mode::ModeCell::new(Mode::Hold, arm_setup.is_some());
+    mode.set(config.start_mode, "start").map_err(RobotError::Config)?;
+    let stats = Mutex::new(AgentStats::new(AGENT));
+    let arm_shutdown = shutdown.clone();
+    std::thread::scope(|scope| {
+        let arm_thread = arm_setup.map(|(setup, driver)| {
+            let (mode, stats, keys, stop) = (&mode, &stats, &config.keys, &arm_shutdown);
+            std::thread::Builder::new()
+                .name("arm".into())
+                .spawn_scoped(scope, move || {
+                    let r = arm::run(&setup, driver, session, keys, mode, stop, stats);
+                    if r.is_err() {
+                        // The hand loop stops too: an agent without its configured arm is not running.
+                        stop.trigger();
+                    }
+                    r
+                })
+                .map_err(|e| RobotError::Arm(format!("starting the arm thread: {e}")))
+        });
+        let arm_thread = arm_thread.transpose()?;
+        let hand_result = run_hand(&config, session, hand, &mode, shutdown, &stats);
+        arm_shutdown.trigger();
+        if let Some(t) = arm_thread {
+            t.join().map_err(|_| RobotError::Arm("the arm thread panicked".into()))??;
+        }
+        hand_result
+    })?;
+    Ok(stats.into_inner().unwrap_or_else(|p| p.into_inner()))
+}
+
+fn run_hand<H: HandDriver>(
+    config: &RobotConfig,
+    session: &dexmouse_net::Session,
+    hand: H,
+    mode_cell: &Arc<mode::ModeCell>,
+    shutdown: &Shutdown,
+    out: &Mutex<AgentStats>,
+) -> Result<(), RobotError> {
     let profile = &config.profile;
     let n = profile.joint_count();
     if hand.joint_count() != n {
@@ -146,6 +235,8 @@ pub fn run<H: HandDriver>(
     let mut command_pub = TypedPublisher::<HandCommand>::declare(session, &keys.hand_command(), Qos::Control)?;
     let mut state_pub = TypedPublisher::<HandState>::declare(session, &keys.hand_state(), Qos::State)?;
     let mut feedback_pub = TypedPublisher::<FeedbackCommand>::declare(session, &keys.glove_feedback(), Qos::Control)?;
+    let mut mode_pub = TypedPublisher::<RobotMode>::declare(session, &keys.robot_mode(), Qos::State)?;
+    let _mode_control = mode::serve(session, keys, mode_cell.clone())?;
     let mut health = HealthReporter::new(session, keys, AGENT)?;
     let _clock = dexmouse_net::clock::serve_clock(session, keys, AGENT)?;
     let described = serde_json::json!({
@@ -157,6 +248,18 @@ pub fn run<H: HandDriver>(
         "stale_after_ms": config.stale_after.as_millis() as u64,
         "feedback": config.feedback,
         "max_velocity_rad_s": config.max_velocity_rad_s,
+        "start_mode": config.start_mode.name(),
+        "blend_ms": config.blend.as_millis() as u64,
+        "arm": config.arm.as_ref().map(|a| serde_json::json!({
+            "model": a.model.name,
+            "joints": a.model.joints.iter().map(|j| j.name.clone()).collect::<Vec<_>>(),
+            "ik_rate_hz": a.teleop.ik_rate_hz,
+            "control_rate_hz": a.teleop.control_rate_hz,
+            "workspace_min_m": a.teleop.workspace_min_m,
+            "workspace_max_m": a.teleop.workspace_max_m,
+            "tracker_to_hand": { "xyz": a.teleop.tracker_to_hand.xyz, "rpy": a.teleop.tracker_to_hand.rpy },
+            "motion_scale": a.teleop.motion_scale,
+        })),
         "version": env!("CARGO_PKG_VERSION"),
     });
     let _config = dexmouse_net::clock::serve_static(session, &keys.config(AGENT), described.to_string().into_bytes())?;
@@ -185,8 +288,28 @@ pub fn run<H: HandDriver>(
     let mut fresh: Option<(Instant, dexmouse_hand::HandReading)> = None;
     let mut glove_to_hand = LatencyHistogram::default();
     let mut max_penetration_ticks = 0i32;
+    // The targets last sent, and a blend from them toward the glove's when following resumes.
+    let mut commanded: Option<Vec<f32>> = hand.read(Duration::ZERO).ok().map(|r| r.positions_rad);
+    let mut blend_from: Option<(Instant, Vec<f32>)> = None;
+    let (mut mode_now, mut mode_version) = mode_cell.get();
+    let mut next_mode_report = start;
 
     while !shutdown.is_triggered() {
+        let (m, v) = mode_cell.get();
+        if v != mode_version {
+            let resumed = mode_now == Mode::Hold && m != Mode::Hold;
+            (mode_now, mode_version) = (m, v);
+            if resumed {
+                blend_from = commanded.clone().map(|from| (Instant::now(), from));
+            }
+            next_mode_report = Instant::now();
+        }
+        if Instant::now() >= next_mode_report {
+            next_mode_report += Duration::from_secs(1);
+            let (mode, reason, _) = mode_cell.describe();
+            let report = RobotMode { header: mode_pub.next_header(unix_now_ns()), mode, reason };
+            let _ = mode_pub.put(&report);
+        }
         let wait = next_tick.saturating_duration_since(Instant::now());
         match rx.recv_timeout(wait) {
             Ok(rx) => {
@@ -200,12 +323,28 @@ pub fn run<H: HandDriver>(
                 }
                 last_glove_seq = Some(sample.state.seq);
                 last_glove = Some(Instant::now());
-                if holding && c.glove_samples > 1 {
-                    tracing::info!("glove state is back: following the glove again");
+                if holding {
+                    if c.glove_samples > 1 {
+                        tracing::info!("glove state is back: following the glove again");
+                    }
+                    blend_from = commanded.clone().map(|from| (Instant::now(), from));
                 }
                 holding = false;
+                if mode_now == Mode::Hold {
+                    continue;
+                }
 
                 profile.retarget(&sample.state, &mut targets);
+                if let Some((since, from)) = &blend_from {
+                    let alpha = since.elapsed().as_secs_f32() / config.blend.as_secs_f32().max(1e-6);
+                    if alpha >= 1.0 {
+                        blend_from = None;
+                    } else {
+                        for (t, f) in targets.iter_mut().zip(from) {
+                            *t = f + alpha * (*t - f);
+                        }
+                    }
+                }
                 let now = start.elapsed();
                 if let Err(e) = hand.command(now, &targets) {
                     c.hand_errors += 1;
@@ -224,6 +363,7 @@ pub fn run<H: HandDriver>(
                     targets_rad: targets.clone(),
                 };
                 let _ = command_pub.put(&cmd);
+                commanded = Some(cmd.targets_rad);
 
                 // Where the fingers are now, in the glove's ticks: the glove renders the difference.
                 let reading = match hand.read(start.elapsed()) {
@@ -294,7 +434,7 @@ pub fn run<H: HandDriver>(
                     header: state_pub.next_header(unix_now_ns()),
                     positions_rad: r.positions_rad,
                     currents_ma: r.currents_ma,
-                    holding,
+                    holding: holding || mode_now == Mode::Hold,
                     faults: r
                         .faults
                         .into_iter()
@@ -325,10 +465,8 @@ pub fn run<H: HandDriver>(
         });
     }
 
-    let mut stats = AgentStats::new(AGENT);
-    stats.counters = counters_list(&c, command_pub.sequenced(), feedback_pub.sequenced(), state_pub.sequenced())
-        .into_iter()
-        .collect();
+    let mut stats = out.lock().unwrap_or_else(|p| p.into_inner());
+    stats.counters.extend(counters_list(&c, command_pub.sequenced(), feedback_pub.sequenced(), state_pub.sequenced()));
     stats.counters.insert("glove_decode_errors".into(), glove_decode_errors.count());
     let safety = hand.counters();
     stats.counters.insert("targets_clamped".into(), safety.clamped);
@@ -345,7 +483,8 @@ pub fn run<H: HandDriver>(
     }
     let (health_key, health_count) = health.published();
     stats.published.insert(health_key, health_count);
-    Ok(stats)
+    stats.published.insert(mode_pub.key(), mode_pub.sequenced());
+    Ok(())
 }
 
 fn counters_list(c: &Counters, commands: u64, feedback: u64, states: u64) -> Vec<(String, u64)> {

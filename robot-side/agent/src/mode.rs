@@ -1,0 +1,121 @@
+//! The agent's mode (attached, teleoperation, hold): one shared cell, the queryable that switches it, the
+//! publication that records it, and the client side of `dexmouse mode`.
+
+use std::sync::Arc;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+use dexmouse_net::zenoh::Wait;
+use dexmouse_net::{NetError, RigKeys};
+use dexmouse_protocol::net::Mode;
+
+/// The mode, shared by the hand loop, the arm loop and the queryable. Every change bumps a version, so a loop
+/// sees each switch even if two come between its cycles.
+#[derive(Debug)]
+pub struct ModeCell {
+    state: Mutex<(Mode, String)>,
+    version: AtomicU64,
+    has_arm: bool,
+}
+
+impl ModeCell {
+    /// Starts in `mode`; `has_arm` says whether teleoperation is possible.
+    pub fn new(mode: Mode, has_arm: bool) -> Arc<Self> {
+        Arc::new(Self { state: Mutex::new((mode, "start".into())), version: AtomicU64::new(0), has_arm })
+    }
+
+    /// The mode and the version of the last change.
+    pub fn get(&self) -> (Mode, u64) {
+        let s = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        (s.0, self.version.load(Ordering::Acquire))
+    }
+
+    /// The mode, the reason for it and the version.
+    pub fn describe(&self) -> (Mode, String, u64) {
+        let s = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        (s.0, s.1.clone(), self.version.load(Ordering::Acquire))
+    }
+
+    /// Switches to `mode`; returns the previous mode. Teleoperation needs an arm.
+    pub fn set(&self, mode: Mode, reason: &str) -> Result<Mode, String> {
+        if mode == Mode::Teleop && !self.has_arm {
+            return Err("this robot agent drives no arm: start it with --arm (or an [arm] in --rig-config) for \
+                        teleoperation"
+                .into());
+        }
+        let mut s = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        let previous = s.0;
+        if previous != mode {
+            *s = (mode, reason.to_owned());
+            self.version.fetch_add(1, Ordering::AcqRel);
+            tracing::info!("mode: {} -> {} ({reason})", previous.name(), mode.name());
+        }
+        Ok(previous)
+    }
+}
+
+fn parse(query: &dexmouse_net::zenoh::query::Query) -> Result<Option<Mode>, String> {
+    let from_payload = query.payload().map(|p| String::from_utf8_lossy(&p.to_bytes()).trim().to_owned());
+    let name = match from_payload.filter(|s| !s.is_empty()) {
+        Some(s) => Some(s),
+        None => query.parameters().get("to").map(str::to_owned),
+    };
+    match name {
+        None => Ok(None),
+        Some(n) => Mode::from_name(&n)
+            .map(Some)
+            .ok_or_else(|| format!("unknown mode {n:?}: one of {}", Mode::ALL.map(Mode::name).join(", "))),
+    }
+}
+
+/// Declares the mode switch queryable: `?to=<mode>` (or the mode's name as the payload) switches, no parameter
+/// asks; the answer is `{"mode": ..., "previous": ...}` as JSON, or an error reply naming the problem.
+pub fn serve(
+    session: &dexmouse_net::Session,
+    keys: &RigKeys,
+    cell: Arc<ModeCell>,
+) -> Result<dexmouse_net::zenoh::query::Queryable<()>, NetError> {
+    let key = keys.mode_control();
+    let reply_key = key.clone();
+    session
+        .declare_queryable(key.clone())
+        .callback(move |query| {
+            let answer = parse(&query).and_then(|want| {
+                let (current, _) = cell.get();
+                let previous = match want {
+                    Some(m) => cell.set(m, "requested")?,
+                    None => current,
+                };
+                let (mode, _) = cell.get();
+                Ok(serde_json::json!({ "mode": mode.name(), "previous": previous.name() }))
+            });
+            let _ = match answer {
+                Ok(v) => query.reply(reply_key.clone(), v.to_string()).wait(),
+                Err(e) => query.reply_err(e).wait(),
+            };
+        })
+        .wait()
+        .map_err(|source| NetError::Zenoh { context: format!("declaring {key}"), source })
+}
+
+/// Asks the robot agent of `keys`' rig to switch to `mode` (or, with `None`, for its mode); returns its answer.
+pub fn request(
+    session: &dexmouse_net::Session,
+    keys: &RigKeys,
+    mode: Option<Mode>,
+    timeout: Duration,
+) -> Result<serde_json::Value, String> {
+    let mut get = session.get(keys.mode_control()).timeout(timeout);
+    if let Some(m) = mode {
+        get = get.payload(m.name());
+    }
+    let replies = get.wait().map_err(|e| format!("asking the robot agent: {e}"))?;
+    match replies.recv_timeout(timeout) {
+        Ok(Some(reply)) => match reply.result() {
+            Ok(sample) => serde_json::from_slice(&sample.payload().to_bytes()).map_err(|e| e.to_string()),
+            Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
+        },
+        _ => Err(format!("no robot agent answered on {} within {timeout:?}", keys.mode_control())),
+    }
+}
