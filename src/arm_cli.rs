@@ -44,7 +44,8 @@ pub struct IkArgs {
 #[derive(Args)]
 pub struct ModeArgs {
     /// attached, teleop or hold; without it, print the current mode.
-    mode: Option<String>,
+    #[arg(value_name = "MODE")]
+    switch_to: Option<String>,
     /// The rig whose robot agent to switch.
     #[arg(long)]
     rig: String,
@@ -156,7 +157,7 @@ pub fn ik(args: IkArgs) -> anyhow::Result<()> {
 /// `dexmouse mode`.
 pub fn mode(args: ModeArgs) -> anyhow::Result<()> {
     let keys = RigKeys::new(&args.rig)?;
-    let want = match &args.mode {
+    let want = match &args.switch_to {
         Some(name) => Some(
             Mode::from_name(name)
                 .with_context(|| format!("unknown mode {name:?}: use {}", Mode::ALL.map(Mode::name).join(", ")))?,

@@ -87,3 +87,37 @@ fn systemd_units_use_flags_that_exist() {
     }
     assert_eq!(n, 3, "edge, robot and recorder units");
 }
+
+#[test]
+fn every_rig_config_loads_and_its_start_posture_is_usable() {
+    let mut n = 0;
+    for entry in std::fs::read_dir(deploy("rigs")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let rig = dexmouse_robot::arm::RigConfig::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            let section = rig.arm.as_ref().unwrap_or_else(|| panic!("{}: no [arm]", path.display()));
+            let setup = dexmouse_robot::arm::ArmSetup::new(section, rig.teleop.clone())
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            // The start posture's tip is inside the workspace box, or teleoperation would begin clamped.
+            let tip = setup.model.fk(&setup.start_rad).unwrap().translation.vector;
+            for k in 0..3 {
+                assert!(
+                    tip[k] >= rig.teleop.workspace_min_m[k] && tip[k] <= rig.teleop.workspace_max_m[k],
+                    "{}: the start tip {tip:?} is outside the workspace box",
+                    path.display()
+                );
+            }
+            n += 1;
+        }
+    }
+    assert!(n >= 2, "expected the Gen3 and FR5 rigs");
+    // A bad value is named.
+    let dir = common::TempDir::new("bad-rig");
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[arm]\nmodel = \"gen3\"\n[teleop]\nik_rate_hz = 5000.0\n").unwrap();
+    let e = dexmouse_robot::arm::RigConfig::load(&bad).unwrap_err().to_string();
+    assert!(e.contains("ik_rate_hz"), "{e}");
+    std::fs::write(&bad, "[arm]\nmodel = \"gen3\"\nspeed = 1\n").unwrap();
+    let e = dexmouse_robot::arm::RigConfig::load(&bad).unwrap_err().to_string();
+    assert!(e.contains("speed"), "{e}");
+}

@@ -15,7 +15,13 @@ def fields(topic, msg):
         return {"seq": msg.seq, "position_ticks": list(msg.position_ticks),
                 "thumb_abduction_ticks": msg.thumb_abduction_ticks}
     if hasattr(msg, "position") and hasattr(msg, "name"):
-        return {"name": list(msg.name), "position": list(msg.position), "effort": list(msg.effort)}
+        return {"name": list(msg.name), "position": list(msg.position), "velocity": list(msg.velocity),
+                "effort": list(msg.effort)}
+    if hasattr(msg, "mode") and hasattr(msg, "reason"):
+        return {"mode": msg.mode, "reason": msg.reason}
+    if hasattr(msg, "pose"):
+        p, q = msg.pose.position, msg.pose.orientation
+        return {"frame_id": msg.header.frame_id, "position": [p.x, p.y, p.z], "orientation_xyzw": [q.x, q.y, q.z, q.w]}
     if hasattr(msg, "offset_ns"):
         return {"agent": msg.agent, "offset_ns": msg.offset_ns, "rtt_ns": msg.rtt_ns}
     return None

@@ -13,6 +13,7 @@
 
 pub mod link;
 pub mod port;
+pub mod tracker;
 
 use std::collections::VecDeque;
 use std::io::Write;

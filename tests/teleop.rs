@@ -1,0 +1,285 @@
+//! Teleoperation through real processes: `dexmouse demo --mode teleop` end to end, live mode switches with
+//! `dexmouse mode` while the glove moves, and the arm stopping and holding when the wrist pose goes stale or its
+//! tracker dies.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use common::{Proc, TempDir, dexmouse, free_port, net_args, python, run_demo, s, wait_for, zenoh_args};
+use dexmouse_kinematics::ArmModel;
+use dexmouse_net::{RigKeys, subscribe};
+use dexmouse_protocol::net::{ArmState, HandCommand, Mode, RobotMode};
+use nix::sys::signal::Signal;
+use serde_json::Value;
+
+const START: Duration = Duration::from_secs(20);
+
+#[test]
+fn demo_in_teleop_mode_drives_the_arm_and_records_it() {
+    let dir = TempDir::new("demo-teleop");
+    let summary = run_demo(dir.path(), "teleop", &["--mode", "teleop", "--seconds", "6"]);
+    let f = |k: &str| summary[k].as_f64().unwrap_or_else(|| panic!("{k} missing in {summary}"));
+    assert_eq!(summary["mode"], "teleop");
+    let solves = f("ik_solves");
+    // IK at 20 Hz for (a little more than) the 6 s of the run.
+    assert!((110.0..=160.0).contains(&solves), "{solves} IK solves in 6 s at 20 Hz");
+    assert_eq!(f("ik_failures"), 0.0, "{summary}");
+    assert!(f("ik_solve_us_p50") > 0.0 && f("ik_solve_us_p50") <= f("ik_solve_us_p99"));
+    // The arm keeps within a few millimetres of the moving target (one IK period of interpolation at ~5 cm/s).
+    let err = f("arm_tracking_error_mm_p99");
+    assert!(err > 0.0 && err < 15.0, "tracking error p99 {err} mm");
+    assert!(f("arm_cycles") > 5000.0, "the arm loop ran at 1 kHz: {summary}");
+    assert_eq!(summary["hand_commands"], summary["glove_frames"], "the hand still follows every glove frame");
+
+    let path = summary["recording"].as_str().unwrap();
+    let out = std::process::Command::new(python())
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_mcap.py"))
+        .args([path, "--decode"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let py: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(py["metadata"]["episode"]["mode"], "teleoperation", "the episode carries the live mode");
+    let decoded = &py["decoded"];
+    let states = decoded["/dexmouse/demo/arm/state"].as_array().unwrap();
+    let commands = decoded["/dexmouse/demo/arm/command"].as_array().unwrap();
+    let tips = decoded["/dexmouse/demo/arm/tip"].as_array().unwrap();
+    assert!(states.len() > 400 && states.len() == commands.len() && states.len() == tips.len());
+    let gen3 = ArmModel::builtin("gen3").unwrap();
+    let names: Vec<String> = gen3.joints.iter().map(|j| j.name.clone()).collect();
+    assert_eq!(states[0]["name"].as_array().unwrap().iter().map(|n| n.as_str().unwrap()).collect::<Vec<_>>(), names);
+    // The recorded tip is the FK of the recorded joints, and the tip moved with the tracker.
+    let (mut lo, mut hi) = ([f64::MAX; 3], [f64::MIN; 3]);
+    for (st, tip) in states.iter().zip(tips) {
+        let q: Vec<f64> = st["position"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let p: Vec<f64> = tip["position"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let fk = gen3.fk(&q).unwrap().translation.vector;
+        assert!((fk - dexmouse_kinematics::Vector3::new(p[0], p[1], p[2])).norm() < 1e-9);
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    assert!(hi[1] - lo[1] > 0.03, "the tip swept the figure eight's width: {lo:?} .. {hi:?}");
+    let modes: Vec<&str> =
+        decoded["/dexmouse/demo/robot/mode"].as_array().unwrap().iter().map(|m| m["mode"].as_str().unwrap()).collect();
+    assert!(modes.contains(&"attached") && modes.last() == Some(&"teleop"), "{modes:?}");
+}
+
+struct Rig {
+    _dir: TempDir,
+    robot: Proc,
+    _glove: Proc,
+    _edge: Proc,
+    tracker: Proc,
+    rig: String,
+    robot_port: u16,
+    session: dexmouse_net::Session,
+    arm: Arc<Mutex<Vec<(Instant, ArmState)>>>,
+    hand: Arc<Mutex<Vec<(Instant, HandCommand)>>>,
+    modes: Arc<Mutex<Vec<RobotMode>>>,
+    _subs: Vec<Box<dyn std::any::Any>>,
+}
+
+fn rig(name: &str, tracker_extra: &[&str]) -> Rig {
+    let dir = TempDir::new(name);
+    let (p_robot, p_edge, p_tracker, p_test) = (free_port(), free_port(), free_port(), free_port());
+    let mut args = s(&["robot", "--rig", name, "--hand", "blue-robin", "--arm", "gen3"]);
+    args.extend(net_args(p_robot, &[]));
+    let robot = Proc::spawn("robot", dir.path(), &args);
+    let link = dir.path().join("glove").display().to_string();
+    let glove = Proc::spawn("sim-glove", dir.path(), &s(&["sim-glove", "--link", &link]));
+    wait_for(START, "the glove's link", || std::fs::read_link(dir.path().join("glove")).ok());
+    let mut args = s(&["edge", "--rig", name, "--port", &link]);
+    args.extend(net_args(p_edge, &[p_robot]));
+    let edge = Proc::spawn("edge", dir.path(), &args);
+    let mut args = s(&["sim-tracker", "--rig", name]);
+    args.extend(s(tracker_extra));
+    args.extend(net_args(p_tracker, &[p_robot]));
+    let tracker = Proc::spawn("tracker", dir.path(), &args);
+    let session = zenoh_args(p_test, &[p_robot, p_edge]).open().unwrap();
+    let keys = RigKeys::new(name).unwrap();
+    let arm = Arc::new(Mutex::new(Vec::new()));
+    let hand = Arc::new(Mutex::new(Vec::new()));
+    let modes = Arc::new(Mutex::new(Vec::new()));
+    let (a, h, m) = (arm.clone(), hand.clone(), modes.clone());
+    let s1 = subscribe::<ArmState, _>(&session, &keys.arm_state(), move |rx| {
+        a.lock().unwrap().push((Instant::now(), rx.msg))
+    })
+    .unwrap();
+    let s2 = subscribe::<HandCommand, _>(&session, &keys.hand_command(), move |rx| {
+        h.lock().unwrap().push((Instant::now(), rx.msg))
+    })
+    .unwrap();
+    let s3 = subscribe::<RobotMode, _>(&session, &keys.robot_mode(), move |rx| m.lock().unwrap().push(rx.msg)).unwrap();
+    let r = Rig {
+        _dir: dir,
+        robot,
+        _glove: glove,
+        _edge: edge,
+        tracker,
+        rig: name.to_owned(),
+        robot_port: p_robot,
+        session,
+        arm,
+        hand,
+        modes,
+        _subs: vec![Box::new(s1), Box::new(s2), Box::new(s3)],
+    };
+    wait_for(START, "arm states and hand commands", || {
+        (r.arm.lock().unwrap().len() > 10 && r.hand.lock().unwrap().len() > 10).then_some(())
+    });
+    r
+}
+
+impl Rig {
+    /// `dexmouse mode` as an operator runs it; returns its stdout, or its stderr on failure.
+    fn mode(&self, mode: Option<&str>) -> Result<Value, String> {
+        let mut cmd = dexmouse();
+        cmd.args(["mode", "--rig", &self.rig]);
+        if let Some(m) = mode {
+            cmd.arg(m);
+        }
+        let out = cmd.args(net_args(free_port(), &[self.robot_port])).output().unwrap();
+        if out.status.success() {
+            Ok(serde_json::from_slice(&out.stdout).unwrap())
+        } else {
+            Err(String::from_utf8_lossy(&out.stderr).into_owned())
+        }
+    }
+
+    fn arm_since(&self, t: Instant) -> Vec<ArmState> {
+        self.arm.lock().unwrap().iter().filter(|(at, _)| *at >= t).map(|(_, s)| s.clone()).collect()
+    }
+}
+
+/// No two consecutive commanded arm positions (100 Hz state samples) are further apart than the joints' velocity
+/// limits allow, and none are missing.
+fn assert_arm_never_jumps(states: &[ArmState]) {
+    let gen3 = ArmModel::builtin("gen3").unwrap();
+    for w in states.windows(2) {
+        let dt = (w[1].header.stamp_ns - w[0].header.stamp_ns) as f64 / 1e9;
+        for (j, (a, b)) in gen3.joints.iter().zip(w[0].commanded_rad.iter().zip(&w[1].commanded_rad)) {
+            assert!(
+                (b - a).abs() <= j.max_velocity_rad_s * (dt + 0.002) + 1e-9,
+                "{} jumped {} rad in {dt} s",
+                j.name,
+                b - a
+            );
+        }
+    }
+}
+
+#[test]
+fn modes_switch_live_while_the_glove_moves_without_jumps() {
+    let r = rig("modes", &[]);
+    assert_eq!(r.mode(None).unwrap()["mode"], "attached");
+    let reply = r.mode(Some("teleop")).unwrap();
+    assert_eq!((reply["mode"].as_str(), reply["previous"].as_str()), (Some("teleop"), Some("attached")));
+    let t_teleop = Instant::now();
+    std::thread::sleep(Duration::from_millis(2500));
+    let teleop = r.arm_since(t_teleop);
+    assert!(teleop.iter().skip(10).all(|s| s.engaged), "the clutch engaged");
+    // Engaging does not move the arm; then the arm follows the moving tracker.
+    let first = &teleop[0].commanded_rad;
+    assert!(teleop[..5].iter().all(|s| s.commanded_rad.iter().zip(first).all(|(a, b)| (a - b).abs() < 1e-3)));
+    let tip = |s: &ArmState| s.tip_position_m;
+    let moved = teleop.iter().map(|s| (tip(s)[1] - tip(&teleop[0])[1]).abs()).fold(0.0, f64::max);
+    assert!(moved > 0.005, "the tip follows the tracker: moved {moved} m");
+
+    // Hold: the hand stops taking glove frames, the arm decelerates and stays.
+    assert_eq!(r.mode(Some("hold")).unwrap()["previous"], "teleop");
+    let t_hold = Instant::now();
+    // Commands already in flight when the switch took effect still arrive; none after.
+    std::thread::sleep(Duration::from_millis(200));
+    let hand_before = r.hand.lock().unwrap().len();
+    std::thread::sleep(Duration::from_millis(1300));
+    let hand_during = r.hand.lock().unwrap().len();
+    assert_eq!(hand_during, hand_before, "no hand commands while holding");
+    let held = r.arm_since(t_hold + Duration::from_millis(700));
+    assert!(
+        held.len() > 50 && held.iter().all(|s| !s.engaged && s.commanded_rad == held[0].commanded_rad),
+        "the arm holds"
+    );
+    let last_held_cmd = r.hand.lock().unwrap().last().unwrap().1.targets_rad.clone();
+
+    // Attached: the hand blends back to the glove from where it was held, the arm stays put.
+    assert_eq!(r.mode(Some("attached")).unwrap()["previous"], "hold");
+    let t_att = Instant::now();
+    std::thread::sleep(Duration::from_millis(1500));
+    let resumed: Vec<HandCommand> =
+        r.hand.lock().unwrap().iter().filter(|(at, _)| *at >= t_att).map(|(_, c)| c.clone()).collect();
+    assert!(resumed.len() > 50, "the hand follows the glove again");
+    let step = resumed[0].targets_rad.iter().zip(&last_held_cmd).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(step < 0.05, "the first command after hold starts where the hand was held ({step} rad away)");
+    for w in resumed.windows(2) {
+        let d = w[1].targets_rad.iter().zip(&w[0].targets_rad).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(d < 0.1, "hand command jumped {d} rad");
+    }
+    let attached = r.arm_since(t_att);
+    assert!(attached.iter().all(|s| s.commanded_rad == held[0].commanded_rad), "the arm holds in attached mode");
+
+    // Teleop again: the clutch re-engages at the held pose, without a jump.
+    r.mode(Some("teleop")).unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    assert_arm_never_jumps(&r.arm_since(t_teleop));
+    let modes: Vec<Mode> = r.modes.lock().unwrap().iter().map(|m| m.mode).collect();
+    for m in [Mode::Attached, Mode::Teleop, Mode::Hold] {
+        assert!(modes.contains(&m), "{m:?} published: {modes:?}");
+    }
+    // Bad requests are refused with the reason, and change nothing.
+    assert!(r.mode(Some("flying")).unwrap_err().contains("unknown mode"));
+    assert_eq!(r.mode(None).unwrap()["mode"], "teleop");
+}
+
+#[test]
+fn a_stale_or_lost_pose_stops_the_arm_and_it_resumes_without_a_jump() {
+    // The tracker loses tracking from 4 s to 5.5 s after it starts.
+    let mut r = rig("stale", &["--lose-tracking-at", "4", "--lose-tracking-for", "1.5"]);
+    r.mode(Some("teleop")).unwrap();
+    let t0 = Instant::now();
+    wait_for(Duration::from_secs(15), "tracking lost", || r.arm_since(t0).iter().any(|s| !s.engaged).then_some(()));
+    let lost = Instant::now();
+    std::thread::sleep(Duration::from_millis(700));
+    let stopped = r.arm_since(lost + Duration::from_millis(500));
+    assert!(stopped.iter().all(|s| !s.engaged && s.commanded_rad == stopped[0].commanded_rad), "stopped and holding");
+    wait_for(Duration::from_secs(5), "tracking back", || r.arm_since(lost).iter().any(|s| s.engaged).then_some(()));
+    std::thread::sleep(Duration::from_millis(1000));
+    assert_arm_never_jumps(&r.arm_since(t0));
+
+    // The tracker dies: its poses stop, the arm decelerates to a stop and holds; the agents keep running.
+    r.tracker.signal(Signal::SIGKILL);
+    let killed = Instant::now();
+    std::thread::sleep(Duration::from_millis(1200));
+    let after = r.arm_since(killed + Duration::from_millis(800));
+    assert!(after.len() > 20 && after.iter().all(|s| !s.engaged && s.commanded_rad == after[0].commanded_rad));
+    assert_arm_never_jumps(&r.arm_since(t0));
+    assert!(r.robot.is_running());
+    let log = r.robot.log_text();
+    assert_eq!(log.matches("wrist pose stale").count(), 1, "logged once:\n{log}");
+    let _ = &r.session;
+}
+
+#[test]
+fn teleop_needs_an_arm_and_says_so() {
+    let dir = TempDir::new("no-arm");
+    let p_robot = free_port();
+    let mut args = s(&["robot", "--rig", "noarm", "--hand", "blue-robin"]);
+    args.extend(net_args(p_robot, &[]));
+    let _robot = Proc::spawn("robot", dir.path(), &args);
+    let ask = |m: &str| {
+        dexmouse().args(["mode", "--rig", "noarm", m]).args(net_args(free_port(), &[p_robot])).output().unwrap()
+    };
+    let out = wait_for(START, "the robot to answer", || {
+        let out = ask("teleop");
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        (!err.contains("no robot agent answered")).then_some(out)
+    });
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("drives no arm"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(ask("hold").status.success());
+    let _ = BTreeMap::<(), ()>::new();
+}
