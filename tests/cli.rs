@@ -60,3 +60,50 @@ fn an_unwritable_recording_folder_is_a_clear_error() {
         "cannot create the dataset folder",
     );
 }
+
+fn run_ok(args: &[&str]) -> String {
+    let out = dexmouse().args(args).output().unwrap();
+    assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap()
+}
+
+#[test]
+fn fk_and_ik_round_trip_on_the_command_line() {
+    // Straight up: the Gen3's tip is 1.187 m above the base.
+    let fk: serde_json::Value =
+        serde_json::from_str(&run_ok(&["fk", "--arm", "gen3", "--joints", "0,0,0,0,0,0,0", "--json"])).unwrap();
+    let p = fk["position_m"].as_array().unwrap();
+    assert!((p[2].as_f64().unwrap() - 1.18738).abs() < 1e-4, "{fk}");
+    // A pose from fk, solved by ik from the home posture, posed again by fk: the same pose.
+    let home = "0,0.2618,3.1416,-2.2689,0,0.9599,1.5708";
+    let goal = "0.3,0.5,3.0,-2.0,0.2,1.0,1.2";
+    let fk: serde_json::Value = serde_json::from_str(&run_ok(&["fk", "--arm", "gen3", "--joints", goal, "--json"])).unwrap();
+    let nums = |v: &serde_json::Value| v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect::<Vec<_>>();
+    let (p, q) = (nums(&fk["position_m"]), nums(&fk["quaternion_wxyz"]));
+    let target: Vec<String> = p.iter().chain(&q).map(|v| format!("{v}")).collect();
+    let joints = run_ok(&["ik", "--arm", "gen3", "--target", &target.join(","), "--seed", home]);
+    let again: serde_json::Value =
+        serde_json::from_str(&run_ok(&["fk", "--arm", "gen3", "--joints", joints.trim(), "--json"])).unwrap();
+    for (a, b) in nums(&again["position_m"]).iter().zip(&p) {
+        assert!((a - b).abs() < 1e-4, "{again} vs {fk}");
+    }
+    // The FR5 and a URDF file work the same way.
+    run_ok(&["fk", "--arm", "fr5", "--joints", "0,-1.57,1.57,-1.57,-1.57,0"]);
+    let dir = TempDir::new("fk-urdf");
+    let urdf = dir.path().join("fr5.urdf");
+    std::fs::write(&urdf, dexmouse_kinematics::FR5_URDF).unwrap();
+    assert!(run_ok(&["fk", "--arm", urdf.to_str().unwrap(), "--joints", "0,0,0,0,0,0"]).contains("wrist3_link"));
+}
+
+#[test]
+fn ik_and_fk_refuse_bad_input_clearly() {
+    fails_with(&["ik", "--arm", "gen3", "--target", "3,0,0,1,0,0,0"], "no IK solution");
+    fails_with(&["ik", "--arm", "gen3", "--target", "0.4,0,0.4"], "needs 7 numbers");
+    fails_with(&["ik", "--arm", "gen3", "--target", "0.4,0,0.4,0,0,0,0"], "not finite");
+    fails_with(&["fk", "--arm", "gen3", "--joints", "0,0,0"], "expected 7 joint values");
+    fails_with(&["fk", "--arm", "gen3", "--joints", "0,x,0,0,0,0,0"], "\"x\" is not a number");
+    fails_with(&["fk", "--arm", "ur10", "--joints", "0"], "built in: gen3, fr5");
+    fails_with(&["mode", "--rig", "r", "flying"], "unknown mode");
+    fails_with(&["robot", "--rig", "r", "--start-mode", "flying"], "--start-mode");
+    fails_with(&["robot", "--rig", "r", "--arm", "gen3", "--ik-rate-hz", "5000"], "ik_rate_hz");
+}

@@ -6,7 +6,7 @@ mod common;
 
 use std::process::Command;
 
-use dexmouse_kinematics::{ArmModel, FR5_URDF, GEN3_URDF};
+use dexmouse_kinematics::{ArmModel, FR5_URDF, GEN3_URDF, IkConfig, IkSolver};
 
 struct Rng(u64);
 impl Rng {
@@ -36,6 +36,23 @@ const ODD_ARM: &str = r#"<?xml version="1.0"?>
 </robot>
 "#;
 
+/// Runs tests/pinocchio_fk.py on `configs`; returns Pinocchio's (position, row-major rotation, Jacobian) for each.
+fn pinocchio(dir: &common::TempDir, urdf: &std::path::Path, tip: &str, configs: &[Vec<f64>]) -> Vec<serde_json::Value> {
+    let request = dir.path().join("request.json");
+    let response = dir.path().join("response.json");
+    let body = serde_json::json!({ "urdf": urdf, "tip": tip, "q": configs });
+    std::fs::write(&request, body.to_string()).unwrap();
+    let out = Command::new(common::python())
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/pinocchio_fk.py"))
+        .args([&request, &response])
+        .output()
+        .expect("run python");
+    assert!(out.status.success(), "pinocchio_fk.py failed: {}", String::from_utf8_lossy(&out.stderr));
+    let theirs: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&response).unwrap()).unwrap();
+    assert_eq!(theirs.len(), configs.len());
+    theirs
+}
+
 fn compare(name: &str, urdf_text: &str, model: &ArmModel) {
     let dir = common::TempDir::new(&format!("pinocchio-{name}"));
     let urdf = dir.path().join(format!("{name}.urdf"));
@@ -53,18 +70,7 @@ fn compare(name: &str, urdf_text: &str, model: &ArmModel) {
                 .collect()
         })
         .collect();
-    let request = dir.path().join("request.json");
-    let response = dir.path().join("response.json");
-    let body = serde_json::json!({ "urdf": urdf, "tip": model.tip_link, "q": configs });
-    std::fs::write(&request, body.to_string()).unwrap();
-    let out = Command::new(common::python())
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/pinocchio_fk.py"))
-        .args([&request, &response])
-        .output()
-        .expect("run python");
-    assert!(out.status.success(), "pinocchio_fk.py failed: {}", String::from_utf8_lossy(&out.stderr));
-    let theirs: Vec<serde_json::Value> = serde_json::from_str(&std::fs::read_to_string(&response).unwrap()).unwrap();
-    assert_eq!(theirs.len(), configs.len());
+    let theirs = pinocchio(&dir, &urdf, &model.tip_link, &configs);
     let n = model.dof();
     let (mut worst_p, mut worst_r, mut worst_j) = (0.0f64, 0.0f64, 0.0f64);
     for (q, t) in configs.iter().zip(&theirs) {
@@ -113,4 +119,46 @@ fn a_urdf_from_a_file_agrees_with_pinocchio() {
     let model = ArmModel::load(path.to_str().unwrap()).unwrap();
     assert_eq!((model.dof(), model.tip_link.as_str()), (7, "tool"));
     compare("odd", ODD_ARM, &model);
+}
+
+/// Our IK's solutions, posed by Pinocchio: they reach the targets (to the solver's tolerance) on Pinocchio's model
+/// too.
+#[test]
+fn ik_solutions_reach_their_targets_in_pinocchio() {
+    for (name, urdf_text) in [("gen3", GEN3_URDF), ("fr5", FR5_URDF)] {
+        let model = ArmModel::builtin(name).unwrap();
+        let dir = common::TempDir::new(&format!("pinocchio-ik-{name}"));
+        let urdf = dir.path().join(format!("{name}.urdf"));
+        std::fs::write(&urdf, urdf_text).unwrap();
+        let mut rng = Rng(0xfeed ^ name.len() as u64);
+        let mut random = |m: &ArmModel| -> Vec<f64> {
+            m.joints
+                .iter()
+                .map(|j| {
+                    let (lo, hi) = if j.is_limited() { (j.lower_rad, j.upper_rad) } else { (-3.0, 3.0) };
+                    lo + rng.next() * (hi - lo)
+                })
+                .collect()
+        };
+        let mut ik = IkSolver::new(model.clone(), IkConfig::default());
+        let (mut targets, mut solutions) = (Vec::new(), Vec::new());
+        for _ in 0..200 {
+            let target = model.fk(&random(&model)).unwrap();
+            let seed = random(&model);
+            let mut q = vec![0.0; model.dof()];
+            ik.solve(&target, &seed, &mut q).unwrap();
+            targets.push(target);
+            solutions.push(q);
+        }
+        let theirs = pinocchio(&dir, &urdf, &model.tip_link, &solutions);
+        for (target, t) in targets.iter().zip(&theirs) {
+            let p: Vec<f64> = t["p"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            let r: Vec<f64> = t["R"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+            let d = (target.translation.vector - dexmouse_kinematics::Vector3::new(p[0], p[1], p[2])).norm();
+            let ours = target.rotation.to_rotation_matrix();
+            let m = dexmouse_kinematics::nalgebra::Matrix3::from_row_slice(&r);
+            let angle = dexmouse_kinematics::rotation_log(&(ours.matrix() * m.transpose())).norm();
+            assert!(d <= 1e-4 && angle <= 1e-3, "{name}: Pinocchio puts the solution {d} m, {angle} rad off");
+        }
+    }
 }
