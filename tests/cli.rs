@@ -77,7 +77,8 @@ fn fk_and_ik_round_trip_on_the_command_line() {
     // A pose from fk, solved by ik from the home posture, posed again by fk: the same pose.
     let home = "0,0.2618,3.1416,-2.2689,0,0.9599,1.5708";
     let goal = "0.3,0.5,3.0,-2.0,0.2,1.0,1.2";
-    let fk: serde_json::Value = serde_json::from_str(&run_ok(&["fk", "--arm", "gen3", "--joints", goal, "--json"])).unwrap();
+    let fk: serde_json::Value =
+        serde_json::from_str(&run_ok(&["fk", "--arm", "gen3", "--joints", goal, "--json"])).unwrap();
     let nums = |v: &serde_json::Value| v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect::<Vec<_>>();
     let (p, q) = (nums(&fk["position_m"]), nums(&fk["quaternion_wxyz"]));
     let target: Vec<String> = p.iter().chain(&q).map(|v| format!("{v}")).collect();

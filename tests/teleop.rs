@@ -4,7 +4,6 @@
 
 mod common;
 
-use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -210,8 +209,8 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
     assert_eq!(r.mode(Some("attached")).unwrap()["previous"], "hold");
     let t_att = Instant::now();
     std::thread::sleep(Duration::from_millis(1500));
-    let resumed: Vec<HandCommand> =
-        r.hand.lock().unwrap().iter().filter(|(at, _)| *at >= t_att).map(|(_, c)| c.clone()).collect();
+    // Every command after the hold (the `dexmouse mode` process returns a little after the switch took effect).
+    let resumed: Vec<HandCommand> = r.hand.lock().unwrap()[hand_during..].iter().map(|(_, c)| c.clone()).collect();
     assert!(resumed.len() > 50, "the hand follows the glove again");
     let step = resumed[0].targets_rad.iter().zip(&last_held_cmd).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     assert!(step < 0.05, "the first command after hold starts where the hand was held ({step} rad away)");
@@ -260,7 +259,6 @@ fn a_stale_or_lost_pose_stops_the_arm_and_it_resumes_without_a_jump() {
     assert!(r.robot.is_running());
     let log = r.robot.log_text();
     assert_eq!(log.matches("wrist pose stale").count(), 1, "logged once:\n{log}");
-    let _ = &r.session;
 }
 
 #[test]
@@ -281,5 +279,4 @@ fn teleop_needs_an_arm_and_says_so() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("drives no arm"), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(ask("hold").status.success());
-    let _ = BTreeMap::<(), ()>::new();
 }
