@@ -395,11 +395,15 @@ impl Teleop {
         let solved = match result {
             Ok(_) => {
                 // The new segment starts where the reference is now, so an unfinished one never jumps.
-                let (r, _) = &self.reference;
-                if self.goal_at.is_some() {
-                    self.goal_prev.copy_from_slice(r);
-                } else {
-                    self.goal_prev.copy_from_slice(self.follower.position());
+                match self.goal_at {
+                    Some(at) => {
+                        let period = self.config.ik_period().as_secs_f64();
+                        let alpha = (now.saturating_sub(at).as_secs_f64() / period).min(1.0);
+                        for (p, g) in self.goal_prev.iter_mut().zip(&self.goal) {
+                            *p += alpha * (g - *p);
+                        }
+                    }
+                    None => self.goal_prev.copy_from_slice(self.follower.position()),
                 }
                 self.goal = solution;
                 self.goal_at = Some(now);

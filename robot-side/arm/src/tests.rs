@@ -268,6 +268,10 @@ fn ik_runs_at_the_configured_rate() {
         run.run(1000, |t| Some(pose_at([0.02 * t, 0.0, 0.0], Vector3::zeros())));
         assert!((run.ticks.len() as i32 - expected).abs() <= 1, "{rate} Hz: {} solves", run.ticks.len());
         assert!(run.ticks.iter().all(|t| t.solved));
+        // At every rate the arm keeps up with 2 cm/s: behind by at most about one IK period and the follower's lag.
+        let lag_m = 0.02 * (1.0 / rate + 2.0 / 20.0);
+        let worst = run.ticks.iter().skip(run.ticks.len() / 2).map(|t| t.tracking_error_m).fold(0.0, f64::max);
+        assert!(worst < lag_m, "{rate} Hz: tracking error {worst} m");
     }
 }
 
