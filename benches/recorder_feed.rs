@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use dexmouse_net::telemetry::AgentStats;
 use dexmouse_net::{Qos, RigKeys, TypedPublisher, ZenohArgs, subscribe, unix_now_ns};
-use dexmouse_protocol::link::{FeedbackFlags, GloveState};
+use dexmouse_protocol::link::{EncoderStatus, FeedbackFlags, GloveState, LoopTiming};
 use dexmouse_protocol::net::{CameraFrame, GloveSample, HandState, Health, WristPose};
 
 fn free_port() -> u16 {
@@ -51,6 +51,8 @@ fn glove(seq: u32) -> GloveState {
         thumb_abduction_ticks: 4100.5,
         feedback_seq: seq,
         feedback: FeedbackFlags::default(),
+        encoder: EncoderStatus::default(),
+        timing: LoopTiming::default(),
     }
 }
 

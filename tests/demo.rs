@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 
 use common::{TempDir, python, run_demo};
 use dexmouse_protocol::glove::GloveChannel;
-use dexmouse_protocol::link::{FeedbackFlags, GloveState};
+use dexmouse_protocol::link::{EncoderStatus, FeedbackFlags, GloveState, LoopTiming};
 use dexmouse_retarget::Profile;
 use serde_json::Value;
 
@@ -135,6 +135,8 @@ fn sample_state() -> GloveState {
         thumb_abduction_ticks: 0.0,
         feedback_seq: 0,
         feedback: FeedbackFlags::default(),
+        encoder: EncoderStatus::default(),
+        timing: LoopTiming::default(),
     }
 }
 

@@ -32,4 +32,4 @@ pub mod link;
 pub mod net;
 
 /// Version of the serial-link and network protocol. Bumped on any change to a message's layout.
-pub const PROTOCOL_VERSION: u16 = 2;
+pub const PROTOCOL_VERSION: u16 = 3;

@@ -83,6 +83,10 @@ pub struct GloveState {
     pub feedback_seq: u32,
     /// Feedback state: see [`FeedbackFlags`].
     pub feedback: FeedbackFlags,
+    /// The thumb abduction encoder's health this cycle: see [`EncoderStatus`].
+    pub encoder: EncoderStatus,
+    /// The control loop's own timing: see [`LoopTiming`].
+    pub timing: LoopTiming,
 }
 
 /// What the glove's feedback is doing.
@@ -92,6 +96,51 @@ pub struct FeedbackFlags {
     pub engaged_mask: u8,
     /// The host's feedback timed out (or was released): no force is rendered.
     pub stale: bool,
+}
+
+/// The thumb abduction encoder's health (the AS5600's STATUS register and the read itself). All `false` is a
+/// healthy encoder. While [`EncoderStatus::magnet_missing`] or [`EncoderStatus::read_failed`] is set, the glove holds
+/// the last good angle.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EncoderStatus {
+    /// No magnet detected (STATUS bit MD clear): the raw angle is meaningless.
+    pub magnet_missing: bool,
+    /// The magnet is too weak, too far from the chip (STATUS bit ML: the AGC is at its maximum gain).
+    pub magnet_too_weak: bool,
+    /// The magnet is too strong, too close to the chip (STATUS bit MH: the AGC is at its minimum gain).
+    pub magnet_too_strong: bool,
+    /// The encoder did not answer on its bus this cycle.
+    pub read_failed: bool,
+}
+
+impl EncoderStatus {
+    /// True when the magnet is detected within range and the read succeeded.
+    pub const fn is_healthy(&self) -> bool {
+        !(self.magnet_missing || self.magnet_too_weak || self.magnet_too_strong || self.read_failed)
+    }
+
+    /// True when this cycle's raw angle can be used (the read succeeded and a magnet is there, even if out of its
+    /// ideal range).
+    pub const fn angle_valid(&self) -> bool {
+        !(self.magnet_missing || self.read_failed)
+    }
+}
+
+/// The control loop's own timing, measured by the glove on its clock.
+///
+/// The period statistics cover the last complete window (one second of cycles at the loop rate; the current window
+/// until the first one completes): the deviation of each period, start to start, from the nominal period.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LoopTiming {
+    /// The largest deviation of a period from the nominal period in the window, in µs.
+    pub period_jitter_max_us: u32,
+    /// The RMS deviation of the periods from the nominal period in the window, in µs.
+    pub period_jitter_rms_us: u32,
+    /// The longest cycle in the window, start to end of its work, in µs (the budget is the nominal period).
+    pub busy_max_us: u32,
+    /// Deadlines missed since boot: a cycle whose work ran past the next cycle's start time skips that start (and
+    /// any after it) and counts each one here. Wraps around.
+    pub overruns: u32,
 }
 
 /// The robot's finger positions in glove coordinates, for force rendering.
@@ -124,6 +173,18 @@ mod tests {
             thumb_abduction_ticks: -1.5e9,
             feedback_seq: u32::MAX,
             feedback: FeedbackFlags { engaged_mask: 0x1F, stale: true },
+            encoder: EncoderStatus {
+                magnet_missing: true,
+                magnet_too_weak: true,
+                magnet_too_strong: true,
+                read_failed: true,
+            },
+            timing: LoopTiming {
+                period_jitter_max_us: u32::MAX,
+                period_jitter_rms_us: u32::MAX,
+                busy_max_us: u32::MAX,
+                overruns: u32::MAX,
+            },
         }
     }
 
@@ -138,6 +199,16 @@ mod tests {
             robot_position_ticks: [Some(i32::MIN); ACTUATOR_COUNT],
         });
         assert!(encode(&fb, &mut buf).unwrap().len() <= MAX_PAYLOAD);
+    }
+
+    #[test]
+    fn encoder_status_validity() {
+        let healthy = EncoderStatus::default();
+        assert!(healthy.is_healthy() && healthy.angle_valid());
+        let weak = EncoderStatus { magnet_too_weak: true, ..healthy };
+        assert!(!weak.is_healthy() && weak.angle_valid(), "a weak magnet still gives an angle");
+        assert!(!EncoderStatus { magnet_missing: true, ..healthy }.angle_valid());
+        assert!(!EncoderStatus { read_failed: true, ..healthy }.angle_valid());
     }
 
     #[test]

@@ -237,6 +237,19 @@ uint32 feedback_seq
 uint8 feedback_engaged_mask
 # True when the host's feedback timed out or was released: no force is rendered.
 bool feedback_stale
+# The thumb abduction encoder (AS5600): no magnet detected; magnet too weak (too far); too strong (too close); the
+# encoder did not answer this cycle. While the magnet is missing or the read failed, the angle holds its last value.
+bool encoder_magnet_missing
+bool encoder_magnet_too_weak
+bool encoder_magnet_too_strong
+bool encoder_read_failed
+# The control loop's timing over its last complete window (one second): the largest and the RMS deviation of a
+# period from the nominal period, and the longest cycle (start to end of its work), in microseconds.
+uint32 loop_period_jitter_max_us
+uint32 loop_period_jitter_rms_us
+uint32 loop_busy_max_us
+# Deadlines the loop missed since the glove booted (wraps around).
+uint32 loop_overruns
 ",
         header_deps!()
     ),
@@ -484,6 +497,14 @@ pub fn glove_state(sample: &GloveSample) -> Vec<u8> {
     w.u32(s.feedback_seq);
     w.u8(s.feedback.engaged_mask);
     w.bool(s.feedback.stale);
+    w.bool(s.encoder.magnet_missing);
+    w.bool(s.encoder.magnet_too_weak);
+    w.bool(s.encoder.magnet_too_strong);
+    w.bool(s.encoder.read_failed);
+    w.u32(s.timing.period_jitter_max_us);
+    w.u32(s.timing.period_jitter_rms_us);
+    w.u32(s.timing.busy_max_us);
+    w.u32(s.timing.overruns);
     w.finish()
 }
 

@@ -1,6 +1,6 @@
 //! Byte layouts derived by hand from the CDR rules, and the schema texts' structure.
 
-use dexmouse_protocol::link::{FeedbackFlags, GloveState};
+use dexmouse_protocol::link::{EncoderStatus, FeedbackFlags, GloveState, LoopTiming};
 use dexmouse_protocol::net::JointFault;
 
 use super::*;
@@ -178,6 +178,18 @@ fn sample() -> GloveSample {
             thumb_abduction_ticks: 4100.25,
             feedback_seq: 99,
             feedback: FeedbackFlags { engaged_mask: 0b10101, stale: true },
+            encoder: EncoderStatus {
+                magnet_missing: false,
+                magnet_too_weak: true,
+                magnet_too_strong: false,
+                read_failed: true,
+            },
+            timing: LoopTiming {
+                period_jitter_max_us: 17,
+                period_jitter_rms_us: 5,
+                busy_max_us: 1234,
+                overruns: 0x0102_0304,
+            },
         },
     }
 }
@@ -188,8 +200,8 @@ fn glove_state_layout() {
     // Payload offsets: stamp 0..8, frame_id "" 8..13, padding to 16, stream_seq 16..24, device_id 24..28,
     // seq 28..32, glove_time_us 32..40, position 40..60, velocity 60..80, current 80..90, goal 90..100,
     // penetration 100..120 (already aligned), raw 120..122, padding to 124, thumb_abduction_ticks 124..128,
-    // feedback_seq 128..132, mask 132, stale 133.
-    assert_eq!(bytes.len(), 4 + 134);
+    // feedback_seq 128..132, mask 132, stale 133, encoder flags 134..138, loop timing 4 × u32 at 140..156.
+    assert_eq!(bytes.len(), 4 + 156);
     let p = |offset: usize| 4 + offset;
     assert_eq!(bytes[p(16)..p(24)], 11u64.to_le_bytes());
     assert_eq!(bytes[p(24)..p(28)], 0xDEAD_BEEFu32.to_le_bytes());
@@ -197,7 +209,10 @@ fn glove_state_layout() {
     assert_eq!(bytes[p(120)..p(122)], 4095u16.to_le_bytes());
     assert_eq!(bytes[p(122)..p(124)], [0, 0]);
     assert_eq!(bytes[p(124)..p(128)], 4100.25f32.to_le_bytes());
-    assert_eq!(bytes[p(128)..], [99, 0, 0, 0, 0b10101, 1]);
+    assert_eq!(bytes[p(128)..p(138)], [99, 0, 0, 0, 0b10101, 1, 0, 1, 0, 1]);
+    assert_eq!(bytes[p(138)..p(140)], [0, 0], "padding to the u32");
+    assert_eq!(bytes[p(140)..p(148)], [17, 0, 0, 0, 5, 0, 0, 0]);
+    assert_eq!(bytes[p(148)..], [0xD2, 0x04, 0, 0, 0x04, 0x03, 0x02, 0x01]);
 }
 
 #[test]
@@ -350,6 +365,14 @@ fn our_schemas_name_every_field_with_its_unit() {
             "uint32 feedback_seq",
             "uint8 feedback_engaged_mask",
             "bool feedback_stale",
+            "bool encoder_magnet_missing",
+            "bool encoder_magnet_too_weak",
+            "bool encoder_magnet_too_strong",
+            "bool encoder_read_failed",
+            "uint32 loop_period_jitter_max_us",
+            "uint32 loop_period_jitter_rms_us",
+            "uint32 loop_busy_max_us",
+            "uint32 loop_overruns",
         ]
     );
     assert_eq!(

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use dexmouse_protocol::glove::RAD_PER_TICK;
-use dexmouse_protocol::link::{FeedbackFlags, GloveState};
+use dexmouse_protocol::link::{EncoderStatus, FeedbackFlags, GloveState, LoopTiming};
 use dexmouse_protocol::net::{FeedbackCommand, GloveSample, Header};
 use dexmouse_recorder::ros2::{self, Ros2Schema};
 use mcap::records::MessageHeader;
@@ -145,6 +145,18 @@ fn every_ros2_message_decodes_with_mcap_ros2_support() {
             thumb_abduction_ticks: 4100.3,
             feedback_seq: u32::MAX,
             feedback: FeedbackFlags { engaged_mask: 0x1F, stale: true },
+            encoder: EncoderStatus {
+                magnet_missing: true,
+                magnet_too_weak: false,
+                magnet_too_strong: true,
+                read_failed: false,
+            },
+            timing: LoopTiming {
+                period_jitter_max_us: 42,
+                period_jitter_rms_us: 7,
+                busy_max_us: 900,
+                overruns: u32::MAX,
+            },
         },
     };
     let feedback = FeedbackCommand {
@@ -233,6 +245,12 @@ fn every_ros2_message_decodes_with_mcap_ros2_support() {
     assert_eq!(msg.field("feedback_seq").num::<u32>(), s.feedback_seq);
     assert_eq!(msg.field("feedback_engaged_mask").num::<u8>(), s.feedback.engaged_mask);
     assert!(msg.field("feedback_stale").flag());
+    let encoder = ["magnet_missing", "magnet_too_weak", "magnet_too_strong", "read_failed"]
+        .map(|k| msg.field(&format!("encoder_{k}")).flag());
+    assert_eq!(encoder, [true, false, true, false]);
+    let timing = ["period_jitter_max_us", "period_jitter_rms_us", "busy_max_us", "overruns"]
+        .map(|k| msg.field(&format!("loop_{k}")).num::<u32>());
+    assert_eq!(timing, [42, 7, 900, u32::MAX]);
 
     let (schema, msg) = by_topic("/glove/feedback");
     assert_eq!(schema, "dexmouse_msgs/msg/ForceFeedback");

@@ -2,13 +2,20 @@
 //!
 //! Each cycle reads Present Current, Velocity and Position of all five as one 10-byte block from address 126
 //! with a single Fast Sync Read, and writes Goal Current and Goal Position with one Sync Write each. Start-up
-//! configures every actuator as DEX-Mouse needs, in the order the control table requires: torque off, Return
-//! Delay Time 0 (else every read costs 500 µs per servo), operating mode 5 (current-based position) *before* the
-//! gains and limits (switching mode resets them), gains, Goal Current 0, the Bus Watchdog armed (so the actuators
-//! go limp if the firmware stops talking to them), then torque on at the present position.
+//! ([`Actuators::configure`]) configures every actuator as DEX-Mouse needs, in the order the control table
+//! requires, and leaves the torque off: torque off, Return Delay Time 0 (else every read costs 500 µs per servo),
+//! operating mode 5 (current-based position) *before* the gains and limits (switching mode resets them), gains,
+//! Goal Current 0, and the Bus Watchdog cleared.
+//!
+//! [`Actuators::set_torque`] turns the torque on (after the host's handshake, see
+//! [`crate::glove::StepOutput::torque_enabled`]) with the Bus Watchdog armed: if the firmware stops talking to the
+//! actuators for `bus_watchdog_20ms` × 20 ms, they stop, holding where they are with at most the last Goal Current
+//! (zero unless force was being rendered). The board's hardware watchdog then resets the firmware, whose start-up
+//! turns the torque off.
 //!
 //! The board and the simulator implement [`ServoLink`]: bytes out, bytes in with a timeout. Everything else,
-//! packets, parsing and timing, is here, so both send exactly the same bytes.
+//! packets, parsing and timing, is here, so both send exactly the same bytes. The link is async so the board can
+//! wait for its DMA transfers without blocking its other tasks; the simulator's link is always ready.
 
 use dexmouse_dynamixel::control_table::{items, mode};
 use dexmouse_dynamixel::decode::Decoder;
@@ -17,14 +24,16 @@ use dexmouse_protocol::glove::ACTUATOR_COUNT;
 
 use crate::control::ActuatorCommand;
 
-/// The half-duplex servo bus, as the board (UART with DMA, direction pin) or a simulator provides it.
+/// The half-duplex servo bus, as the board (UART with DMA, single wire) or a simulator provides it.
+// The firmware runs on single-threaded executors: the futures need not be `Send`.
+#[allow(async_fn_in_trait)]
 pub trait ServoLink {
     /// The link's error.
     type Error;
-    /// Sends `bytes`, returning once they are on the wire (or queued to be).
-    fn send(&mut self, bytes: &[u8]) -> Result<(), Self::Error>;
+    /// Sends `bytes`, returning once they are on the wire, so that the reply can be received.
+    async fn send(&mut self, bytes: &[u8]) -> Result<(), Self::Error>;
     /// Receives into `buf` until it is full or `timeout_us` has passed; returns the byte count.
-    fn receive(&mut self, buf: &mut [u8], timeout_us: u32) -> Result<usize, Self::Error>;
+    async fn receive(&mut self, buf: &mut [u8], timeout_us: u32) -> Result<usize, Self::Error>;
 }
 
 /// How the actuators are set up.
@@ -114,12 +123,23 @@ pub struct Actuators<L: ServoLink> {
     decoder: Decoder<256>,
     tx: [u8; 96],
     rx: [u8; 128],
+    torque_enabled: bool,
+    /// When [`Actuators::set_torque`] was last called.
+    last_cycle_us: Option<u64>,
 }
 
 impl<L: ServoLink> Actuators<L> {
     /// The actuators on `link`.
     pub fn new(link: L, cfg: ActuatorConfig) -> Self {
-        Self { link, cfg, decoder: Decoder::new(), tx: [0; 96], rx: [0; 128] }
+        Self {
+            link,
+            cfg,
+            decoder: Decoder::new(),
+            tx: [0; 96],
+            rx: [0; 128],
+            torque_enabled: false,
+            last_cycle_us: None,
+        }
     }
 
     /// The link.
@@ -142,15 +162,20 @@ impl<L: ServoLink> Actuators<L> {
         (bytes as u64 * 10_000_000 / u64::from(self.cfg.baud_bps.max(1)) + 500) as u32
     }
 
-    /// Sends `n` bytes of the transmit buffer and waits for one status packet of `data.len()` data bytes.
-    fn transact(&mut self, id: u8, n: usize, data: &mut [u8]) -> Result<(), ActuatorError<L::Error>> {
-        self.link.send(&self.tx[..n]).map_err(ActuatorError::Link)?;
-        let reply = 11 + data.len();
-        let timeout = self.timeout_us(n + reply);
-        self.receive(id, reply, timeout, data)
+    /// Whether the torque is on (as last set successfully).
+    pub fn torque_enabled(&self) -> bool {
+        self.torque_enabled
     }
 
-    fn receive(
+    /// Sends `n` bytes of the transmit buffer and waits for one status packet of `data.len()` data bytes.
+    async fn transact(&mut self, id: u8, n: usize, data: &mut [u8]) -> Result<(), ActuatorError<L::Error>> {
+        self.link.send(&self.tx[..n]).await.map_err(ActuatorError::Link)?;
+        let reply = 11 + data.len();
+        let timeout = self.timeout_us(n + reply);
+        self.receive(id, reply, timeout, data).await
+    }
+
+    async fn receive(
         &mut self,
         id: u8,
         reply: usize,
@@ -162,7 +187,7 @@ impl<L: ServoLink> Actuators<L> {
         // One receive of the expected size normally suffices; tolerate a split reply once.
         for _ in 0..2 {
             let want = (reply - got.min(reply)).clamp(1, self.rx.len());
-            let n = self.link.receive(&mut self.rx[..want], timeout_us).map_err(ActuatorError::Link)?;
+            let n = self.link.receive(&mut self.rx[..want], timeout_us).await.map_err(ActuatorError::Link)?;
             got += n;
             self.decoder.push(&self.rx[..n]);
             if let Some(Ok(p)) = self.decoder.poll() {
@@ -184,52 +209,79 @@ impl<L: ServoLink> Actuators<L> {
         Err(ActuatorError::Timeout { id })
     }
 
-    fn write(&mut self, id: u8, addr: u16, data: &[u8]) -> Result<(), ActuatorError<L::Error>> {
+    async fn write(&mut self, id: u8, addr: u16, data: &[u8]) -> Result<(), ActuatorError<L::Error>> {
         let n = packet::write(&mut self.tx, id, inst::WRITE, addr, data)?;
-        self.transact(id, n, &mut [])
+        self.transact(id, n, &mut []).await
     }
 
-    /// Configures every actuator for DEX-Mouse and enables torque with no force (Goal Current 0).
-    pub fn configure(&mut self) -> Result<(), ActuatorError<L::Error>> {
+    /// Configures every actuator for DEX-Mouse and leaves the torque off, with no force (Goal Current 0).
+    pub async fn configure(&mut self) -> Result<(), ActuatorError<L::Error>> {
         let cfg = self.cfg;
+        self.torque_enabled = false;
         for id in cfg.ids {
             let n = packet::ping(&mut self.tx, id)?;
             let mut info = [0u8; 3];
-            self.transact(id, n, &mut info)?;
+            self.transact(id, n, &mut info).await?;
             let model_number = u16::from_le_bytes([info[0], info[1]]);
             if model_number != XL330_M077_MODEL {
                 return Err(ActuatorError::WrongModel { id, model_number });
             }
-            self.write(id, items::TORQUE_ENABLE.address, &[0])?;
+            self.write(id, items::TORQUE_ENABLE.address, &[0]).await?;
             // EEPROM (torque off): no reply delay, mode 5 before anything it resets, the hardware current cap.
-            self.write(id, items::RETURN_DELAY_TIME.address, &[0])?;
-            self.write(id, items::OPERATING_MODE.address, &[mode::CURRENT_BASED_POSITION])?;
-            self.write(id, items::CURRENT_LIMIT.address, &cfg.current_limit_ma.to_le_bytes())?;
+            self.write(id, items::RETURN_DELAY_TIME.address, &[0]).await?;
+            self.write(id, items::OPERATING_MODE.address, &[mode::CURRENT_BASED_POSITION]).await?;
+            self.write(id, items::CURRENT_LIMIT.address, &cfg.current_limit_ma.to_le_bytes()).await?;
             // RAM, after the mode switch that resets it.
-            self.write(id, items::POSITION_P_GAIN.address, &cfg.position_p_gain.to_le_bytes())?;
-            self.write(id, items::POSITION_I_GAIN.address, &0u16.to_le_bytes())?;
-            self.write(id, items::POSITION_D_GAIN.address, &cfg.position_d_gain.to_le_bytes())?;
-            self.write(id, items::PROFILE_VELOCITY.address, &0u32.to_le_bytes())?;
-            self.write(id, items::PROFILE_ACCELERATION.address, &0u32.to_le_bytes())?;
-            self.write(id, items::GOAL_CURRENT.address, &0i16.to_le_bytes())?;
-            // Clear a watchdog that expired earlier (it must be written 0 first), then arm it.
-            self.write(id, items::BUS_WATCHDOG.address, &[0])?;
-            self.write(id, items::TORQUE_ENABLE.address, &[1])?;
-            self.write(id, items::BUS_WATCHDOG.address, &[cfg.bus_watchdog_20ms])?;
+            self.write(id, items::POSITION_P_GAIN.address, &cfg.position_p_gain.to_le_bytes()).await?;
+            self.write(id, items::POSITION_I_GAIN.address, &0u16.to_le_bytes()).await?;
+            self.write(id, items::POSITION_D_GAIN.address, &cfg.position_d_gain.to_le_bytes()).await?;
+            self.write(id, items::PROFILE_VELOCITY.address, &0u32.to_le_bytes()).await?;
+            self.write(id, items::PROFILE_ACCELERATION.address, &0u32.to_le_bytes()).await?;
+            self.write(id, items::GOAL_CURRENT.address, &0i16.to_le_bytes()).await?;
+            // Clear a watchdog that expired earlier (it must be written 0 before it can be armed again).
+            self.write(id, items::BUS_WATCHDOG.address, &[0]).await?;
         }
         Ok(())
     }
 
+    /// Turns every actuator's torque on, with the Bus Watchdog armed, or off; call it once per cycle, at `now_us`.
+    ///
+    /// Does nothing if the torque already is as asked, except after a gap between calls of more than half the Bus
+    /// Watchdog time: the loop stalled, the watchdog may have stopped the actuators (refusing Goal writes until it
+    /// is cleared), so it is cleared and armed again. After a failure the state is unchanged, so the next call
+    /// retries.
+    pub async fn set_torque(&mut self, on: bool, now_us: u64) -> Result<(), ActuatorError<L::Error>> {
+        let watchdog_us = u64::from(self.cfg.bus_watchdog_20ms) * 20_000;
+        let stalled = self.last_cycle_us.is_some_and(|t| now_us.saturating_sub(t) > watchdog_us / 2);
+        self.last_cycle_us = Some(now_us);
+        if on == self.torque_enabled && !(on && stalled) {
+            return Ok(());
+        }
+        let cfg = self.cfg;
+        for id in cfg.ids {
+            if on {
+                // Clear an expired watchdog, enable torque, arm the watchdog (it only runs with torque on).
+                self.write(id, items::BUS_WATCHDOG.address, &[0]).await?;
+                self.write(id, items::TORQUE_ENABLE.address, &[1]).await?;
+                self.write(id, items::BUS_WATCHDOG.address, &[cfg.bus_watchdog_20ms]).await?;
+            } else {
+                self.write(id, items::TORQUE_ENABLE.address, &[0]).await?;
+            }
+        }
+        self.torque_enabled = on;
+        Ok(())
+    }
+
     /// Reads all five actuators with one Fast Sync Read of the block at 126.
-    pub fn read(&mut self) -> Result<[ServoReading; ACTUATOR_COUNT], ActuatorError<L::Error>> {
+    pub async fn read(&mut self) -> Result<[ServoReading; ACTUATOR_COUNT], ActuatorError<L::Error>> {
         let ids = self.cfg.ids;
         let (addr, len) = READ_BLOCK;
         let n = packet::sync_read(&mut self.tx, inst::FAST_SYNC_READ, addr, len, &ids)?;
-        self.link.send(&self.tx[..n]).map_err(ActuatorError::Link)?;
+        self.link.send(&self.tx[..n]).await.map_err(ActuatorError::Link)?;
         let reply = 8 + ACTUATOR_COUNT * (usize::from(len) + 4);
         let timeout = self.timeout_us(n + reply);
         let mut params = [0u8; 8 + ACTUATOR_COUNT * 14];
-        self.receive(packet::BROADCAST_ID, reply, timeout, &mut params[..reply - 11]).map_err(|e| match e {
+        self.receive(packet::BROADCAST_ID, reply, timeout, &mut params[..reply - 11]).await.map_err(|e| match e {
             // The combined reply's per-servo error bytes are parsed below; only a hard failure is final.
             ActuatorError::Servo { error, .. } => ActuatorError::Servo { id: ids[0], error },
             e => e,
@@ -260,7 +312,7 @@ impl<L: ServoLink> Actuators<L> {
     }
 
     /// Writes every actuator's Goal Current, then Goal Position, with one Sync Write each.
-    pub fn write_commands(
+    pub async fn write_commands(
         &mut self,
         commands: &[ActuatorCommand; ACTUATOR_COUNT],
     ) -> Result<(), ActuatorError<L::Error>> {
@@ -271,11 +323,11 @@ impl<L: ServoLink> Actuators<L> {
             chunk.copy_from_slice(&(c.goal_current_ma.min(i16::MAX as u16) as i16).to_le_bytes());
         }
         let n = packet::sync_write(&mut self.tx, items::GOAL_CURRENT.address, 2, &ids, &data[..2 * ACTUATOR_COUNT])?;
-        self.link.send(&self.tx[..n]).map_err(ActuatorError::Link)?;
+        self.link.send(&self.tx[..n]).await.map_err(ActuatorError::Link)?;
         for (chunk, c) in data.chunks_exact_mut(4).zip(commands) {
             chunk.copy_from_slice(&c.goal_position_ticks.to_le_bytes());
         }
         let n = packet::sync_write(&mut self.tx, items::GOAL_POSITION.address, 4, &ids, &data)?;
-        self.link.send(&self.tx[..n]).map_err(ActuatorError::Link)
+        self.link.send(&self.tx[..n]).await.map_err(ActuatorError::Link)
     }
 }

@@ -1,13 +1,24 @@
-//! One control cycle of the glove: handshake, feedback, force rendering, state frame.
+//! One control cycle of the glove: handshake, feedback, force rendering, state frame, loop timing.
+//!
+//! # Safety
+//! - The actuators' torque is enabled only after a valid handshake ([`StepOutput::torque_enabled`]); a refused
+//!   handshake (another protocol version) disables it again.
+//! - Without fresh feedback from the host (none for `feedback_timeout_us`, or a [`HostMessage::Release`]) every
+//!   Goal Current is zero: on loss of the host link the force goes to zero.
+//! - A thumb encoder without a magnet, or that did not answer, never moves the reported angle: the last good one is
+//!   held and the fault is reported in [`GloveState::encoder`].
 
 use dexmouse_protocol::PROTOCOL_VERSION;
 use dexmouse_protocol::glove::{ACTUATOR_COUNT, GloveChannel};
-use dexmouse_protocol::link::{DeviceInfo, FeedbackFlags, ForceFeedback, GloveMessage, GloveState, HostMessage};
+use dexmouse_protocol::link::{
+    DeviceInfo, EncoderStatus, FeedbackFlags, ForceFeedback, GloveMessage, GloveState, HostMessage,
+};
 
 pub use crate::control::ActuatorCommand;
 use crate::control::{
     ConfigError, ControlConfig, ThumbAngleFilter, VelocityEstimator, actuator_command, rendered_current_ma,
 };
+use crate::timing::LoopClock;
 
 /// What the sensors read at the start of a cycle.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -16,8 +27,10 @@ pub struct Sensors {
     pub position_ticks: [i32; ACTUATOR_COUNT],
     /// Actuator Present Current, in mA.
     pub current_ma: [i16; ACTUATOR_COUNT],
-    /// The AS5600's raw angle, 0..=4095.
+    /// The AS5600's raw angle, 0..=4095 (the last one read, if this cycle's read failed).
     pub thumb_abduction_raw_ticks: u16,
+    /// The AS5600's status this cycle (see [`crate::encoder::reading`]).
+    pub thumb_encoder: EncoderStatus,
 }
 
 /// What a cycle produces.
@@ -27,6 +40,8 @@ pub struct StepOutput {
     pub commands: [ActuatorCommand; ACTUATOR_COUNT],
     /// The state frame to send, while a host is connected.
     pub state: Option<GloveState>,
+    /// Whether the actuators' torque should be on: only after a valid handshake.
+    pub torque_enabled: bool,
 }
 
 /// The glove's firmware logic. Feed it host messages as they arrive and call [`GloveCore::step`] once per cycle.
@@ -40,6 +55,7 @@ pub struct GloveCore {
     velocity: [VelocityEstimator; ACTUATOR_COUNT],
     feedback: Option<(ForceFeedback, u64)>,
     last_feedback_seq: u32,
+    clock: LoopClock,
 }
 
 impl GloveCore {
@@ -61,6 +77,7 @@ impl GloveCore {
             velocity: [VelocityEstimator::default(); ACTUATOR_COUNT],
             feedback: None,
             last_feedback_seq: 0,
+            clock: LoopClock::new(cfg.loop_rate_hz),
         })
     }
 
@@ -107,15 +124,30 @@ impl GloveCore {
         }
     }
 
-    /// Runs one control cycle at `now_us` on `sensors`.
+    /// The loop's schedule and timing statistics.
+    pub fn clock(&self) -> &LoopClock {
+        &self.clock
+    }
+
+    /// Ends the cycle whose work finished at `now_us` and returns when the next one is due, in µs on the same
+    /// clock (see [`LoopClock::finish`]): the caller sleeps until then and calls [`GloveCore::step`].
+    pub fn finish_cycle(&mut self, now_us: u64) -> u64 {
+        self.clock.finish(now_us)
+    }
+
+    /// Runs one control cycle starting at `now_us` on `sensors`.
     pub fn step(&mut self, now_us: u64, sensors: &Sensors) -> StepOutput {
-        let mut thumb = self.thumb.update(sensors.thumb_abduction_raw_ticks);
-        if !self.thumb_initialised {
-            let range = GloveChannel::ThumbAbduction.range();
-            self.thumb.align_turn((range.open_ticks + range.closed_ticks) / 2);
-            self.thumb_initialised = true;
-            thumb = self.thumb.value();
+        self.clock.start(now_us);
+        let encoder = sensors.thumb_encoder;
+        if encoder.angle_valid() {
+            self.thumb.update(sensors.thumb_abduction_raw_ticks);
+            if !self.thumb_initialised {
+                let range = GloveChannel::ThumbAbduction.range();
+                self.thumb.align_turn((range.open_ticks + range.closed_ticks) / 2);
+                self.thumb_initialised = true;
+            }
         }
+        let thumb = self.thumb.value();
 
         let fresh = match self.feedback {
             Some((fb, at_us)) if now_us.saturating_sub(at_us) <= self.cfg.feedback_timeout_us => Some(fb),
@@ -159,9 +191,11 @@ impl GloveCore {
                 thumb_abduction_ticks: thumb,
                 feedback_seq: self.last_feedback_seq,
                 feedback: FeedbackFlags { engaged_mask, stale: fresh.is_none() },
+                encoder,
+                timing: self.clock.timing(),
             }
         });
-        StepOutput { commands, state }
+        StepOutput { commands, state, torque_enabled: self.connected }
     }
 }
 
@@ -174,7 +208,7 @@ mod tests {
     }
 
     fn sensors(pos: i32) -> Sensors {
-        Sensors { position_ticks: [pos; ACTUATOR_COUNT], current_ma: [0; ACTUATOR_COUNT], thumb_abduction_raw_ticks: 0 }
+        Sensors { position_ticks: [pos; ACTUATOR_COUNT], ..Sensors::default() }
     }
 
     fn feedback(seq: u32, robot: i32) -> HostMessage {
@@ -257,5 +291,78 @@ mod tests {
         s.thumb_abduction_raw_ticks = 100; // 4196 unwrapped
         let next = g.step(10_000, &s).state.unwrap().thumb_abduction_ticks;
         assert!((next - 4019.6).abs() < 0.01, "{next}");
+    }
+
+    #[test]
+    fn torque_is_enabled_only_after_a_valid_handshake() {
+        let mut g = core();
+        assert!(!g.step(0, &sensors(2000)).torque_enabled, "not before any handshake");
+        g.on_host_message(0, HostMessage::Hello { protocol_version: PROTOCOL_VERSION + 1 });
+        assert!(!g.step(10_000, &sensors(2000)).torque_enabled, "not after a refused one");
+        g.on_host_message(10_000, HostMessage::Hello { protocol_version: PROTOCOL_VERSION });
+        let out = g.step(20_000, &sensors(2000));
+        assert!(out.torque_enabled);
+        assert_eq!(out.commands[0].goal_current_ma, 0, "torque on, but no force without feedback");
+        // The host goes away: torque stays on (the servos hold no force), force is zero after the timeout.
+        g.on_host_message(20_000, feedback(1, 2300));
+        assert!(g.step(30_000, &sensors(2000)).commands[0].goal_current_ma > 0);
+        let out = g.step(130_001, &sensors(2000));
+        assert!(out.torque_enabled && out.commands.iter().all(|c| c.goal_current_ma == 0));
+        // A later handshake with another version turns it off.
+        g.on_host_message(140_000, HostMessage::Hello { protocol_version: 0 });
+        let out = g.step(140_000, &sensors(2000));
+        assert!(!out.torque_enabled && out.state.is_none());
+    }
+
+    #[test]
+    fn encoder_faults_are_reported_and_hold_the_angle() {
+        let mut g = core();
+        g.on_host_message(0, HostMessage::Hello { protocol_version: PROTOCOL_VERSION });
+        let mut s = sensors(2000);
+        // No magnet at boot: the angle is not initialised from garbage.
+        s.thumb_abduction_raw_ticks = 1234;
+        s.thumb_encoder = EncoderStatus { magnet_missing: true, ..Default::default() };
+        let state = g.step(0, &s).state.unwrap();
+        assert_eq!((state.thumb_abduction_ticks, state.encoder), (0.0, s.thumb_encoder));
+        // The magnet appears: the first good reading initialises the filter, in the mechanical range.
+        s.thumb_abduction_raw_ticks = 200;
+        s.thumb_encoder = EncoderStatus::default();
+        let state = g.step(10_000, &s).state.unwrap();
+        assert_eq!(state.thumb_abduction_ticks, 4296.0);
+        assert!(state.encoder.is_healthy());
+        // A failed read, then a missing magnet: the angle holds whatever the raw value says.
+        for fault in [
+            EncoderStatus { read_failed: true, ..Default::default() },
+            EncoderStatus { magnet_missing: true, ..Default::default() },
+        ] {
+            s.thumb_abduction_raw_ticks = 3000;
+            s.thumb_encoder = fault;
+            let state = g.step(20_000, &s).state.unwrap();
+            assert_eq!((state.thumb_abduction_ticks, state.encoder), (4296.0, fault));
+        }
+        // A weak magnet still gives an angle, and says so.
+        s.thumb_abduction_raw_ticks = 210;
+        s.thumb_encoder = EncoderStatus { magnet_too_weak: true, ..Default::default() };
+        let state = g.step(30_000, &s).state.unwrap();
+        assert!((state.thumb_abduction_ticks - 4297.0).abs() < 1e-3, "{}", state.thumb_abduction_ticks);
+        assert!(state.encoder.magnet_too_weak);
+    }
+
+    #[test]
+    fn the_state_frame_reports_the_loops_timing() {
+        let mut g = core();
+        g.on_host_message(0, HostMessage::Hello { protocol_version: PROTOCOL_VERSION });
+        let mut deadline = 0;
+        let mut last = None;
+        for k in 0..150u64 {
+            // Cycle 7 wakes 120 µs late; cycle 20 works for 23 ms and misses two deadlines.
+            let start = deadline + if k == 7 { 120 } else { 0 };
+            last = g.step(start, &sensors(2000)).state;
+            deadline = g.finish_cycle(start + if k == 20 { 23_000 } else { 800 });
+        }
+        let t = last.unwrap().timing;
+        assert_eq!((t.period_jitter_max_us, t.busy_max_us, t.overruns), (120, 23_000, 2));
+        assert!(t.period_jitter_rms_us > 0 && t.period_jitter_rms_us < 120);
+        assert_eq!(g.clock().period_us(), 10_000);
     }
 }

@@ -9,8 +9,10 @@
 
 pub mod operator;
 
+use std::future::Future;
 use std::io::{Read, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::task::{Context, Poll, Waker};
 use std::time::{Duration, Instant};
 
 use dexmouse_dynamixel::control_table::{XL330_M077, baud_rate_code, items};
@@ -108,19 +110,32 @@ impl SimLink {
 
 impl ServoLink for SimLink {
     type Error = std::convert::Infallible;
-    fn send(&mut self, bytes: &[u8]) -> Result<(), Self::Error> {
+    async fn send(&mut self, bytes: &[u8]) -> Result<(), Self::Error> {
         let _ = self.bus.receive(self.now, bytes, &mut self.replies);
         for r in self.replies.drain(..) {
             self.pending.extend(r.bytes);
         }
         Ok(())
     }
-    fn receive(&mut self, buf: &mut [u8], _timeout_us: u32) -> Result<usize, Self::Error> {
+    async fn receive(&mut self, buf: &mut [u8], _timeout_us: u32) -> Result<usize, Self::Error> {
         let n = buf.len().min(self.pending.len());
         for (b, v) in buf.iter_mut().zip(self.pending.drain(..n)) {
             *b = v;
         }
         Ok(n)
+    }
+}
+
+/// Runs a future of the firmware core on the simulated bus to completion. [`SimLink`] answers at once, so the
+/// future is ready on its first poll; polling again is only a fallback.
+fn ready<F: Future>(fut: F) -> F::Output {
+    let mut fut = std::pin::pin!(fut);
+    let mut cx = Context::from_waker(Waker::noop());
+    loop {
+        if let Poll::Ready(v) = fut.as_mut().poll(&mut cx) {
+            return v;
+        }
+        std::thread::yield_now();
     }
 }
 
@@ -163,7 +178,7 @@ impl SimGlove {
             pending: Default::default(),
         };
         let mut actuators = Actuators::new(link, act_cfg);
-        actuators.configure().map_err(SimError::Actuators)?;
+        ready(actuators.configure()).map_err(SimError::Actuators)?;
         Ok(Self {
             thumb: ThumbAbduction::new(cfg.script),
             sensors: Sensors::default(),
@@ -228,10 +243,11 @@ impl SimGlove {
     }
 
     /// Runs one firmware cycle at `now_us`: advances the physics, reads the sensors, runs the control law, applies
-    /// the commands, and appends the state frame (and any injected garbage) to `out`.
+    /// the commands (torque on once a host completed the handshake), and appends the state frame (and any injected
+    /// garbage) to `out`. Call [`SimGlove::finish_cycle`] when the cycle's output is written.
     pub fn cycle(&mut self, now_us: u64, out: &mut Vec<u8>) {
         self.actuators.link_mut().now = Duration::from_micros(now_us);
-        match self.actuators.read() {
+        match ready(self.actuators.read()) {
             Ok(readings) => {
                 for (i, r) in readings.iter().enumerate() {
                     self.sensors.position_ticks[i] = r.position_ticks;
@@ -248,8 +264,13 @@ impl SimGlove {
                 - i64::from(self.cfg.encoder_noise_ticks / 2)
         };
         self.sensors.thumb_abduction_raw_ticks = (abduction.round() as i64 + noise).rem_euclid(4096) as u16;
+        // The simulated AS5600 always sees its magnet in range and answers.
+        self.sensors.thumb_encoder = Default::default();
         let step = self.core.step(now_us, &self.sensors);
-        if self.actuators.write_commands(&step.commands).is_err() {
+        if ready(self.actuators.set_torque(step.torque_enabled, now_us)).is_err() {
+            self.stats.actuator_errors += 1;
+        }
+        if ready(self.actuators.write_commands(&step.commands)).is_err() {
             self.stats.actuator_errors += 1;
         }
         if let Some(state) = step.state {
@@ -264,6 +285,13 @@ impl SimGlove {
                 }
             }
         }
+    }
+
+    /// Ends the cycle whose work (including writing its output) finished at `now_us`; returns when the next cycle
+    /// is due, in µs on the same clock. The firmware's own schedule: a cycle that ran past the next deadline skips
+    /// it and counts an overrun in the state frames' timing.
+    pub fn finish_cycle(&mut self, now_us: u64) -> u64 {
+        self.core.finish_cycle(now_us)
     }
 
     fn inject_garbage(&mut self, out: &mut Vec<u8>) {
@@ -295,16 +323,16 @@ pub fn push_frame(msg: &GloveMessage, out: &mut Vec<u8>) {
 
 /// Runs `glove` on `port` at its loop rate until `shutdown` is set. Returns the final stats.
 ///
-/// The port must not block on reads (a zero or very short timeout): each cycle drains what the host sent, then sleeps
-/// until the next cycle on an absolute schedule.
+/// The port must not block on reads (a zero or very short timeout): each cycle drains what the host sent, runs,
+/// writes, then sleeps until the next deadline of the firmware's schedule ([`SimGlove::finish_cycle`]), so the
+/// state frames report this process's real loop timing.
 pub fn run<P: Read + Write + ?Sized>(glove: &mut SimGlove, port: &mut P, shutdown: &AtomicBool) -> SimStats {
-    let period = Duration::from_micros(glove.core().config().period_us());
     let start = Instant::now();
-    let mut next = start;
+    let elapsed_us = || start.elapsed().as_micros() as u64;
     let mut inbuf = [0u8; 1024];
     let mut out = Vec::with_capacity(4 * MAX_FRAME);
     while !shutdown.load(Ordering::Relaxed) {
-        let now_us = start.elapsed().as_micros() as u64;
+        let now_us = elapsed_us();
         // Drain whatever the host sent, bounded so a flooding host cannot stall the loop.
         for _ in 0..16 {
             match port.read(&mut inbuf) {
@@ -319,12 +347,10 @@ pub fn run<P: Read + Write + ?Sized>(glove: &mut SimGlove, port: &mut P, shutdow
             }
             out.clear();
         }
-        next += period;
-        let now = Instant::now();
-        if next > now {
-            std::thread::sleep(next - now);
-        } else if now - next > period * 10 {
-            next = now; // far behind (machine stalled): resynchronise instead of bursting
+        let next_us = glove.finish_cycle(elapsed_us());
+        let now_us = elapsed_us();
+        if next_us > now_us {
+            std::thread::sleep(Duration::from_micros(next_us - now_us));
         }
     }
     glove.stats()

@@ -35,8 +35,8 @@ fn item(s: &VirtualServo, item: &dexmouse_dynamixel::control_table::Item) -> i64
 }
 
 #[test]
-fn the_firmware_configures_every_actuator() {
-    let glove = SimGlove::new(SimGloveConfig::default()).unwrap();
+fn the_firmware_configures_every_actuator_and_enables_torque_only_after_the_handshake() {
+    let mut glove = SimGlove::new(SimGloveConfig::default()).unwrap();
     assert_eq!(glove.servos().len(), 5);
     for s in glove.servos() {
         assert_eq!(item(s, &items::OPERATING_MODE), i64::from(mode::CURRENT_BASED_POSITION));
@@ -44,9 +44,40 @@ fn the_firmware_configures_every_actuator() {
         assert_eq!(item(s, &items::POSITION_P_GAIN), 400, "gains written after the mode switch");
         assert_eq!(item(s, &items::POSITION_I_GAIN), 0);
         assert_eq!(item(s, &items::GOAL_CURRENT), 0, "no force at start");
-        assert_eq!(item(s, &items::BUS_WATCHDOG), 5);
-        assert_eq!(item(s, &items::TORQUE_ENABLE), 1);
+        assert_eq!(item(s, &items::TORQUE_ENABLE), 0, "no torque before a host");
+        assert_eq!(item(s, &items::BUS_WATCHDOG), 0);
     }
+    let mut out = Vec::new();
+    glove.cycle(0, &mut out);
+    glove.receive(5_000, &host(&HostMessage::Hello { protocol_version: PROTOCOL_VERSION + 1 }), &mut out);
+    glove.cycle(10_000, &mut out);
+    assert!(glove.servos().iter().all(|s| item(s, &items::TORQUE_ENABLE) == 0), "not after a refused handshake");
+    glove.receive(15_000, &host(&HostMessage::Hello { protocol_version: PROTOCOL_VERSION }), &mut out);
+    glove.cycle(20_000, &mut out);
+    for s in glove.servos() {
+        assert_eq!(item(s, &items::TORQUE_ENABLE), 1);
+        assert_eq!(item(s, &items::BUS_WATCHDOG), 5, "armed with the torque");
+    }
+    assert_eq!(glove.stats().actuator_errors, 0);
+}
+
+#[test]
+fn after_a_stall_longer_than_the_bus_watchdog_the_firmware_rearms_it() {
+    let mut glove = SimGlove::new(SimGloveConfig::default()).unwrap();
+    let mut out = Vec::new();
+    glove.receive(0, &host(&HostMessage::Hello { protocol_version: PROTOCOL_VERSION }), &mut out);
+    glove.cycle(0, &mut out);
+    glove.cycle(10_000, &mut out);
+    // The loop stalls for 150 ms, longer than the 100 ms watchdog: the servos stop and refuse Goal writes until
+    // the watchdog is cleared. The next cycle re-arms it, so feedback renders force again at once.
+    let fb = ForceFeedback { seq: 1, glove_seq: 0, robot_position_ticks: [Some(4000); 5] };
+    glove.receive(159_000, &host(&HostMessage::Feedback(fb)), &mut out);
+    glove.cycle(160_000, &mut out);
+    for s in glove.servos() {
+        assert_eq!(item(s, &items::BUS_WATCHDOG), 5, "armed again");
+        assert!(item(s, &items::GOAL_CURRENT) > 0, "the Goal Current write was accepted");
+    }
+    assert_eq!(glove.stats().actuator_errors, 0);
 }
 
 /// Runs `seconds` of the glove at 100 Hz; with `robot` it feeds back a robot finger stuck there (an object).
@@ -57,8 +88,8 @@ fn run(seconds: f64, robot: Option<i32>) -> Vec<GloveState> {
     let mut dec = FrameDecoder::new();
     let mut all = Vec::new();
     let mut seq = 0;
-    for k in 0..(seconds * 100.0) as u64 {
-        let now_us = k * 10_000;
+    let mut now_us = 0;
+    for _ in 0..(seconds * 100.0) as u64 {
         out.clear();
         if let Some(q) = robot {
             seq += 1;
@@ -67,6 +98,7 @@ fn run(seconds: f64, robot: Option<i32>) -> Vec<GloveState> {
         }
         glove.cycle(now_us, &mut out);
         all.extend(states(&out, &mut dec));
+        now_us = glove.finish_cycle(now_us + 700);
     }
     assert_eq!(glove.stats().actuator_errors, 0);
     all
@@ -85,4 +117,23 @@ fn rendered_force_stops_the_operator_at_the_object() {
     assert_eq!(held.feedback.engaged_mask, 0x1F);
     assert!(held.current_ma[0] > 300, "the actuator pushes back: {} mA", held.current_ma[0]);
     assert!(free.iter().all(|g| g.goal_current_ma == [0; 5]));
+}
+
+#[test]
+fn state_frames_report_a_healthy_encoder_and_the_loops_timing() {
+    let states = run(2.5, None);
+    let last = states.last().unwrap();
+    assert!(last.encoder.is_healthy());
+    // The in-memory loop wakes exactly on its deadlines and works 700 µs per cycle.
+    assert_eq!(
+        last.timing,
+        dexmouse_protocol::link::LoopTiming {
+            period_jitter_max_us: 0,
+            period_jitter_rms_us: 0,
+            busy_max_us: 700,
+            overruns: 0
+        }
+    );
+    let periods: Vec<u64> = states.windows(2).map(|w| w[1].glove_time_us - w[0].glove_time_us).collect();
+    assert!(periods.iter().all(|&p| p == 10_000), "the schedule is the firmware's 100 Hz grid");
 }

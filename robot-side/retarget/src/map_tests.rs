@@ -1,5 +1,5 @@
 use dexmouse_protocol::glove::CHANNEL_COUNT;
-use dexmouse_protocol::link::FeedbackFlags;
+use dexmouse_protocol::link::{EncoderStatus, FeedbackFlags, LoopTiming};
 
 use super::*;
 use crate::BUILTIN;
@@ -22,6 +22,8 @@ fn glove_at(fractions: [f32; CHANNEL_COUNT]) -> GloveState {
         thumb_abduction_ticks: GloveChannel::ThumbAbduction.range().ticks_at(fractions[5]),
         feedback_seq: 0,
         feedback: FeedbackFlags::default(),
+        encoder: EncoderStatus::default(),
+        timing: LoopTiming::default(),
     }
 }
 
