@@ -279,6 +279,7 @@ fn sim_glove(args: SimGloveArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         ("feedback_messages", s.feedback_messages),
         ("host_errors", s.host_errors),
         ("unread_drops", s.unread_drops),
+        ("loop_overruns", s.loop_overruns),
     ] {
         stats.counters.insert(k.into(), v);
     }

@@ -44,6 +44,12 @@ pub struct StepOutput {
     pub torque_enabled: bool,
 }
 
+/// The commands for a cycle whose actuator reading failed: no force, each goal where its finger was last read. A
+/// stale position must never place the force's virtual wall.
+pub fn no_force_commands(position_ticks: &[i32; ACTUATOR_COUNT]) -> [ActuatorCommand; ACTUATOR_COUNT] {
+    position_ticks.map(|goal_position_ticks| ActuatorCommand { goal_position_ticks, goal_current_ma: 0 })
+}
+
 /// The glove's firmware logic. Feed it host messages as they arrive and call [`GloveCore::step`] once per cycle.
 pub struct GloveCore {
     cfg: ControlConfig,
@@ -291,6 +297,12 @@ mod tests {
         s.thumb_abduction_raw_ticks = 100; // 4196 unwrapped
         let next = g.step(10_000, &s).state.unwrap().thumb_abduction_ticks;
         assert!((next - 4019.6).abs() < 0.01, "{next}");
+    }
+
+    #[test]
+    fn a_failed_reading_renders_no_force() {
+        let cmds = no_force_commands(&[1, 2, 3, 4, 5]);
+        assert_eq!(cmds.map(|c| (c.goal_position_ticks, c.goal_current_ma)), [(1, 0), (2, 0), (3, 0), (4, 0), (5, 0)]);
     }
 
     #[test]

@@ -24,4 +24,4 @@ pub mod identity;
 pub mod timing;
 
 pub use control::ControlConfig;
-pub use glove::{ActuatorCommand, GloveCore, Sensors, StepOutput};
+pub use glove::{ActuatorCommand, GloveCore, Sensors, StepOutput, no_force_commands};

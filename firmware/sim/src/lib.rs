@@ -19,7 +19,7 @@ use dexmouse_dynamixel::control_table::{XL330_M077, baud_rate_code, items};
 use dexmouse_dynamixel::virtual_bus::{Reply, VirtualBus};
 use dexmouse_dynamixel::virtual_servo::VirtualServo;
 use dexmouse_firmware_core::actuators::{ActuatorConfig, ActuatorError, Actuators, ServoLink};
-use dexmouse_firmware_core::{ControlConfig, GloveCore, Sensors};
+use dexmouse_firmware_core::{ControlConfig, GloveCore, Sensors, no_force_commands};
 use dexmouse_protocol::codec::decode;
 use dexmouse_protocol::frame::{FrameDecoder, MAX_FRAME, encode_message};
 use dexmouse_protocol::glove::GloveChannel;
@@ -91,6 +91,8 @@ pub struct SimStats {
     pub unread_drops: u64,
     /// Cycles whose actuator read or write failed.
     pub actuator_errors: u64,
+    /// Deadlines the loop missed (its cycle ran past the next cycle's start), as the state frames report them.
+    pub loop_overruns: u64,
 }
 
 /// The glove's servo bus, in memory: the firmware core's packets go to five virtual XL330s.
@@ -247,15 +249,19 @@ impl SimGlove {
     /// garbage) to `out`. Call [`SimGlove::finish_cycle`] when the cycle's output is written.
     pub fn cycle(&mut self, now_us: u64, out: &mut Vec<u8>) {
         self.actuators.link_mut().now = Duration::from_micros(now_us);
-        match ready(self.actuators.read()) {
+        let read_ok = match ready(self.actuators.read()) {
             Ok(readings) => {
                 for (i, r) in readings.iter().enumerate() {
                     self.sensors.position_ticks[i] = r.position_ticks;
                     self.sensors.current_ma[i] = r.current_ma;
                 }
+                true
             }
-            Err(_) => self.stats.actuator_errors += 1,
-        }
+            Err(_) => {
+                self.stats.actuator_errors += 1;
+                false
+            }
+        };
         let abduction = self.thumb.advance_to(now_us);
         let noise = if self.cfg.encoder_noise_ticks == 0 {
             0
@@ -266,7 +272,10 @@ impl SimGlove {
         self.sensors.thumb_abduction_raw_ticks = (abduction.round() as i64 + noise).rem_euclid(4096) as u16;
         // The simulated AS5600 always sees its magnet in range and answers.
         self.sensors.thumb_encoder = Default::default();
-        let step = self.core.step(now_us, &self.sensors);
+        let mut step = self.core.step(now_us, &self.sensors);
+        if !read_ok {
+            step.commands = no_force_commands(&self.sensors.position_ticks);
+        }
         if ready(self.actuators.set_torque(step.torque_enabled, now_us)).is_err() {
             self.stats.actuator_errors += 1;
         }
@@ -291,7 +300,9 @@ impl SimGlove {
     /// is due, in µs on the same clock. The firmware's own schedule: a cycle that ran past the next deadline skips
     /// it and counts an overrun in the state frames' timing.
     pub fn finish_cycle(&mut self, now_us: u64) -> u64 {
-        self.core.finish_cycle(now_us)
+        let next_us = self.core.finish_cycle(now_us);
+        self.stats.loop_overruns = u64::from(self.core.clock().overruns());
+        next_us
     }
 
     fn inject_garbage(&mut self, out: &mut Vec<u8>) {
