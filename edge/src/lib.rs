@@ -8,10 +8,12 @@
 //! # Layout
 //! - [`port`]: the [`port::PortOpener`] trait and the real serial port behind it.
 //! - [`link`]: framing helpers (sans-io).
+//! - [`monitor`]: the glove's own health from its frames (thumb encoder, missed deadlines), logged when it changes.
 //! - [`run`]: the agent's loop. Feedback is written from Zenoh's receive callback, so the force loop never waits
 //!   for the loop's next turn.
 
 pub mod link;
+pub mod monitor;
 pub mod port;
 
 use std::collections::VecDeque;
@@ -26,6 +28,7 @@ use dexmouse_protocol::PROTOCOL_VERSION;
 use dexmouse_protocol::link::{DeviceInfo, ForceFeedback, GloveMessage, HostMessage};
 use dexmouse_protocol::net::{FeedbackCommand, GloveSample, LinkState};
 use link::{GloveReader, host_frame};
+use monitor::{GloveMonitor, Notice};
 use port::{GloveLink, PortOpener, is_timeout};
 
 /// The agent's name in health reports.
@@ -146,6 +149,8 @@ struct Counters {
     open_failures: u64,
     handshakes: u64,
     port_losses: u64,
+    glove_encoder_fault_frames: u64,
+    glove_loop_overruns: u64,
 }
 
 /// Runs the edge agent until `shutdown`; returns its stats.
@@ -221,6 +226,7 @@ pub fn run(
     let mut next_open = Instant::now();
     let mut open_error_logged = false;
     let mut corrupt_logged = false;
+    let mut monitor = GloveMonitor::default();
     let mut buf = [0u8; 4096];
     tracing::info!("edge agent for rig {:?} on {}", keys.rig(), config.port.display());
 
@@ -285,6 +291,12 @@ pub fn run(
                             }
                         }
                         last_glove_seq = Some(state.seq);
+                        monitor.observe(&state, last_frame, |n| match n {
+                            Notice::EncoderHealthy => tracing::info!("{n}"),
+                            _ => tracing::warn!("{n}"),
+                        });
+                        c.glove_encoder_fault_frames = monitor.encoder_fault_frames();
+                        c.glove_loop_overruns = monitor.overruns();
                         if state.feedback_seq != last_applied {
                             last_applied = state.feedback_seq;
                             lock(&shared).applied(state.feedback_seq, received_ns);
@@ -401,6 +413,8 @@ fn counters_list(c: &Counters, s: &Shared, published: u64) -> Vec<(String, u64)>
         ("open_failures", c.open_failures),
         ("handshakes", c.handshakes),
         ("port_losses", c.port_losses),
+        ("glove_encoder_fault_frames", c.glove_encoder_fault_frames),
+        ("glove_loop_overruns", c.glove_loop_overruns),
         ("feedback_received", s.feedback_received),
         ("feedback_written", s.feedback_written),
         ("write_errors", s.write_errors),
