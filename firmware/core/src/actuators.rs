@@ -116,6 +116,11 @@ pub const XL330_M077_MODEL: u16 = 1190;
 /// Address and length of the block read every cycle: Present Current (2), Velocity (4), Position (4).
 pub const READ_BLOCK: (u16, u16) = (126, 10);
 
+/// How long after its wire time a reply may come, in µs: the servo's own turnaround, with Return Delay Time 0.
+const REPLY_MARGIN_US: u64 = 500;
+/// The longest Return Delay Time, 254 × 2 µs.
+const MAX_RETURN_DELAY_US: u64 = 508;
+
 /// The glove's actuators on a [`ServoLink`].
 pub struct Actuators<L: ServoLink> {
     link: L,
@@ -124,6 +129,8 @@ pub struct Actuators<L: ServoLink> {
     tx: [u8; 96],
     rx: [u8; 128],
     torque_enabled: bool,
+    /// Every Return Delay Time is known to be 0.
+    configured: bool,
     /// When [`Actuators::set_torque`] was last called.
     last_cycle_us: Option<u64>,
 }
@@ -138,6 +145,7 @@ impl<L: ServoLink> Actuators<L> {
             tx: [0; 96],
             rx: [0; 128],
             torque_enabled: false,
+            configured: false,
             last_cycle_us: None,
         }
     }
@@ -157,9 +165,11 @@ impl<L: ServoLink> Actuators<L> {
         &self.cfg
     }
 
-    /// Wire time of `bytes` plus a 500 µs margin, in µs.
+    /// Wire time of `bytes` plus a 500 µs margin, in µs; until [`Actuators::configure`] has set every Return
+    /// Delay Time to 0, the margin also covers the longest one (254 × 2 µs), as a servo fresh from the factory has.
     fn timeout_us(&self, bytes: usize) -> u32 {
-        (bytes as u64 * 10_000_000 / u64::from(self.cfg.baud_bps.max(1)) + 500) as u32
+        let margin_us = if self.configured { REPLY_MARGIN_US } else { REPLY_MARGIN_US + MAX_RETURN_DELAY_US };
+        (bytes as u64 * 10_000_000 / u64::from(self.cfg.baud_bps.max(1)) + margin_us) as u32
     }
 
     /// Whether the torque is on (as last set successfully).
@@ -215,9 +225,13 @@ impl<L: ServoLink> Actuators<L> {
     }
 
     /// Configures every actuator for DEX-Mouse and leaves the torque off, with no force (Goal Current 0).
+    ///
+    /// First every actuator is pinged (it must be an XL330-M077) and its torque turned off, so that after a reset
+    /// of the board none keeps holding while the others are configured; then each is configured.
     pub async fn configure(&mut self) -> Result<(), ActuatorError<L::Error>> {
         let cfg = self.cfg;
         self.torque_enabled = false;
+        self.configured = false;
         for id in cfg.ids {
             let n = packet::ping(&mut self.tx, id)?;
             let mut info = [0u8; 3];
@@ -227,6 +241,8 @@ impl<L: ServoLink> Actuators<L> {
                 return Err(ActuatorError::WrongModel { id, model_number });
             }
             self.write(id, items::TORQUE_ENABLE.address, &[0]).await?;
+        }
+        for id in cfg.ids {
             // EEPROM (torque off): no reply delay, mode 5 before anything it resets, the hardware current cap.
             self.write(id, items::RETURN_DELAY_TIME.address, &[0]).await?;
             self.write(id, items::OPERATING_MODE.address, &[mode::CURRENT_BASED_POSITION]).await?;
@@ -241,6 +257,7 @@ impl<L: ServoLink> Actuators<L> {
             // Clear a watchdog that expired earlier (it must be written 0 before it can be armed again).
             self.write(id, items::BUS_WATCHDOG.address, &[0]).await?;
         }
+        self.configured = true;
         Ok(())
     }
 
@@ -329,5 +346,113 @@ impl<L: ServoLink> Actuators<L> {
         }
         let n = packet::sync_write(&mut self.tx, items::GOAL_POSITION.address, 4, &ids, &data)?;
         self.link.send(&self.tx[..n]).await.map_err(ActuatorError::Link)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use core::pin::pin;
+    use core::task::{Context, Poll, Waker};
+    use std::vec::Vec;
+
+    use super::*;
+
+    /// Five XL330s that answer every instruction to them; it records what it was sent and the receive timeouts.
+    #[derive(Default)]
+    struct ScriptLink {
+        /// (instruction, id, address, first data byte) of every instruction.
+        sent: Vec<(u8, u8, u16, u8)>,
+        timeouts_us: Vec<u32>,
+        reply: Vec<u8>,
+    }
+
+    impl ServoLink for ScriptLink {
+        type Error = ();
+        async fn send(&mut self, bytes: &[u8]) -> Result<(), ()> {
+            let mut d = Decoder::<256>::new();
+            d.push(bytes);
+            let Some(Ok(p)) = d.poll() else { return Err(()) };
+            let addr = p.params.get(..2).map_or(0, |a| u16::from_le_bytes([a[0], a[1]]));
+            self.sent.push((p.instruction, p.id, addr, p.params.get(2).copied().unwrap_or(0)));
+            let mut buf = [0u8; 64];
+            let n = match p.instruction {
+                inst::PING => packet::status(&mut buf, p.id, 0, &[0xA6, 0x04, 52]).map_err(|_| ())?,
+                inst::WRITE => packet::status(&mut buf, p.id, 0, &[]).map_err(|_| ())?,
+                _ => 0,
+            };
+            self.reply = buf[..n].to_vec();
+            Ok(())
+        }
+        async fn receive(&mut self, buf: &mut [u8], timeout_us: u32) -> Result<usize, ()> {
+            self.timeouts_us.push(timeout_us);
+            let n = buf.len().min(self.reply.len());
+            buf[..n].copy_from_slice(&self.reply[..n]);
+            self.reply.drain(..n);
+            Ok(n)
+        }
+    }
+
+    fn ready<F: Future>(fut: F) -> F::Output {
+        let mut fut = pin!(fut);
+        match fut.as_mut().poll(&mut Context::from_waker(Waker::noop())) {
+            Poll::Ready(v) => v,
+            Poll::Pending => panic!("the scripted link never waits"),
+        }
+    }
+
+    fn actuators() -> Actuators<ScriptLink> {
+        Actuators::new(ScriptLink::default(), ActuatorConfig::default())
+    }
+
+    #[test]
+    fn start_up_turns_every_torque_off_before_configuring_any() {
+        let mut a = actuators();
+        ready(a.configure()).unwrap();
+        let sent = &a.link().sent;
+        let first: Vec<_> = sent[..10].iter().map(|&(i, id, addr, _)| (i, id, addr)).collect();
+        let mut expected = Vec::new();
+        for id in 1..=5 {
+            expected.extend([(inst::PING, id, 0), (inst::WRITE, id, items::TORQUE_ENABLE.address)]);
+        }
+        assert_eq!(first, expected);
+        assert!(
+            sent.iter().all(|&(i, _, addr, v)| !(i == inst::WRITE && addr == items::TORQUE_ENABLE.address && v != 0))
+        );
+        assert!(!a.torque_enabled());
+    }
+
+    #[test]
+    fn replies_may_take_the_factory_return_delay_until_it_is_zero() {
+        let mut a = actuators();
+        ready(a.configure()).unwrap();
+        // The first ping waits the longest Return Delay Time on top of the margin; once configured, only the margin.
+        let first = a.link().timeouts_us[0];
+        assert!(first >= 500 + 508, "{first} µs");
+        a.link_mut().timeouts_us.clear();
+        ready(a.set_torque(true, 0)).unwrap();
+        assert!(a.link().timeouts_us.iter().all(|&t| (500..1000).contains(&t)), "{:?}", a.link().timeouts_us);
+    }
+
+    #[test]
+    fn torque_on_clears_then_arms_the_bus_watchdog_and_is_idempotent() {
+        let mut a = actuators();
+        ready(a.configure()).unwrap();
+        a.link_mut().sent.clear();
+        ready(a.set_torque(true, 0)).unwrap();
+        let writes: Vec<_> = a.link().sent.iter().filter(|s| s.1 == 1).map(|&(_, _, addr, v)| (addr, v)).collect();
+        let (watchdog, torque) = (items::BUS_WATCHDOG.address, items::TORQUE_ENABLE.address);
+        assert_eq!(writes, [(watchdog, 0), (torque, 1), (watchdog, 5)]);
+        assert!(a.torque_enabled());
+        // Every cycle after that costs nothing, until a stall longer than half the watchdog's 100 ms.
+        let n = a.link().sent.len();
+        ready(a.set_torque(true, 10_000)).unwrap();
+        ready(a.set_torque(true, 60_000)).unwrap();
+        assert_eq!(a.link().sent.len(), n);
+        ready(a.set_torque(true, 120_001)).unwrap();
+        assert_eq!(a.link().sent.len(), n + 15, "re-armed after 60 ms without a cycle");
+        ready(a.set_torque(false, 130_000)).unwrap();
+        assert_eq!(a.link().sent.last().map(|s| (s.2, s.3)), Some((torque, 0)));
+        assert!(!a.torque_enabled());
     }
 }

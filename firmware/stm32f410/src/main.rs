@@ -13,8 +13,8 @@
 //! - [`encoder`]: the AS5600.
 //!
 //! # Safety on the glove
-//! - The IWDG runs from the first line: a loop that stops reloading it resets the chip, and start-up turns the
-//!   actuators' torque off first.
+//! - The IWDG runs from the first line: a loop that stops reloading it resets the chip, and start-up turns every
+//!   actuator's torque off before configuring any of them.
 //! - The actuators' torque comes on only after a valid handshake; their Bus Watchdog is armed with it, so they stop
 //!   if the firmware stops talking to them.
 //! - Without fresh feedback from the host, and in any cycle whose actuator reading failed, no force is rendered.
@@ -166,7 +166,7 @@ async fn main(spawner: Spawner) {
         panic!("the control configuration is invalid");
     };
 
-    // Start-up: every actuator configured, torque off. Without all five the glove cannot run: keep trying (the
+    // Start-up: every torque off, then every actuator configured. Without all five the glove cannot run: keep trying (the
     // host sees a silent glove and keeps repeating its handshake).
     loop {
         wdg.pet();
