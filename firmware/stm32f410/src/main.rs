@@ -166,8 +166,8 @@ async fn main(spawner: Spawner) {
         panic!("the control configuration is invalid");
     };
 
-    // Start-up: every torque off, then every actuator configured. Without all five the glove cannot run: keep trying (the
-    // host sees a silent glove and keeps repeating its handshake).
+    // Start-up: every torque off, then every actuator configured. Without all five the glove cannot run: keep
+    // trying (the host sees a silent glove and keeps repeating its handshake).
     loop {
         wdg.pet();
         match actuators.configure().await {
