@@ -9,15 +9,17 @@
 
 pub mod operator;
 
+use std::future::Future;
 use std::io::{Read, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::task::{Context, Poll, Waker};
 use std::time::{Duration, Instant};
 
 use dexmouse_dynamixel::control_table::{XL330_M077, baud_rate_code, items};
 use dexmouse_dynamixel::virtual_bus::{Reply, VirtualBus};
 use dexmouse_dynamixel::virtual_servo::VirtualServo;
 use dexmouse_firmware_core::actuators::{ActuatorConfig, ActuatorError, Actuators, ServoLink};
-use dexmouse_firmware_core::{ControlConfig, GloveCore, Sensors};
+use dexmouse_firmware_core::{ControlConfig, GloveCore, Sensors, no_force_commands};
 use dexmouse_protocol::codec::decode;
 use dexmouse_protocol::frame::{FrameDecoder, MAX_FRAME, encode_message};
 use dexmouse_protocol::glove::GloveChannel;
@@ -89,6 +91,8 @@ pub struct SimStats {
     pub unread_drops: u64,
     /// Cycles whose actuator read or write failed.
     pub actuator_errors: u64,
+    /// Deadlines the loop missed (its cycle ran past the next cycle's start), as the state frames report them.
+    pub loop_overruns: u64,
 }
 
 /// The glove's servo bus, in memory: the firmware core's packets go to five virtual XL330s.
@@ -108,19 +112,32 @@ impl SimLink {
 
 impl ServoLink for SimLink {
     type Error = std::convert::Infallible;
-    fn send(&mut self, bytes: &[u8]) -> Result<(), Self::Error> {
+    async fn send(&mut self, bytes: &[u8]) -> Result<(), Self::Error> {
         let _ = self.bus.receive(self.now, bytes, &mut self.replies);
         for r in self.replies.drain(..) {
             self.pending.extend(r.bytes);
         }
         Ok(())
     }
-    fn receive(&mut self, buf: &mut [u8], _timeout_us: u32) -> Result<usize, Self::Error> {
+    async fn receive(&mut self, buf: &mut [u8], _timeout_us: u32) -> Result<usize, Self::Error> {
         let n = buf.len().min(self.pending.len());
         for (b, v) in buf.iter_mut().zip(self.pending.drain(..n)) {
             *b = v;
         }
         Ok(n)
+    }
+}
+
+/// Runs a future of the firmware core on the simulated bus to completion. [`SimLink`] answers at once, so the
+/// future is ready on its first poll; polling again is only a fallback.
+fn ready<F: Future>(fut: F) -> F::Output {
+    let mut fut = std::pin::pin!(fut);
+    let mut cx = Context::from_waker(Waker::noop());
+    loop {
+        if let Poll::Ready(v) = fut.as_mut().poll(&mut cx) {
+            return v;
+        }
+        std::thread::yield_now();
     }
 }
 
@@ -163,7 +180,7 @@ impl SimGlove {
             pending: Default::default(),
         };
         let mut actuators = Actuators::new(link, act_cfg);
-        actuators.configure().map_err(SimError::Actuators)?;
+        ready(actuators.configure()).map_err(SimError::Actuators)?;
         Ok(Self {
             thumb: ThumbAbduction::new(cfg.script),
             sensors: Sensors::default(),
@@ -228,18 +245,23 @@ impl SimGlove {
     }
 
     /// Runs one firmware cycle at `now_us`: advances the physics, reads the sensors, runs the control law, applies
-    /// the commands, and appends the state frame (and any injected garbage) to `out`.
+    /// the commands (torque on once a host completed the handshake), and appends the state frame (and any injected
+    /// garbage) to `out`. Call [`SimGlove::finish_cycle`] when the cycle's output is written.
     pub fn cycle(&mut self, now_us: u64, out: &mut Vec<u8>) {
         self.actuators.link_mut().now = Duration::from_micros(now_us);
-        match self.actuators.read() {
+        let read_ok = match ready(self.actuators.read()) {
             Ok(readings) => {
                 for (i, r) in readings.iter().enumerate() {
                     self.sensors.position_ticks[i] = r.position_ticks;
                     self.sensors.current_ma[i] = r.current_ma;
                 }
+                true
             }
-            Err(_) => self.stats.actuator_errors += 1,
-        }
+            Err(_) => {
+                self.stats.actuator_errors += 1;
+                false
+            }
+        };
         let abduction = self.thumb.advance_to(now_us);
         let noise = if self.cfg.encoder_noise_ticks == 0 {
             0
@@ -248,8 +270,16 @@ impl SimGlove {
                 - i64::from(self.cfg.encoder_noise_ticks / 2)
         };
         self.sensors.thumb_abduction_raw_ticks = (abduction.round() as i64 + noise).rem_euclid(4096) as u16;
-        let step = self.core.step(now_us, &self.sensors);
-        if self.actuators.write_commands(&step.commands).is_err() {
+        // The simulated AS5600 always sees its magnet in range and answers.
+        self.sensors.thumb_encoder = Default::default();
+        let mut step = self.core.step(now_us, &self.sensors);
+        if !read_ok {
+            step.commands = no_force_commands(&self.sensors.position_ticks);
+        }
+        if ready(self.actuators.set_torque(step.torque_enabled, now_us)).is_err() {
+            self.stats.actuator_errors += 1;
+        }
+        if ready(self.actuators.write_commands(&step.commands)).is_err() {
             self.stats.actuator_errors += 1;
         }
         if let Some(state) = step.state {
@@ -264,6 +294,15 @@ impl SimGlove {
                 }
             }
         }
+    }
+
+    /// Ends the cycle whose work (including writing its output) finished at `now_us`; returns when the next cycle
+    /// is due, in µs on the same clock. The firmware's own schedule: a cycle that ran past the next deadline skips
+    /// it and counts an overrun in the state frames' timing.
+    pub fn finish_cycle(&mut self, now_us: u64) -> u64 {
+        let next_us = self.core.finish_cycle(now_us);
+        self.stats.loop_overruns = u64::from(self.core.clock().overruns());
+        next_us
     }
 
     fn inject_garbage(&mut self, out: &mut Vec<u8>) {
@@ -295,16 +334,16 @@ pub fn push_frame(msg: &GloveMessage, out: &mut Vec<u8>) {
 
 /// Runs `glove` on `port` at its loop rate until `shutdown` is set. Returns the final stats.
 ///
-/// The port must not block on reads (a zero or very short timeout): each cycle drains what the host sent, then sleeps
-/// until the next cycle on an absolute schedule.
+/// The port must not block on reads (a zero or very short timeout): each cycle drains what the host sent, runs,
+/// writes, then sleeps until the next deadline of the firmware's schedule ([`SimGlove::finish_cycle`]), so the
+/// state frames report this process's real loop timing.
 pub fn run<P: Read + Write + ?Sized>(glove: &mut SimGlove, port: &mut P, shutdown: &AtomicBool) -> SimStats {
-    let period = Duration::from_micros(glove.core().config().period_us());
     let start = Instant::now();
-    let mut next = start;
+    let elapsed_us = || start.elapsed().as_micros() as u64;
     let mut inbuf = [0u8; 1024];
     let mut out = Vec::with_capacity(4 * MAX_FRAME);
     while !shutdown.load(Ordering::Relaxed) {
-        let now_us = start.elapsed().as_micros() as u64;
+        let now_us = elapsed_us();
         // Drain whatever the host sent, bounded so a flooding host cannot stall the loop.
         for _ in 0..16 {
             match port.read(&mut inbuf) {
@@ -319,12 +358,10 @@ pub fn run<P: Read + Write + ?Sized>(glove: &mut SimGlove, port: &mut P, shutdow
             }
             out.clear();
         }
-        next += period;
-        let now = Instant::now();
-        if next > now {
-            std::thread::sleep(next - now);
-        } else if now - next > period * 10 {
-            next = now; // far behind (machine stalled): resynchronise instead of bursting
+        let next_us = glove.finish_cycle(elapsed_us());
+        let now_us = elapsed_us();
+        if next_us > now_us {
+            std::thread::sleep(Duration::from_micros(next_us - now_us));
         }
     }
     glove.stats()
