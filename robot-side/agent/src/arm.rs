@@ -158,6 +158,7 @@ fn pose_input(latest: &Mutex<Option<(Instant, WristPose)>>, now: Instant) -> Opt
         tracker_in_world: Isometry3::from_parts(Vector3::new(p[0], p[1], p[2]).into(), q),
         age: now.saturating_duration_since(*at),
         tracked: pose.tracked,
+        seq: pose.header.seq,
     })
 }
 

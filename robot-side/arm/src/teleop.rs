@@ -140,6 +140,8 @@ pub struct PoseInput {
     pub age: Duration,
     /// The tracker reports it as tracked.
     pub tracked: bool,
+    /// The tracker's sequence number: a new one is a new measurement. IK does not solve the same measurement twice.
+    pub seq: u64,
 }
 
 /// One IK solve.
@@ -201,6 +203,10 @@ pub struct Teleop {
     goal_prev: Vec<f64>,
     goal: Vec<f64>,
     goal_at: Option<Duration>,
+    /// How long the current segment from `goal_prev` to `goal` takes: the time since the solve before, at least one
+    /// IK period (more when the pose comes slower than IK runs).
+    segment_s: f64,
+    last_seq: Option<u64>,
     next_ik: Duration,
     last_now: Option<Duration>,
     reference: (Vec<f64>, Vec<f64>),
@@ -233,6 +239,8 @@ impl Teleop {
             goal_prev: start_rad.to_vec(),
             goal: start_rad.to_vec(),
             goal_at: None,
+            segment_s: config.ik_period().as_secs_f64(),
+            last_seq: None,
             next_ik: Duration::ZERO,
             last_now: None,
             reference: (vec![0.0; n], vec![0.0; n]),
@@ -312,6 +320,7 @@ impl Teleop {
                 self.goal.copy_from_slice(self.follower.position());
                 self.goal_prev.copy_from_slice(self.follower.position());
                 self.goal_at = None;
+                self.last_seq = None;
                 self.next_ik = now;
                 self.counters.engagements += 1;
                 tracing::info!("teleoperation clutch engaged at the arm's current pose");
@@ -335,10 +344,13 @@ impl Teleop {
                 if self.next_ik <= now {
                     self.next_ik = now + self.config.ik_period();
                 }
-                tick = Some(self.solve(now, &clutch, p, measured));
+                if self.last_seq != Some(p.seq) {
+                    self.last_seq = Some(p.seq);
+                    tick = Some(self.solve(now, &clutch, p, measured));
+                }
             }
         }
-        let period = self.config.ik_period().as_secs_f64();
+        let period = self.segment_s;
         match self.goal_at {
             Some(at) if self.clutch.is_some() => {
                 let alpha = (now.saturating_sub(at).as_secs_f64() / period).min(1.0);
@@ -395,15 +407,22 @@ impl Teleop {
         let solved = match result {
             Ok(_) => {
                 // The new segment starts where the reference is now, so an unfinished one never jumps.
+                let ik_period = self.config.ik_period().as_secs_f64();
                 match self.goal_at {
                     Some(at) => {
-                        let period = self.config.ik_period().as_secs_f64();
-                        let alpha = (now.saturating_sub(at).as_secs_f64() / period).min(1.0);
+                        let since = now.saturating_sub(at).as_secs_f64();
+                        let alpha = (since / self.segment_s).min(1.0);
                         for (p, g) in self.goal_prev.iter_mut().zip(&self.goal) {
                             *p += alpha * (g - *p);
                         }
+                        // Measurements come at least every `pose_stale_after_ms` while engaged.
+                        let longest = (self.config.pose_stale_after_ms as f64 / 1000.0).max(ik_period);
+                        self.segment_s = since.clamp(ik_period, 2.0 * longest);
                     }
-                    None => self.goal_prev.copy_from_slice(self.follower.position()),
+                    None => {
+                        self.goal_prev.copy_from_slice(self.follower.position());
+                        self.segment_s = ik_period;
+                    }
                 }
                 self.goal = solution;
                 self.goal_at = Some(now);

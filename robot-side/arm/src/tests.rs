@@ -20,6 +20,7 @@ fn pose_at(p: [f64; 3], rot: Vector3<f64>) -> PoseInput {
         tracker_in_world: Isometry3::from_parts(p.into(), UnitQuaternion::from_scaled_axis(rot)),
         age: Duration::from_millis(2),
         tracked: true,
+        seq: 0,
     }
 }
 
@@ -45,7 +46,8 @@ impl Run {
         for _ in 0..ms {
             self.now += MS;
             let measured = reading(self.teleop.command().positions_rad.as_slice());
-            let p = pose(self.now.as_secs_f64());
+            // Every cycle a new measurement (as from a tracker as fast as the arm).
+            let p = pose(self.now.as_secs_f64()).map(|p| PoseInput { seq: self.now.as_nanos() as u64, ..p });
             if let Some(t) = self.teleop.step(self.now, &measured, p.as_ref()) {
                 self.ticks.push(t);
             }
@@ -302,4 +304,33 @@ fn bad_configs_are_named() {
         assert!(e.contains(what), "{e}");
     }
     assert!(Teleop::new(model, TeleopConfig::default(), &[0.0; 6]).is_err());
+}
+
+#[test]
+fn ik_faster_than_the_tracker_solves_each_measurement_once_and_tracks_smoothly() {
+    // A 100 Hz tracker moving at 5 cm/s, IK configured at 1 kHz: one solve per measurement, and each segment spans
+    // the 10 ms between measurements instead of jumping within 1 ms.
+    let mut errors = Vec::new();
+    for ik_rate_hz in [100.0, 1000.0] {
+        let mut teleop = Teleop::new(gen3(), TeleopConfig { ik_rate_hz, ..TeleopConfig::default() }, &START).unwrap();
+        teleop.engage();
+        let (mut now, mut solves, mut worst) = (Duration::ZERO, 0, 0.0f64);
+        for k in 0..2000u64 {
+            now += MS;
+            let sample = k / 10;
+            let pose = PoseInput { seq: sample, ..pose_at([0.05 * sample as f64 / 100.0, 0.0, 0.0], Vector3::zeros()) };
+            let measured = reading(teleop.command().positions_rad.as_slice());
+            if let Some(t) = teleop.step(now, &measured, Some(&pose)) {
+                solves += 1;
+                if k > 1000 {
+                    worst = worst.max(t.tracking_error_m);
+                }
+            }
+        }
+        assert!((195..=205).contains(&solves), "{ik_rate_hz} Hz: {solves} solves for 200 measurements");
+        errors.push(worst);
+    }
+    // At 1 kHz the arm tracks as well as at the tracker's own rate (within 0.2 mm).
+    assert!(errors[1] < errors[0] + 2e-4, "100 Hz: {} m, 1 kHz: {} m", errors[0], errors[1]);
+    assert!(errors[1] < 2e-3, "{errors:?}");
 }
