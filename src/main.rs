@@ -449,17 +449,14 @@ fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
                 .timeout(Duration::from_millis(1))
                 .open_native()
                 .with_context(|| format!("opening the hand's bus at {}", port.display()))?;
-            let mut hand = DynamixelHand::open(serial, driver)
-                .with_context(|| format!("starting the hand on {}", port.display()))?;
             anyhow::ensure!(
                 args.bus_latency_ms.is_finite() && (0.0..=100.0).contains(&args.bus_latency_ms),
                 "--bus-latency-ms must be between 0 and 100"
             );
-            let timing = dexmouse_dynamixel::bus::BusTiming {
-                latency_margin: Duration::from_secs_f64(args.bus_latency_ms / 1000.0),
-                ..hand.timing()
-            };
-            hand.bus_mut().set_timing(timing);
+            // The adapter's latency applies from the first ping on (a loaded machine delays a pty's replies too).
+            let margin = Duration::from_secs_f64(args.bus_latency_ms / 1000.0);
+            let hand = DynamixelHand::open_with_latency_margin(serial, driver, margin)
+                .with_context(|| format!("starting the hand on {}", port.display()))?;
             config.rate_hz = args.rate_hz.unwrap_or(500);
             let period = Duration::from_secs_f64(1.0 / f64::from(config.rate_hz.max(1)));
             if hand.cycle_budget() > period {

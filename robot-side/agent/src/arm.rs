@@ -145,21 +145,24 @@ impl Quantiles {
     }
 }
 
-fn pose_input(latest: &Mutex<Option<(Instant, WristPose)>>, now: Instant) -> Option<PoseInput> {
+/// A wrist pose further than this from the tracker's origin is taken as corrupt.
+const MAX_POSE_DISTANCE_M: f64 = 100.0;
+
+/// The newest pose as teleoperation takes it; `Err(seq)` for a pose that cannot be one (non-finite, absurdly far,
+/// a zero quaternion): the caller counts it, and teleoperation sees no pose.
+fn pose_input(latest: &Mutex<Option<(Instant, WristPose)>>, now: Instant) -> Option<Result<PoseInput, u64>> {
     let guard = latest.lock().unwrap_or_else(|p| p.into_inner());
     let (at, pose) = guard.as_ref()?;
     let [x, y, z, w] = pose.orientation_xyzw;
-    let q = nalgebra_quat(w, x, y, z)?;
     let p = pose.position_m;
-    if p.iter().any(|v| !v.is_finite()) {
-        return None;
-    }
-    Some(PoseInput {
+    let far = p.iter().any(|v| !v.is_finite() || v.abs() > MAX_POSE_DISTANCE_M);
+    let Some(q) = nalgebra_quat(w, x, y, z).filter(|_| !far) else { return Some(Err(pose.header.seq)) };
+    Some(Ok(PoseInput {
         tracker_in_world: Isometry3::from_parts(Vector3::new(p[0], p[1], p[2]).into(), q),
         age: now.saturating_duration_since(*at),
         tracked: pose.tracked,
         seq: pose.header.seq,
-    })
+    }))
 }
 
 fn nalgebra_quat(w: f64, x: f64, y: f64, z: f64) -> Option<UnitQuaternion<f64>> {
@@ -213,18 +216,18 @@ pub(crate) fn run(
     let mut ik_us = Quantiles::default();
     let mut tracking_mm = Quantiles::default();
     let mut seen_version = u64::MAX;
-    let (mut cycles, mut late_cycles, mut arm_errors) = (0u64, 0u64, 0u64);
+    let (mut cycles, mut late_cycles, mut arm_errors, mut bad_poses) = (0u64, 0u64, 0u64, 0u64);
+    let mut last_bad_pose: Option<u64> = None;
     let mut error_logged = false;
-    let mut reading;
+    let mut reading = first;
     let mut next = start;
     while !shutdown.is_triggered() {
         next += period;
         let wait = next.saturating_duration_since(Instant::now());
         if wait.is_zero() {
+            // Late: run now and schedule from here, never a burst of catch-up cycles.
             late_cycles += 1;
-            if Instant::now() > next + period * 10 {
-                next = Instant::now();
-            }
+            next = Instant::now();
         } else {
             std::thread::sleep(wait);
         }
@@ -233,20 +236,43 @@ pub(crate) fn run(
         let (m, version) = mode.get();
         if version != seen_version {
             seen_version = version;
-            if m == Mode::Teleop { teleop.engage() } else { teleop.release() }
-        }
-        match arm.read(now) {
-            Ok(r) => reading = r,
-            Err(e) => {
-                arm_errors += 1;
-                if !error_logged {
-                    tracing::warn!("arm read failed: {e} (further failures are only counted)");
-                    error_logged = true;
-                }
-                continue;
+            // Any switch releases the clutch; into teleop it re-engages (at rest) at the pose held then.
+            teleop.release();
+            if m == Mode::Teleop {
+                teleop.engage();
             }
         }
-        let pose = pose_input(&latest, Instant::now());
+        // A failed or non-finite reading keeps the last good one: the cycle still runs, so the command stays
+        // continuous.
+        match arm.read(now) {
+            Ok(r) if r.positions_rad.len() == n && r.positions_rad.iter().all(|v| v.is_finite()) => reading = r,
+            other => {
+                arm_errors += 1;
+                if !error_logged {
+                    let why = other.err().map_or_else(|| "non-finite or wrong-length joints".into(), |e| e.to_string());
+                    tracing::warn!(
+                        "arm read failed: {why}; keeping the last reading (further failures are only counted)"
+                    );
+                    error_logged = true;
+                }
+            }
+        }
+        let pose = match pose_input(&latest, Instant::now()) {
+            Some(Ok(p)) => Some(p),
+            Some(Err(seq)) => {
+                if last_bad_pose != Some(seq) {
+                    last_bad_pose = Some(seq);
+                    bad_poses += 1;
+                    if bad_poses == 1 {
+                        tracing::warn!(
+                            "a wrist pose is not finite or over {MAX_POSE_DISTANCE_M} m away: ignored (further ones are only counted)"
+                        );
+                    }
+                }
+                None
+            }
+            None => None,
+        };
         if let Some(tick) = teleop.step(now, &reading, pose.as_ref()) {
             ik_us.record(tick.solve_ns as f64 / 1000.0);
             tracking_mm.record(tick.tracking_error_m * 1000.0);
@@ -255,11 +281,14 @@ pub(crate) fn run(
             arm_errors += 1;
             if !error_logged {
                 tracing::warn!(
-                    "arm command failed: {e}; restarting from the measured joints (further failures are only counted)"
+                    "arm command failed: {e}; continuing from what was last sent (further failures are only counted)"
                 );
                 error_logged = true;
             }
-            teleop.resync(&reading.positions_rad);
+            if let Some((q, v)) = arm.last_sent() {
+                let (q, v) = (q.to_vec(), v.to_vec());
+                teleop.resync(&q, &v);
+            }
         }
         if cycles % state_every == 0 {
             let tip = setup.model.fk(&reading.positions_rad).unwrap_or_else(|_| Isometry3::identity());
@@ -270,7 +299,9 @@ pub(crate) fn run(
                 joint_names: joint_names.clone(),
                 positions_rad: reading.positions_rad.clone(),
                 velocities_rad_s: reading.velocities_rad_s.clone(),
-                commanded_rad: teleop.command().positions_rad.clone(),
+                commanded_rad: arm
+                    .last_sent()
+                    .map_or_else(|| teleop.command().positions_rad.clone(), |(q, _)| q.to_vec()),
                 tip_position_m: p,
                 tip_orientation_xyzw: [x, y, z, w],
                 engaged: teleop.is_engaged(),
@@ -296,6 +327,7 @@ pub(crate) fn run(
         ("arm_acceleration_limited", l.acceleration_limited),
         ("arm_commands_refused", l.refused),
         ("wrist_pose_decode_errors", pose_decode_errors.count()),
+        ("wrist_poses_rejected", bad_poses),
     ] {
         s.counters.insert(k.into(), v);
     }

@@ -189,9 +189,19 @@ pub fn run<H: HandDriver>(
             std::thread::Builder::new()
                 .name("arm".into())
                 .spawn_scoped(scope, move || {
+                    // The hand loop stops too if the arm loop ends with an error or a panic: an agent without its
+                    // configured arm is not running.
+                    struct StopOnUnwind<'a>(&'a Shutdown);
+                    impl Drop for StopOnUnwind<'_> {
+                        fn drop(&mut self) {
+                            if std::thread::panicking() {
+                                self.0.trigger();
+                            }
+                        }
+                    }
+                    let _guard = StopOnUnwind(stop);
                     let r = arm::run(&setup, driver, session, keys, mode, stop, stats);
                     if r.is_err() {
-                        // The hand loop stops too: an agent without its configured arm is not running.
                         stop.trigger();
                     }
                     r
@@ -327,6 +337,10 @@ fn run_hand<H: HandDriver>(
                     if c.glove_samples > 1 {
                         tracing::info!("glove state is back: following the glove again");
                     }
+                    if commanded.is_none() {
+                        // Nothing sent yet and no reading at start: where the hand is now is where to blend from.
+                        commanded = hand.read(start.elapsed()).ok().map(|r| r.positions_rad);
+                    }
                     blend_from = commanded.clone().map(|from| (Instant::now(), from));
                 }
                 holding = false;
@@ -363,7 +377,8 @@ fn run_hand<H: HandDriver>(
                     targets_rad: targets.clone(),
                 };
                 let _ = command_pub.put(&cmd);
-                commanded = Some(cmd.targets_rad);
+                // What the safety limits let through, which may lag the target: blends start from there.
+                commanded = hand.last_command_rad().map(<[f32]>::to_vec).or(Some(cmd.targets_rad));
 
                 // Where the fingers are now, in the glove's ticks: the glove renders the difference.
                 let reading = match hand.read(start.elapsed()) {

@@ -11,7 +11,8 @@ use dexmouse_net::{NetError, RigKeys};
 use dexmouse_protocol::net::Mode;
 
 /// The mode, shared by the hand loop, the arm loop and the queryable. Every change bumps a version, so a loop
-/// sees each switch even if two come between its cycles.
+/// notices a change even when the mode is back where it was by its next cycle (teleop → hold → teleop re-latches
+/// the clutch); it acts on the mode at that moment.
 #[derive(Debug)]
 pub struct ModeCell {
     state: Mutex<(Mode, String)>,

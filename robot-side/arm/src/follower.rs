@@ -40,6 +40,12 @@ impl Follower {
         self.v.iter_mut().for_each(|v| *v = 0.0);
     }
 
+    /// Restarts at `q_rad` moving at `v_rad_s` (where the arm was last sent), so the next command continues it.
+    pub fn reset_moving(&mut self, q_rad: &[f64], v_rad_s: &[f64]) {
+        self.q.copy_from_slice(q_rad);
+        self.v.copy_from_slice(v_rad_s);
+    }
+
     /// Advances one cycle of `dt_s`: toward `reference` (positions and their velocities), or, with `None`, to a
     /// stop.
     pub fn step(&mut self, dt_s: f64, reference: Option<(&[f64], &[f64])>) {
@@ -54,11 +60,13 @@ impl Follower {
                     let e = r[i] - self.q[i];
                     // Never faster than can still stop at the reference (plus the reference's own motion).
                     let cap = (2.0 * a * e.abs()).sqrt() + rv[i].abs();
-                    (rv[i] + self.gain_per_s * e).clamp(-cap, cap)
+                    // max/min rather than clamp: a NaN reference must not panic (it yields a NaN the limits
+                    // below and the ArmLimits wrapper refuse).
+                    (rv[i] + self.gain_per_s * e).max(-cap).min(cap)
                 }
                 None => 0.0,
             };
-            v_des = v_des.clamp(-vmax, vmax);
+            v_des = v_des.max(-vmax).min(vmax);
             // Brake before the position limits.
             if l.upper_rad.is_finite() {
                 v_des = v_des.min((2.0 * a * (l.upper_rad - self.q[i]).max(0.0)).sqrt());
@@ -70,7 +78,13 @@ impl Follower {
             let v = self.v[i] + dv;
             // Settle exactly: a velocity below one cycle's acceleration with nothing to do is zero.
             self.v[i] = if reference.is_none() && v.abs() < 1e-12 { 0.0 } else { v };
-            self.q[i] = (self.q[i] + self.v[i] * dt_s).clamp(l.lower_rad, l.upper_rad);
+            // Only motion outward is clamped: a joint that starts past a limit is not snapped onto it.
+            let (lo, hi) = (l.lower_rad.min(self.q[i]), l.upper_rad.max(self.q[i]));
+            let q = self.q[i] + self.v[i] * dt_s;
+            self.q[i] = if q.is_finite() { q.max(lo).min(hi) } else { self.q[i] };
+            if !self.v[i].is_finite() {
+                self.v[i] = 0.0;
+            }
         }
     }
 }

@@ -79,6 +79,12 @@ impl<D: ArmDriver> ArmLimits<D> {
     pub fn inner(&self) -> &D {
         &self.inner
     }
+
+    /// What was last sent to the arm: positions and velocities (before the first command: the first reading, at
+    /// rest).
+    pub fn last_sent(&self) -> Option<(&[f64], &[f64])> {
+        self.last.as_ref().map(|(_, q, v)| (q.as_slice(), v.as_slice()))
+    }
 }
 
 impl<D: ArmDriver> ArmDriver for ArmLimits<D> {
@@ -110,32 +116,43 @@ impl<D: ArmDriver> ArmDriver for ArmLimits<D> {
         let Some((t0, q0, v0)) = self.last.as_mut() else {
             return Err(ArmError::Device("no reading to start the limits from".into()));
         };
-        let dt = now.saturating_sub(*t0).min(self.period * 2).max(self.period / 10).as_secs_f64();
+        // The real time since the last command (commands sent in a burst may move only as far as that time
+        // allows), but at most two periods however late this one is.
+        let dt = now.saturating_sub(*t0).min(self.period * 2).as_secs_f64().max(1e-6);
         let (mut clamped, mut vel, mut acc) = (false, false, false);
         self.out.positions_rad.resize(n, 0.0);
         self.out.velocities_rad_s.resize(n, 0.0);
         for i in 0..n {
             let l = &self.limits[i];
             let mut q = command.positions_rad[i];
-            if q < l.lower_rad || q > l.upper_rad {
-                q = q.clamp(l.lower_rad, l.upper_rad);
+            // Only motion outward is clamped: an arm that starts past a limit is not snapped onto it.
+            let (lo, hi) = (l.lower_rad.min(q0[i]), l.upper_rad.max(q0[i]));
+            if q < lo || q > hi {
+                q = q.clamp(lo, hi);
                 clamped = true;
             }
             let mut v = (q - q0[i]) / dt;
+            let mut limited = false;
             if v.abs() > l.max_velocity_rad_s {
                 v = v.clamp(-l.max_velocity_rad_s, l.max_velocity_rad_s);
                 vel = true;
+                limited = true;
             }
             let dv = l.max_acceleration_rad_s2 * dt;
             // A small tolerance: the follower upstream plans at the same bounds, rounding must not trip this.
             if (v - v0[i]).abs() > dv * 1.000_001 + 1e-9 {
                 v = v.clamp(v0[i] - dv, v0[i] + dv);
                 acc = true;
+                limited = true;
             }
-            let q = (q0[i] + v * dt).clamp(l.lower_rad, l.upper_rad);
+            let q = (q0[i] + v * dt).clamp(lo, hi);
             self.out.positions_rad[i] = q;
-            self.out.velocities_rad_s[i] =
-                command.velocities_rad_s[i].clamp(-l.max_velocity_rad_s, l.max_velocity_rad_s);
+            // The feed-forward matches the position sent: the limited velocity when the limits acted.
+            self.out.velocities_rad_s[i] = if limited {
+                v
+            } else {
+                command.velocities_rad_s[i].clamp(-l.max_velocity_rad_s, l.max_velocity_rad_s)
+            };
             v0[i] = (q - q0[i]) / dt;
             q0[i] = q;
         }

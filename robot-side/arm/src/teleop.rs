@@ -106,6 +106,10 @@ impl TeleopConfig {
         in_range("speed_scale", self.speed_scale, 0.01, 1.0)?;
         in_range("follow_gain_per_s", self.follow_gain_per_s, 0.1, 1000.0)?;
         in_range("max_ik_jump_rad", self.max_ik_jump_rad, 0.01, 6.3)?;
+        in_range("pose_stale_after_ms", self.pose_stale_after_ms as f64, 10.0, 1000.0)?;
+        if self.base_from_tracker_world.xyz != [0.0; 3] {
+            return Err("base_from_tracker_world is a rotation: its xyz must be 0 (only rpy is used)".into());
+        }
         for k in 0..3 {
             let (lo, hi) = (self.workspace_min_m[k], self.workspace_max_m[k]);
             if !lo.is_finite() || !hi.is_finite() || lo >= hi {
@@ -176,6 +180,10 @@ pub struct TeleopCounters {
 struct Clutch {
     hand0: Isometry3<f64>,
     tip0: Isometry3<f64>,
+    /// The workspace box for this engagement: the configured one, grown to include where the tip was when the
+    /// clutch engaged (so engaging outside the box does not pull the arm into it).
+    box_min_m: [f64; 3],
+    box_max_m: [f64; 3],
 }
 
 /// Why teleoperation cannot start.
@@ -222,8 +230,9 @@ impl Teleop {
         let limits = JointLimits::of(&model, config.speed_scale);
         let ik_config = IkConfig {
             max_joint_jump_rad: Some(config.max_ik_jump_rad),
-            // A 20 Hz loop can afford a full budget; at 1 kHz keep each solve well inside one period.
-            max_total_iterations: if config.ik_rate_hz > 200.0 { 200 } else { 1000 },
+            // IK runs on the arm's command thread: even a failing solve (the whole budget, ~0.1-0.3 ms in a release
+            // build) must stay well inside one 1 ms command period.
+            max_total_iterations: 200,
             ..IkConfig::default()
         };
         let mut ik = IkSolver::new(model.clone(), ik_config);
@@ -293,30 +302,48 @@ impl Teleop {
         &self.command
     }
 
-    /// Restarts the command at the arm's measured position, at rest (after a driver error, for example).
-    pub fn resync(&mut self, measured_rad: &[f64]) {
-        if measured_rad.len() == self.model.dof() {
-            self.follower.reset(measured_rad);
-            self.goal.copy_from_slice(measured_rad);
-            self.goal_prev.copy_from_slice(measured_rad);
+    /// Restarts the command from what was last sent to the arm (after a driver error, for example), so the next
+    /// command continues it; the current IK segment is dropped and the clutch re-engages. Ignored unless both have
+    /// one finite value per joint.
+    pub fn resync(&mut self, sent_rad: &[f64], sent_rad_s: &[f64]) {
+        let n = self.model.dof();
+        let ok = |v: &[f64]| v.len() == n && v.iter().all(|x| x.is_finite());
+        if ok(sent_rad) && ok(sent_rad_s) {
+            self.follower.reset_moving(sent_rad, sent_rad_s);
+            self.goal.copy_from_slice(sent_rad);
+            self.goal_prev.copy_from_slice(sent_rad);
             self.goal_at = None;
+            self.clutch = None;
         }
     }
 
     /// One control cycle at `now`: the command to send, and the IK solve if one ran.
     pub fn step(&mut self, now: Duration, measured: &ArmReading, pose: Option<&PoseInput>) -> Option<IkTick> {
+        let period = self.config.control_period().as_secs_f64();
+        // However late a cycle comes, the command moves at most two periods' worth: never a jump.
         let dt = match self.last_now.replace(now) {
-            Some(last) => now.saturating_sub(last).as_secs_f64(),
-            None => self.config.control_period().as_secs_f64(),
+            Some(last) => now.saturating_sub(last).as_secs_f64().min(2.0 * period),
+            None => period,
         };
         let stale_after = Duration::from_millis(self.config.pose_stale_after_ms);
         let fresh = pose.filter(|p| p.tracked && p.age <= stale_after);
         let mut tick = None;
         match (self.want_engaged, self.clutch.is_some(), fresh) {
-            (true, false, Some(p)) => {
-                // Engage where the arm is being driven now: the target starts equal to the command.
+            // Engage only at rest (an arm still braking from a lost pose would overshoot the latch point), where the
+            // arm is being driven: the target starts equal to the command.
+            (true, false, Some(p)) if self.follower.is_stopped() => {
                 let tip0 = self.fk_or_identity(self.follower.position());
-                self.clutch = Some(Clutch { hand0: p.tracker_in_world * self.tracker_to_hand, tip0 });
+                let t = tip0.translation.vector;
+                let (mut box_min_m, mut box_max_m) = (self.config.workspace_min_m, self.config.workspace_max_m);
+                for k in 0..3 {
+                    box_min_m[k] = box_min_m[k].min(t[k]);
+                    box_max_m[k] = box_max_m[k].max(t[k]);
+                }
+                if box_min_m != self.config.workspace_min_m || box_max_m != self.config.workspace_max_m {
+                    tracing::warn!("the tip {t:?} is outside the workspace box: it may come in, not go further out");
+                }
+                let hand0 = p.tracker_in_world * self.tracker_to_hand;
+                self.clutch = Some(Clutch { hand0, tip0, box_min_m, box_max_m });
                 self.goal.copy_from_slice(self.follower.position());
                 self.goal_prev.copy_from_slice(self.follower.position());
                 self.goal_at = None;
@@ -339,26 +366,25 @@ impl Teleop {
             _ => {}
         }
         if let (Some(clutch), Some(p)) = (self.clutch, fresh) {
-            if now >= self.next_ik {
+            // An IK slot is used only by a new measurement: one arriving just after a slot is solved at once.
+            if now >= self.next_ik && self.last_seq != Some(p.seq) {
                 self.next_ik += self.config.ik_period();
                 if self.next_ik <= now {
                     self.next_ik = now + self.config.ik_period();
                 }
-                if self.last_seq != Some(p.seq) {
-                    self.last_seq = Some(p.seq);
-                    tick = Some(self.solve(now, &clutch, p, measured));
-                }
+                self.last_seq = Some(p.seq);
+                tick = Some(self.solve(now, &clutch, p, measured));
             }
         }
-        let period = self.segment_s;
+        let segment = self.segment_s;
         match self.goal_at {
             Some(at) if self.clutch.is_some() => {
-                let alpha = (now.saturating_sub(at).as_secs_f64() / period).min(1.0);
+                let alpha = (now.saturating_sub(at).as_secs_f64() / segment).min(1.0);
                 let (r, rv) = &mut self.reference;
                 for i in 0..self.goal.len() {
                     let span = self.goal[i] - self.goal_prev[i];
                     r[i] = self.goal_prev[i] + alpha * span;
-                    rv[i] = if alpha < 1.0 { span / period } else { 0.0 };
+                    rv[i] = if alpha < 1.0 { span / segment } else { 0.0 };
                 }
                 self.follower.step(dt, Some((&self.reference.0, &self.reference.1)));
             }
@@ -388,7 +414,7 @@ impl Teleop {
             self.base_from_world * (hand.rotation * clutch.hand0.rotation.inverse()) * self.base_from_world.inverse();
         let mut clamped = false;
         for k in 0..3 {
-            let c = p[k].clamp(self.config.workspace_min_m[k], self.config.workspace_max_m[k]);
+            let c = p[k].max(clutch.box_min_m[k]).min(clutch.box_max_m[k]);
             clamped |= c != p[k];
             p[k] = c;
         }
@@ -437,7 +463,9 @@ impl Teleop {
             }
             Err(IkError::Input(e)) => {
                 self.counters.ik_failures += 1;
-                tracing::warn!("IK input: {e}");
+                if self.counters.ik_failures == 1 {
+                    tracing::warn!("IK input: {e} (further failures are only counted)");
+                }
                 false
             }
         };

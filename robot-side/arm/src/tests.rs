@@ -299,6 +299,14 @@ fn bad_configs_are_named() {
         (TeleopConfig { ik_rate_hz: 2000.0, ..TeleopConfig::default() }, "ik_rate_hz"),
         (TeleopConfig { speed_scale: 1.5, ..TeleopConfig::default() }, "speed_scale"),
         (TeleopConfig { workspace_min_m: [1.0, 0.0, 0.0], ..TeleopConfig::default() }, "workspace_min_m[0]"),
+        (TeleopConfig { pose_stale_after_ms: 0, ..TeleopConfig::default() }, "pose_stale_after_ms"),
+        (
+            TeleopConfig {
+                base_from_tracker_world: Frame { xyz: [0.1, 0.0, 0.0], rpy: [0.0; 3] },
+                ..TeleopConfig::default()
+            },
+            "base_from_tracker_world",
+        ),
     ] {
         let e = Teleop::new(model.clone(), config, &START).err().expect("refused").to_string();
         assert!(e.contains(what), "{e}");
@@ -333,4 +341,124 @@ fn ik_faster_than_the_tracker_solves_each_measurement_once_and_tracks_smoothly()
     // At 1 kHz the arm tracks as well as at the tracker's own rate (within 0.2 mm).
     assert!(errors[1] < errors[0] + 2e-4, "100 Hz: {} m, 1 kHz: {} m", errors[0], errors[1]);
     assert!(errors[1] < 2e-3, "{errors:?}");
+}
+
+#[test]
+fn a_late_cycle_never_makes_the_command_jump() {
+    let mut run = Run::new(TeleopConfig::default());
+    run.teleop.engage();
+    run.run(800, |t| Some(pose_at([0.0, 0.15 * t, 0.0], Vector3::zeros())));
+    let before = run.teleop.command().clone();
+    // The next cycle comes 50 ms late: the command moves at most two periods' worth.
+    run.now += Duration::from_millis(50);
+    run.run(1, |t| Some(pose_at([0.0, 0.15 * t, 0.0], Vector3::zeros())));
+    let model = gen3();
+    for (i, j) in model.joints.iter().enumerate() {
+        let step = (run.teleop.command().positions_rad[i] - before.positions_rad[i]).abs();
+        assert!(step <= j.max_velocity_rad_s * 0.5 * 2e-3 + 1e-12, "joint {i} stepped {step} rad");
+    }
+}
+
+#[test]
+fn an_arm_starting_past_a_limit_is_not_snapped_onto_it() {
+    let model = gen3();
+    let mut start = START.to_vec();
+    start[1] = 2.24 + 0.05; // joint 2 past its upper limit
+    let mut f = Follower::new(&start, JointLimits::of(&model, 0.5), 20.0);
+    f.step(1e-3, None);
+    assert_eq!(f.position()[1], start[1], "no snap while holding");
+    let sim = SimArm::new(start.clone(), model.joints.iter().map(|j| j.max_velocity_rad_s).collect(), 60.0);
+    let mut arm = ArmLimits::new(sim, JointLimits::of(&model, 1.0), MS).unwrap();
+    arm.read(Duration::ZERO).unwrap();
+    arm.command(MS, &ArmCommand { positions_rad: start.clone(), velocities_rad_s: vec![0.0; 7] }).unwrap();
+    assert_eq!(arm.last_sent().unwrap().0[1], start[1], "holding past the limit is allowed");
+    // Moving further out is not; moving back in is.
+    let mut out = start.clone();
+    out[1] += 0.01;
+    arm.command(2 * MS, &ArmCommand { positions_rad: out, velocities_rad_s: vec![0.0; 7] }).unwrap();
+    assert!(arm.last_sent().unwrap().0[1] <= start[1] + 1e-12);
+    assert!(arm.counters().position_clamped > 0);
+}
+
+#[test]
+fn nan_never_panics_the_follower_and_resync_ignores_it() {
+    let model = gen3();
+    let mut f = Follower::new(&START, JointLimits::of(&model, 0.5), 20.0);
+    let nan = vec![f64::NAN; 7];
+    f.step(1e-3, Some((&nan, &nan)));
+    assert!(f.position().iter().all(|q| q.is_finite()), "{:?}", f.position());
+    let mut run = Run::new(TeleopConfig::default());
+    run.teleop.resync(&nan, &[0.0; 7]);
+    assert_eq!(run.teleop.command().positions_rad, START.to_vec());
+}
+
+#[test]
+fn engaging_outside_the_workspace_box_does_not_pull_the_arm_in() {
+    // Gen3's tip at START is well above z = 0.3.
+    let config = TeleopConfig { workspace_max_m: [0.9, 0.9, 0.3], ..TeleopConfig::default() };
+    let mut run = Run::new(config);
+    let z0 = run.tip().translation.z;
+    assert!(z0 > 0.3);
+    run.teleop.engage();
+    run.run(500, |_| Some(pose_at([0.0; 3], Vector3::zeros())));
+    let moved = run
+        .commands
+        .iter()
+        .map(|c| c.positions_rad.iter().zip(&START).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max))
+        .fold(0.0, f64::max);
+    assert!(moved < 1e-6, "engaging outside the box moved the arm {moved} rad");
+    // Up is further out: refused. Down comes in: allowed.
+    run.run(1000, |t| Some(pose_at([0.0, 0.0, 0.05 * (t - 0.5).max(0.0)], Vector3::zeros())));
+    assert!(run.tip().translation.z <= z0 + 1e-6);
+    run.run(1500, |t| Some(pose_at([0.0, 0.0, -0.05 * (t - 1.5).max(0.0)], Vector3::zeros())));
+    assert!(run.tip().translation.z < z0 - 0.02, "{} vs {z0}", run.tip().translation.z);
+}
+
+#[test]
+fn after_a_short_dropout_the_clutch_reengages_only_at_rest() {
+    let mut run = Run::new(TeleopConfig::default());
+    run.teleop.engage();
+    run.run(1000, |t| Some(pose_at([0.0, 0.15 * t, 0.0], Vector3::zeros())));
+    // 120 ms without a fresh pose (stale after 100 ms), then tracking is back at once.
+    let lost_at = run.now.as_secs_f64();
+    run.run(120, |t| {
+        Some(PoseInput {
+            age: Duration::from_secs_f64(t - lost_at),
+            ..pose_at([0.0, 0.15 * lost_at, 0.0], Vector3::zeros())
+        })
+    });
+    let mut engaged_moving = false;
+    for _ in 0..500 {
+        let was = run.teleop.is_engaged();
+        let moving = !run.teleop.is_stopped();
+        run.run(1, |t| Some(pose_at([0.0, 0.15 * t, 0.0], Vector3::zeros())));
+        engaged_moving |= !was && run.teleop.is_engaged() && moving;
+    }
+    assert!(run.teleop.is_engaged());
+    assert!(!engaged_moving, "the clutch latched while the arm was still braking");
+    assert_eq!(run.teleop.counters().engagements, 2);
+}
+
+#[test]
+fn commands_sent_in_a_burst_move_only_as_far_as_their_time_allows() {
+    let model = gen3();
+    let sim = SimArm::new(START.to_vec(), model.joints.iter().map(|j| j.max_velocity_rad_s).collect(), 60.0);
+    let mut arm = ArmLimits::new(sim, JointLimits::of(&model, 1.0), MS).unwrap();
+    arm.read(Duration::ZERO).unwrap();
+    let mut far = START.to_vec();
+    far[0] += 1.0;
+    let cmd = ArmCommand { positions_rad: far, velocities_rad_s: vec![0.0; 7] };
+    let mut t = Duration::ZERO;
+    for _ in 0..500 {
+        t += MS;
+        arm.command(t, &cmd).unwrap();
+    }
+    let (q0, _) = arm.last_sent().map(|(q, v)| (q.to_vec(), v.to_vec())).unwrap();
+    // Ten commands 10 µs apart.
+    for _ in 0..10 {
+        t += Duration::from_micros(10);
+        arm.command(t, &cmd).unwrap();
+    }
+    let q1 = arm.last_sent().unwrap().0[0];
+    assert!(q1 - q0[0] <= model.joints[0].max_velocity_rad_s * 100e-6 * 1.001, "moved {} rad in 100 µs", q1 - q0[0]);
 }

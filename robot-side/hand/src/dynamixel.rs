@@ -350,9 +350,21 @@ impl<P: Port> DynamixelHand<P> {
     /// the gains and the current, which a mode switch resets), Position P, I and D Gains, Goal Current (mode 5),
     /// Bus Watchdog off, Goal Position = its present position, torque on (holding where it is).
     pub fn open(port: P, config: DynamixelHandConfig) -> Result<Self, HandError> {
+        let margin = BusTiming::new(config.baud_bps).latency_margin;
+        Self::open_with_latency_margin(port, config, margin)
+    }
+
+    /// [`DynamixelHand::open`] with the bus adapter's latency (how long a reply may sit in the adapter or the OS
+    /// before it is read) used from the first ping on.
+    pub fn open_with_latency_margin(
+        port: P,
+        config: DynamixelHandConfig,
+        latency_margin: Duration,
+    ) -> Result<Self, HandError> {
         config.validate()?;
         let model = config.servo_model()?;
         let mut timing = BusTiming::new(config.baud_bps);
+        timing.latency_margin = latency_margin;
         // Until start-up has written it, a servo may still have the factory (or any) Return Delay Time.
         timing.return_delay = Duration::from_micros(u64::from(MAX_RETURN_DELAY_US));
         let mut bus = Bus::new(port, timing);

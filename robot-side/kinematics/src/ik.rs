@@ -201,9 +201,10 @@ impl IkSolver {
                     _ => seed_rad[i] + std::f64::consts::PI * r,
                 };
             }
-            let budget = self.config.max_iterations.min(self.config.max_total_iterations - total);
+            let budget = self.config.max_iterations.min(self.config.max_total_iterations.saturating_sub(total));
             let a = self.attempt(&t, &target_r, &mut q[..n], budget);
-            total += a.iterations;
+            // At least one per attempt, so a zero per-attempt budget cannot loop forever.
+            total += a.iterations.max(1);
             if a.pos_err + self.config.orientation_weight_m * a.rot_err
                 < best.0 + self.config.orientation_weight_m * best.1
             {

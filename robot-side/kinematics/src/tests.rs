@@ -109,6 +109,14 @@ fn urdf_errors_name_the_problem() {
             r#"<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="fixed"><parent link="a"/><child link="b"/></joint></robot>"#,
             "no movable joint",
         ),
+        (
+            r#"<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="revolute"><parent link="a"/><child link="b"/><limit lower="0" upper="1" velocity="inf"/></joint></robot>"#,
+            "finite <limit velocity",
+        ),
+        (
+            r#"<robot name="r"><link name="a"/><link name="b"/><joint name="j" type="revolute"><parent link="a"/><child link="b"/><limit lower="-inf" upper="1" velocity="1"/></joint></robot>"#,
+            "finite limits",
+        ),
     ];
     for (text, want) in cases {
         let e = ArmModel::from_urdf(text, None, None).unwrap_err().to_string();

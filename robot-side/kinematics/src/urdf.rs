@@ -158,8 +158,11 @@ pub(crate) fn chain(urdf: &str, base: Option<&str>, tip: Option<&str>) -> Result
             JointKind::Revolute => (j.lower, j.upper),
             JointKind::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
         };
-        if j.velocity.is_nan() || j.velocity <= 0.0 {
-            return Err(err(format!("joint {} needs <limit velocity=...> above 0", j.name)));
+        if kind == JointKind::Revolute && !(j.lower.is_finite() && j.upper.is_finite() && j.lower <= j.upper) {
+            return Err(err(format!("revolute joint {} needs finite limits with lower <= upper", j.name)));
+        }
+        if !j.velocity.is_finite() || j.velocity <= 0.0 {
+            return Err(err(format!("joint {} needs a finite <limit velocity=...> above 0", j.name)));
         }
         joints.push(Joint {
             name: j.name.clone(),
