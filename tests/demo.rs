@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 
 use common::{TempDir, python, run_demo};
 use dexmouse_protocol::glove::GloveChannel;
-use dexmouse_protocol::link::{EncoderStatus, FeedbackFlags, GloveState, LoopTiming};
+use dexmouse_protocol::link::GloveState;
 use dexmouse_retarget::Profile;
 use serde_json::Value;
 
@@ -94,7 +94,7 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     let mut expected = vec![0.0; profile.joint_count()];
     // The first 0.5 s (50 frames at 100 Hz) blend from where the hand starts to the glove's targets.
     for (g, cmd) in gloves.iter().zip(commands).skip(55) {
-        let mut state = sample_state();
+        let mut state = GloveState::default();
         for (i, t) in g["position_ticks"].as_array().unwrap().iter().enumerate() {
             state.position_ticks[i] = t.as_i64().unwrap() as i32;
         }
@@ -120,24 +120,6 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     for m in gloves {
         let lead_ns = m["log_time"].as_i64().unwrap() - m["publish_time"].as_i64().unwrap();
         assert!((-1_000_000..50_000_000).contains(&lead_ns), "publish time {lead_ns} ns before arrival");
-    }
-}
-
-fn sample_state() -> GloveState {
-    GloveState {
-        seq: 0,
-        glove_time_us: 0,
-        position_ticks: [0; 5],
-        velocity_ticks_per_s: [0; 5],
-        current_ma: [0; 5],
-        goal_current_ma: [0; 5],
-        penetration_ticks: [0; 5],
-        thumb_abduction_raw_ticks: 0,
-        thumb_abduction_ticks: 0.0,
-        feedback_seq: 0,
-        feedback: FeedbackFlags::default(),
-        encoder: EncoderStatus::default(),
-        timing: LoopTiming::default(),
     }
 }
 

@@ -124,25 +124,16 @@ impl GloveMonitor {
 
 #[cfg(test)]
 mod tests {
-    use dexmouse_protocol::link::{FeedbackFlags, LoopTiming};
+    use dexmouse_protocol::link::LoopTiming;
 
     use super::*;
 
     fn state(encoder: EncoderStatus, overruns: u32) -> GloveState {
         GloveState {
             seq: 1,
-            glove_time_us: 0,
-            position_ticks: [0; 5],
-            velocity_ticks_per_s: [0; 5],
-            current_ma: [0; 5],
-            goal_current_ma: [0; 5],
-            penetration_ticks: [0; 5],
-            thumb_abduction_raw_ticks: 0,
-            thumb_abduction_ticks: 0.0,
-            feedback_seq: 0,
-            feedback: FeedbackFlags::default(),
             encoder,
             timing: LoopTiming { overruns, period_jitter_max_us: 40, ..LoopTiming::default() },
+            ..GloveState::default()
         }
     }
 

@@ -180,6 +180,29 @@ pub fn query_all(
     Ok(out)
 }
 
+/// Sends one query to `key` (with `payload`, if any) and returns the first answer as JSON, or the answerer's error
+/// reply as text. `who` names the answerer in the errors ("no {who} answered on KEY within ...").
+pub fn ask_json(
+    session: &zenoh::Session,
+    key: &str,
+    payload: Option<Vec<u8>>,
+    timeout: Duration,
+    who: &str,
+) -> Result<serde_json::Value, String> {
+    let mut get = session.get(key).timeout(timeout);
+    if let Some(p) = payload {
+        get = get.payload(p);
+    }
+    let replies = get.wait().map_err(|e| format!("asking the {who}: {e}"))?;
+    match replies.recv_timeout(timeout) {
+        Ok(Some(reply)) => match reply.result() {
+            Ok(sample) => serde_json::from_slice(&sample.payload().to_bytes()).map_err(|e| e.to_string()),
+            Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
+        },
+        _ => Err(format!("no {who} answered on {key} within {timeout:?}")),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

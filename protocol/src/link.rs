@@ -58,7 +58,7 @@ pub enum HostMessage {
 }
 
 /// The state of the glove after one control cycle.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct GloveState {
     /// Cycle counter, incremented every state frame; gaps mean lost frames.
     pub seq: u32,

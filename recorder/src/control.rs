@@ -111,19 +111,7 @@ pub fn send(
     timeout: Duration,
 ) -> Result<serde_json::Value, String> {
     let payload = serde_json::to_vec(command).map_err(|e| e.to_string())?;
-    let replies = session
-        .get(keys.episode_control())
-        .payload(payload)
-        .timeout(timeout)
-        .wait()
-        .map_err(|e| format!("asking the recorder: {e}"))?;
-    match replies.recv_timeout(timeout) {
-        Ok(Some(reply)) => match reply.result() {
-            Ok(sample) => serde_json::from_slice(&sample.payload().to_bytes()).map_err(|e| e.to_string()),
-            Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
-        },
-        _ => Err(format!("no recorder answered on {} within {timeout:?}", keys.episode_control())),
-    }
+    dexmouse_net::clock::ask_json(session, &keys.episode_control(), Some(payload), timeout, "recorder")
 }
 
 /// Single-key control in the recorder's terminal (raw mode while it lives, restored on drop).

@@ -262,11 +262,7 @@ impl Recorder<'_> {
     fn write_clock(&mut self, sink: &mut McapSink, agent: &str, e: &ClockEstimate) -> Result<(), RecorderError> {
         let rec = Record {
             topic: format!("/{}", self.config.keys.recorder_clock()),
-            schema: Some(SchemaRef {
-                name: dexmouse_msgs::CLOCK_ESTIMATE.name,
-                encoding: ros2::SCHEMA_ENCODING,
-                text: dexmouse_msgs::CLOCK_ESTIMATE.text.as_str(),
-            }),
+            schema: Some(SchemaRef::from(&dexmouse_msgs::CLOCK_ESTIMATE)),
             message_encoding: ros2::MESSAGE_ENCODING.to_owned(),
             data: dexmouse_msgs::clock_estimate(agent, e),
             seq: None,

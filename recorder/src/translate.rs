@@ -42,6 +42,12 @@ impl From<Ros2Schema> for SchemaRef {
     }
 }
 
+impl From<&'static dexmouse_msgs::OwnedSchema> for SchemaRef {
+    fn from(s: &'static dexmouse_msgs::OwnedSchema) -> Self {
+        Self { name: s.name, encoding: ros2::SCHEMA_ENCODING, text: s.text.as_str() }
+    }
+}
+
 /// One message to record.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Record {
@@ -156,20 +162,10 @@ impl Translator {
                 ]
             }),
             Some(RobotMode::TYPE_NAME) => decode::<RobotMode>(&s.payload).ok().map(|m| {
-                let schema = SchemaRef {
-                    name: dexmouse_msgs::ROBOT_MODE.name,
-                    encoding: ros2::SCHEMA_ENCODING,
-                    text: dexmouse_msgs::ROBOT_MODE.text.as_str(),
-                };
-                vec![ros(schema, dexmouse_msgs::robot_mode(&m), m.header, topic.clone())]
+                vec![ros((&dexmouse_msgs::ROBOT_MODE).into(), dexmouse_msgs::robot_mode(&m), m.header, topic.clone())]
             }),
             Some(Health::TYPE_NAME) => decode::<Health>(&s.payload).ok().map(|h| {
-                let schema = SchemaRef {
-                    name: dexmouse_msgs::HEALTH.name,
-                    encoding: ros2::SCHEMA_ENCODING,
-                    text: dexmouse_msgs::HEALTH.text.as_str(),
-                };
-                vec![ros(schema, dexmouse_msgs::health(&h), h.header, topic.clone())]
+                vec![ros((&dexmouse_msgs::HEALTH).into(), dexmouse_msgs::health(&h), h.header, topic.clone())]
             }),
             _ => None,
         };

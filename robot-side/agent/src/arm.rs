@@ -233,8 +233,8 @@ pub(crate) fn run(
         }
         let now = start.elapsed();
         cycles += 1;
-        let (m, version) = mode.get();
-        if version != seen_version {
+        if mode.version() != seen_version {
+            let (m, version) = mode.get();
             seen_version = version;
             // Any switch releases the clutch; into teleop it re-engages (at rest) at the pose held then.
             teleop.release();

@@ -189,22 +189,16 @@ pub fn run<H: HandDriver>(
             std::thread::Builder::new()
                 .name("arm".into())
                 .spawn_scoped(scope, move || {
-                    // The hand loop stops too if the arm loop ends with an error or a panic: an agent without its
-                    // configured arm is not running.
-                    struct StopOnUnwind<'a>(&'a Shutdown);
-                    impl Drop for StopOnUnwind<'_> {
+                    // However the arm loop ends (shutdown, an error, a panic), the hand loop stops too: an agent
+                    // without its configured arm is not running.
+                    struct StopOnExit<'a>(&'a Shutdown);
+                    impl Drop for StopOnExit<'_> {
                         fn drop(&mut self) {
-                            if std::thread::panicking() {
-                                self.0.trigger();
-                            }
+                            self.0.trigger();
                         }
                     }
-                    let _guard = StopOnUnwind(stop);
-                    let r = arm::run(&setup, driver, session, keys, mode, stop, stats);
-                    if r.is_err() {
-                        stop.trigger();
-                    }
-                    r
+                    let _guard = StopOnExit(stop);
+                    arm::run(&setup, driver, session, keys, mode, stop, stats)
                 })
                 .map_err(|e| RobotError::Arm(format!("starting the arm thread: {e}")))
         });
@@ -305,8 +299,8 @@ fn run_hand<H: HandDriver>(
     let mut next_mode_report = start;
 
     while !shutdown.is_triggered() {
-        let (m, v) = mode_cell.get();
-        if v != mode_version {
+        if mode_cell.version() != mode_version {
+            let (m, v) = mode_cell.get();
             let resumed = mode_now == Mode::Hold && m != Mode::Hold;
             (mode_now, mode_version) = (m, v);
             if resumed {
@@ -378,7 +372,11 @@ fn run_hand<H: HandDriver>(
                 };
                 let _ = command_pub.put(&cmd);
                 // What the safety limits let through, which may lag the target: blends start from there.
-                commanded = hand.last_command_rad().map(<[f32]>::to_vec).or(Some(cmd.targets_rad));
+                let sent = hand.last_command_rad().unwrap_or(&cmd.targets_rad);
+                match &mut commanded {
+                    Some(c) if c.len() == sent.len() => c.copy_from_slice(sent),
+                    c => *c = Some(sent.to_vec()),
+                }
 
                 // Where the fingers are now, in the glove's ticks: the glove renders the difference.
                 let reading = match hand.read(start.elapsed()) {

@@ -26,6 +26,12 @@ impl ModeCell {
         Arc::new(Self { state: Mutex::new((mode, "start".into())), version: AtomicU64::new(0), has_arm })
     }
 
+    /// The version of the last change, without taking the lock: a loop compares it every cycle and calls
+    /// [`ModeCell::get`] only when it moved.
+    pub fn version(&self) -> u64 {
+        self.version.load(Ordering::Acquire)
+    }
+
     /// The mode and the version of the last change.
     pub fn get(&self) -> (Mode, u64) {
         let s = self.state.lock().unwrap_or_else(|p| p.into_inner());
@@ -107,16 +113,6 @@ pub fn request(
     mode: Option<Mode>,
     timeout: Duration,
 ) -> Result<serde_json::Value, String> {
-    let mut get = session.get(keys.mode_control()).timeout(timeout);
-    if let Some(m) = mode {
-        get = get.payload(m.name());
-    }
-    let replies = get.wait().map_err(|e| format!("asking the robot agent: {e}"))?;
-    match replies.recv_timeout(timeout) {
-        Ok(Some(reply)) => match reply.result() {
-            Ok(sample) => serde_json::from_slice(&sample.payload().to_bytes()).map_err(|e| e.to_string()),
-            Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
-        },
-        _ => Err(format!("no robot agent answered on {} within {timeout:?}", keys.mode_control())),
-    }
+    let payload = mode.map(|m| m.name().as_bytes().to_vec());
+    dexmouse_net::clock::ask_json(session, &keys.mode_control(), payload, timeout, "robot agent")
 }

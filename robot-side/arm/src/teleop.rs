@@ -388,11 +388,12 @@ impl Teleop {
                 }
                 self.follower.step(dt, Some((&self.reference.0, &self.reference.1)));
             }
-            Some(_) | None if self.clutch.is_some() => {
+            _ if self.clutch.is_some() => {
                 // Engaged, no solution yet: hold the command where it is.
-                let q = self.follower.position().to_vec();
-                let zeros = vec![0.0; q.len()];
-                self.follower.step(dt, Some((&q, &zeros)));
+                let (r, rv) = &mut self.reference;
+                r.copy_from_slice(self.follower.position());
+                rv.fill(0.0);
+                self.follower.step(dt, Some((&self.reference.0, &self.reference.1)));
             }
             _ => self.follower.step(dt, None),
         }
@@ -424,10 +425,9 @@ impl Teleop {
 
     fn solve(&mut self, now: Duration, clutch: &Clutch, pose: &PoseInput, measured: &ArmReading) -> IkTick {
         let target = self.target(clutch, pose);
-        let seed = self.goal.clone();
-        let mut solution = seed.clone();
+        let mut solution = self.goal.clone();
         let started = Instant::now();
-        let result = self.ik.solve(&target, &seed, &mut solution);
+        let result = self.ik.solve(&target, &self.goal, &mut solution);
         let solve_ns = started.elapsed().as_nanos() as u64;
         self.counters.ik_solves += 1;
         let solved = match result {
