@@ -18,13 +18,14 @@ const TRIALS: usize = 2000;
 const POS_TOL_M: f64 = 1e-4;
 const ROT_TOL_RAD: f64 = 1e-3;
 
-struct Rng(u64);
+/// The seeded generator (fastrand), with the sampling the cases need.
+struct Rng(fastrand::Rng);
 impl Rng {
+    fn new(seed: u64) -> Self {
+        Self(fastrand::Rng::with_seed(seed))
+    }
     fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        self.0.f64()
     }
     fn unit(&mut self) -> Vector3<f64> {
         loop {
@@ -209,7 +210,7 @@ fn main() {
     std::fs::create_dir_all(&dir).expect("temp dir");
     let urdf = dir.join("gen3.urdf");
     std::fs::write(&urdf, GEN3_URDF).expect("write urdf");
-    let mut rng = Rng(0xD5EE_D00D);
+    let mut rng = Rng::new(0xD5EE_D00D);
     println!(
         "IK on the Kinova Gen3 7-DoF, {TRIALS} targets per workload; success = within {} mm and {} mrad, inside the limits",
         POS_TOL_M * 1e3,

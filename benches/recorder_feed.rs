@@ -95,15 +95,8 @@ fn main() {
         .map(|c| TypedPublisher::declare(&session, &keys.camera(c), Qos::Telemetry).expect("pub"))
         .collect();
     // JPEG data does not compress: random bytes stand in for it.
-    let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
-    let jpeg: Vec<u8> = (0..60_000)
-        .map(|_| {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 24) as u8
-        })
-        .collect();
+    let mut rng = fastrand::Rng::with_seed(0x9E37_79B9_7F4A_7C15);
+    let jpeg: Vec<u8> = (0..60_000).map(|_| rng.u8(..)).collect();
     std::thread::sleep(Duration::from_millis(500));
 
     let start = Instant::now();

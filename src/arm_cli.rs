@@ -167,8 +167,7 @@ pub fn mode(args: ModeArgs) -> anyhow::Result<()> {
     let session = args.zenoh.open()?;
     let reply = dexmouse_robot::mode::request(&session, &keys, want, Duration::from_secs(5));
     let _ = session.close().wait();
-    let reply = reply.map_err(anyhow::Error::msg)?;
-    println!("{reply}");
+    println!("{}", serde_json::to_string(&reply?)?);
     Ok(())
 }
 

@@ -15,6 +15,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use clap::Args;
+use dexmouse_net::contracts::{
+    ArmCounters, ArmValues, EdgeCounters, EdgeLatency, RECORDING_NOTE, RecorderCounters, RobotCounters, RobotLatency,
+    RobotValues, SimGloveCounters,
+};
 use dexmouse_net::telemetry::AgentStats;
 use dexmouse_net::{RigKeys, Shutdown, ZenohArgs, subscribe};
 use dexmouse_protocol::net::{Health, Mode};
@@ -117,7 +121,8 @@ pub struct Summary {
     pub feedback_releases: u64,
     /// Glove-link frames skipped as corrupt (at the edge).
     pub link_errors: u64,
-    /// Drops: glove sequence gaps at the edge, glove gaps at the robot, recorder queue drops.
+    /// Drops: glove sequence gaps at the edge and the robot, the recorder's queue drops and its streams' sequence
+    /// gaps, feedback lost between robot and edge, port write errors, joint faults, the glove's missed deadlines.
     pub drops: BTreeMap<String, u64>,
     /// Latency percentiles in µs: `glove_to_hand` (edge receive → hand command written), `feedback_to_port`
     /// (edge receive → feedback written to the glove's port), `force_loop` (edge receive → the glove reports the
@@ -281,14 +286,27 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     }
     .open()?;
     let seen = Arc::new(Mutex::new(Vec::<String>::new()));
-    let seen_cb = seen.clone();
+    // Every agent's latest health report: (reports so far, its counters).
+    let latest = Arc::new(Mutex::new(BTreeMap::<String, (u64, Vec<(String, u64)>)>::new()));
+    let (seen_cb, latest_cb) = (seen.clone(), latest.clone());
     let (_health_sub, _) = subscribe::<Health, _>(&session, &format!("dexmouse/{}/health/*", keys.rig()), move |rx| {
+        if let Ok(mut l) = latest_cb.lock() {
+            let entry = l.entry(rx.msg.agent.clone()).or_default();
+            *entry = (entry.0 + 1, rx.msg.counters.clone());
+        }
         if let Ok(mut s) = seen_cb.lock() {
             if !s.contains(&rx.msg.agent) {
                 s.push(rx.msg.agent);
             }
         }
     })?;
+    let counter = |agent: &str, name: &str| {
+        latest
+            .lock()
+            .ok()
+            .and_then(|l| l.get(agent).and_then(|(_, c)| c.iter().find(|(k, _)| k == name).map(|(_, v)| *v)))
+    };
+    let reports = |agent: &str| latest.lock().ok().and_then(|l| l.get(agent).map(|(n, _)| *n)).unwrap_or(0);
 
     wait_healthy(&mut recorder, &seen, startup, shutdown)?;
     let mut robot_args = vec!["robot".into(), "--rig".into(), rig.clone(), "--hand".into(), args.hand.clone()];
@@ -341,9 +359,8 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         wait_healthy(&mut tracker, &seen, startup, shutdown)?;
         // Switch the running robot agent, as `dexmouse mode --rig <rig> teleop` does.
         let reply = dexmouse_robot::mode::request(&session, &keys, Some(Mode::Teleop), Duration::from_secs(5))
-            .map_err(anyhow::Error::msg)
             .context("switching the robot agent to teleop")?;
-        eprintln!("dexmouse demo: robot mode {reply}");
+        eprintln!("dexmouse demo: robot mode {} (was {})", reply.mode.name(), reply.previous.name());
         Some(tracker)
     } else {
         None
@@ -359,7 +376,17 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         agents.push(tracker);
     }
     interrupt(&mut edge, stop)?;
+    // Before the robot stops, it has taken every glove frame the edge published (its health report says so, once a
+    // second); one that never arrives shows in the summary after this bounded wait.
+    let published = AgentStats::read(&edge.stats)
+        .ok()
+        .and_then(|s| s.counters.get("glove_published").copied())
+        .context("reading the edge's stats")?;
     agents.push(edge);
+    let until = Instant::now() + Duration::from_secs(3);
+    while counter("robot", "glove_samples").is_none_or(|n| n < published) && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(10));
+    }
     interrupt(&mut robot, stop)?;
     agents.push(robot);
     let mut glove = glove;
@@ -369,7 +396,12 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         interrupt(&mut servos, stop)?;
         agents.push(servos);
     }
-    std::thread::sleep(Duration::from_millis(300));
+    // The recorder has had a health period after everything else stopped: what reached it is in its queue's past.
+    let after = reports("recorder");
+    let until = Instant::now() + Duration::from_secs(3);
+    while reports("recorder") <= after && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(10));
+    }
     interrupt(&mut recorder, stop)?;
     agents.push(recorder);
 
@@ -389,11 +421,27 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
 }
 
 fn summarise(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> anyhow::Result<Summary> {
-    let get = |agent: &str| stats.get(agent).cloned().unwrap_or_default();
-    let (edge, robot, glove, recorder) = (get("edge"), get("robot"), get("sim-glove"), get("recorder"));
-    let c = |s: &AgentStats, k: &str| s.counters.get(k).copied().unwrap_or(0);
-    let recording = recorder.notes.get("recording").cloned().unwrap_or_default();
-    let recorded_messages = dexmouse_recorder::read::message_counts(Path::new(&recording))?;
+    let mut summary = summary_from_stats(args, stats)?;
+    summary.recorded_messages = dexmouse_recorder::read::message_counts(Path::new(&summary.recording))?;
+    Ok(summary)
+}
+
+/// The summary from the agents' stats (all but the recording's message counts). Every counter, value and latency
+/// it reads must be there: a missing one is an error naming the agent and the entry, never a 0.
+fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> anyhow::Result<Summary> {
+    let get = |agent: &str| stats.get(agent).with_context(|| format!("the demo has no stats from the {agent}"));
+    let (edge, robot, glove, recorder) = (get("edge")?, get("robot")?, get("sim-glove")?, get("recorder")?);
+    let (edge_c, edge_l) = (EdgeCounters::from_stats(edge)?, EdgeLatency::from_stats(edge)?);
+    let robot_c = RobotCounters::from_stats(robot)?;
+    let (robot_l, robot_v) = (RobotLatency::from_stats(robot)?, RobotValues::from_stats(robot)?);
+    let glove_c = SimGloveCounters::from_stats(glove)?;
+    let recorder_c = RecorderCounters::from_stats(recorder)?;
+    let recording = recorder.note(RECORDING_NOTE)?.to_owned();
+    // The arm's entries exist only in teleop mode (the robot agent drives an arm), and must then.
+    let arm = match args.mode.as_str() {
+        "teleop" => Some((ArmCounters::from_stats(robot)?, ArmValues::from_stats(robot)?)),
+        _ => None,
+    };
     let mut published_messages = BTreeMap::new();
     for s in stats.values() {
         for (k, v) in &s.published {
@@ -402,51 +450,55 @@ fn summarise(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> anyhow::Res
     }
     let mut latency_us = BTreeMap::new();
     let sources = [
-        ("glove_to_hand", &robot, "glove_to_hand"),
-        ("force_loop", &edge, "force_loop"),
-        ("feedback_to_port", &edge, "feedback_to_port"),
+        ("glove_to_hand", robot_l.glove_to_hand),
+        ("force_loop", edge_l.force_loop),
+        ("feedback_to_port", edge_l.feedback_to_port),
     ];
-    for (name, s, key) in sources {
-        let l = s.latency.get(key).copied().unwrap_or_default();
+    for (name, l) in sources {
         latency_us.insert(format!("{name}_p50"), l.p50_us);
         latency_us.insert(format!("{name}_p99"), l.p99_us);
         latency_us.insert(format!("{name}_max"), l.max_us);
     }
     let drops = BTreeMap::from([
-        ("edge_glove_seq_gaps".to_owned(), c(&edge, "seq_gaps")),
-        ("robot_glove_seq_gaps".to_owned(), c(&robot, "glove_seq_gaps")),
-        ("recorder_queue".to_owned(), c(&recorder, "dropped")),
-        ("edge_feedback_write_errors".to_owned(), c(&edge, "write_errors")),
-        ("robot_hand_joint_faults".to_owned(), c(&robot, "joint_faults")),
+        ("edge_glove_seq_gaps".to_owned(), edge_c.seq_gaps),
+        ("robot_glove_seq_gaps".to_owned(), robot_c.glove_seq_gaps),
+        ("recorder_queue".to_owned(), recorder_c.dropped),
+        ("edge_feedback_write_errors".to_owned(), edge_c.write_errors),
+        ("robot_hand_joint_faults".to_owned(), robot_c.joint_faults),
+        ("glove_missed_deadlines".to_owned(), glove_c.loop_overruns),
+        // Feedback the robot published that never reached the edge (the last few may still be in flight when the
+        // edge stops first).
+        ("feedback_lost".to_owned(), robot_c.feedback_published.saturating_sub(edge_c.feedback_received)),
+        ("recording_gaps".to_owned(), recorder_c.gaps),
     ]);
     Ok(Summary {
         seconds: args.seconds,
         feedback: !args.no_feedback,
         hand: args.hand.clone(),
-        glove_sent_frames: c(&glove, "state_frames"),
-        glove_frames: c(&edge, "glove_published"),
-        hand_commands: c(&robot, "hand_commands"),
-        feedback_frames: c(&robot, "feedback_published"),
-        feedback_written: c(&edge, "feedback_written"),
-        feedback_engaged_frames: c(&glove, "engaged_frames"),
-        feedback_releases: c(&edge, "releases"),
-        link_errors: c(&edge, "frame_errors") + c(&edge, "decode_errors"),
+        glove_sent_frames: glove_c.state_frames,
+        glove_frames: edge_c.glove_published,
+        hand_commands: robot_c.hand_commands,
+        feedback_frames: robot_c.feedback_published,
+        feedback_written: edge_c.feedback_written,
+        feedback_engaged_frames: glove_c.engaged_frames,
+        feedback_releases: edge_c.releases,
+        link_errors: edge_c.frame_errors + edge_c.decode_errors,
         drops,
         latency_us,
-        max_penetration_ticks: robot.values.get("max_penetration_ticks").copied().unwrap_or(0.0),
+        max_penetration_ticks: robot_v.max_penetration_ticks,
         recording,
-        recorded_messages,
+        recorded_messages: BTreeMap::new(),
         published_messages,
         peak_rss_mb: stats.iter().map(|(k, s)| ((*k).to_owned(), s.peak_rss_mb)).collect(),
         mode: args.mode.clone(),
-        arm_tracking_error_mm_p99: robot.values.get("arm_tracking_error_mm_p99").copied(),
-        arm_tracking_error_mm_p50: robot.values.get("arm_tracking_error_mm_p50").copied(),
-        ik_solve_us_p50: robot.values.get("ik_solve_us_p50").copied(),
-        ik_solve_us_p99: robot.values.get("ik_solve_us_p99").copied(),
-        ik_solves: robot.counters.get("ik_solves").copied(),
-        ik_failures: robot.counters.get("ik_failures").copied(),
-        arm_cycles: robot.counters.get("arm_cycles").copied(),
-        arm_late_cycles: robot.counters.get("arm_late_cycles").copied(),
+        arm_tracking_error_mm_p99: arm.map(|(_, v)| v.arm_tracking_error_mm_p99),
+        arm_tracking_error_mm_p50: arm.map(|(_, v)| v.arm_tracking_error_mm_p50),
+        ik_solve_us_p50: arm.map(|(_, v)| v.ik_solve_us_p50),
+        ik_solve_us_p99: arm.map(|(_, v)| v.ik_solve_us_p99),
+        ik_solves: arm.map(|(c, _)| c.ik_solves),
+        ik_failures: arm.map(|(c, _)| c.ik_failures),
+        arm_cycles: arm.map(|(c, _)| c.arm_cycles),
+        arm_late_cycles: arm.map(|(c, _)| c.arm_late_cycles),
     })
 }
 
@@ -501,4 +553,83 @@ fn print_summary(s: &Summary) {
         "  peak memory    {}",
         s.peak_rss_mb.iter().map(|(k, v)| format!("{k} {v:.1} MiB")).collect::<Vec<_>>().join(", ")
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        demo: DemoArgs,
+    }
+
+    fn args(mode: &str) -> DemoArgs {
+        Cli::parse_from(["demo", "--mode", mode]).demo
+    }
+
+    /// Stats with every entry the demo reads, as the agents write them.
+    fn complete(teleop: bool) -> BTreeMap<&'static str, AgentStats> {
+        let mut edge = AgentStats::new("edge");
+        EdgeCounters { glove_published: 392, feedback_written: 390, ..Default::default() }.write_into(&mut edge);
+        EdgeLatency::default().write_into(&mut edge);
+        let mut robot = AgentStats::new("robot");
+        RobotCounters { hand_commands: 392, ..Default::default() }.write_into(&mut robot);
+        RobotLatency::default().write_into(&mut robot);
+        RobotValues { max_penetration_ticks: 12.0 }.write_into(&mut robot);
+        if teleop {
+            ArmCounters { ik_solves: 200, ..Default::default() }.write_into(&mut robot);
+            ArmValues { arm_tracking_error_mm_p99: 4.5, ..Default::default() }.write_into(&mut robot);
+        }
+        let mut glove = AgentStats::new("sim-glove");
+        SimGloveCounters { state_frames: 400, ..Default::default() }.write_into(&mut glove);
+        let mut recorder = AgentStats::new("recorder");
+        RecorderCounters::default().write_into(&mut recorder);
+        recorder.notes.insert(RECORDING_NOTE.into(), "recordings/episode-000001.mcap".into());
+        BTreeMap::from([("edge", edge), ("robot", robot), ("sim-glove", glove), ("recorder", recorder)])
+    }
+
+    #[test]
+    fn the_summary_reads_every_agents_stats() {
+        let s = summary_from_stats(&args("attached"), &complete(false)).unwrap();
+        assert_eq!((s.glove_sent_frames, s.glove_frames, s.hand_commands), (400, 392, 392));
+        assert_eq!((s.feedback_written, s.max_penetration_ticks), (390, 12.0));
+        assert_eq!(s.recording, "recordings/episode-000001.mcap");
+        assert_eq!(s.ik_solves, None, "no arm in attached mode");
+        let s = summary_from_stats(&args("teleop"), &complete(true)).unwrap();
+        assert_eq!((s.ik_solves, s.arm_tracking_error_mm_p99), (Some(200), Some(4.5)));
+    }
+
+    #[test]
+    fn a_missing_counter_value_or_latency_fails_the_summary_naming_the_agent_and_the_entry() {
+        let mut stats = complete(false);
+        stats.get_mut("robot").unwrap().counters.remove("hand_commands");
+        let e = summary_from_stats(&args("attached"), &stats).unwrap_err();
+        assert_eq!(e.to_string(), "the robot's stats have no counter \"hand_commands\"");
+
+        let mut stats = complete(false);
+        stats.get_mut("edge").unwrap().latency.remove("feedback_to_port");
+        let e = summary_from_stats(&args("attached"), &stats).unwrap_err();
+        assert_eq!(e.to_string(), "the edge's stats have no latency \"feedback_to_port\"");
+
+        let mut stats = complete(false);
+        stats.get_mut("recorder").unwrap().notes.clear();
+        let e = summary_from_stats(&args("attached"), &stats).unwrap_err();
+        assert_eq!(e.to_string(), "the recorder's stats have no note \"recording\"");
+
+        // Teleop needs the arm's entries.
+        let e = summary_from_stats(&args("teleop"), &complete(false)).unwrap_err();
+        assert_eq!(e.to_string(), "the robot's stats have no counter \"arm_cycles\"");
+        let mut stats = complete(true);
+        stats.get_mut("robot").unwrap().values.remove("ik_solve_us_p99");
+        let e = summary_from_stats(&args("teleop"), &stats).unwrap_err();
+        assert_eq!(e.to_string(), "the robot's stats have no value \"ik_solve_us_p99\"");
+
+        let mut stats = complete(false);
+        stats.remove("sim-glove");
+        let e = summary_from_stats(&args("attached"), &stats).unwrap_err();
+        assert_eq!(e.to_string(), "the demo has no stats from the sim-glove");
+    }
 }

@@ -8,8 +8,6 @@ mod demo;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use anyhow::Context;
@@ -137,17 +135,18 @@ struct InspectArgs {
 /// Flags of `episode`.
 #[derive(Args)]
 struct EpisodeArgs {
-    /// start, stop, discard, mark or rerecord.
-    action: String,
+    /// What to do.
+    #[arg(value_enum)]
+    action: EpisodeAction,
     /// The rig whose recorder to talk to.
     #[arg(long)]
     rig: String,
     /// The task label (start).
     #[arg(long)]
     task: Option<String>,
-    /// success or failure (mark; with stop, marks the episode before finishing it).
-    #[arg(long)]
-    outcome: Option<String>,
+    /// The outcome (mark; with stop, marks the episode before finishing it).
+    #[arg(long, value_enum)]
+    outcome: Option<OutcomeArg>,
     #[command(flatten)]
     zenoh: ZenohArgs,
 }
@@ -177,9 +176,9 @@ struct RecordArgs {
     /// Wait for a start command (keys, `dexmouse episode start`) instead of starting the first episode at once.
     #[arg(long)]
     wait: bool,
-    /// The collection mode recorded with each episode: attached or teleoperation.
-    #[arg(long, default_value = "attached")]
-    collection_mode: String,
+    /// The collection mode recorded with each episode (the robot's live mode replaces it once it reports one).
+    #[arg(long, value_enum, default_value_t = CollectionModeArg::Attached)]
+    collection_mode: CollectionModeArg,
     /// Write the recorder's stats as JSON here when it stops.
     #[arg(long, value_name = "FILE")]
     stats: Option<PathBuf>,
@@ -219,9 +218,9 @@ struct RobotArgs {
     /// Where the simulated hand's object stops the fingers, as a fraction of each finger's travel (0 = no object).
     #[arg(long, default_value_t = 0.5)]
     object_at: f32,
-    /// The mode at start: attached, teleop or hold.
-    #[arg(long, default_value = "attached")]
-    start_mode: String,
+    /// The mode at start.
+    #[arg(long, value_enum, default_value_t = ModeArg::Attached)]
+    start_mode: ModeArg,
     /// Drive a simulated arm for teleoperation: gen3, fr5 or a URDF file (overrides the rig config's [arm] model).
     #[arg(long, value_name = "NAME|URDF")]
     arm: Option<String>,
@@ -236,6 +235,62 @@ struct RobotArgs {
     stats: Option<PathBuf>,
     #[command(flatten)]
     zenoh: ZenohArgs,
+}
+
+/// What `dexmouse episode` asks the recorder to do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum EpisodeAction {
+    /// Start an episode (with --task).
+    Start,
+    /// Finish the episode (with --outcome, mark it first).
+    Stop,
+    /// Throw away the current episode, or else the last finished one.
+    Discard,
+    /// Mark the outcome of the current episode, or else of the last finished one (needs --outcome).
+    Mark,
+    /// Throw away the current (or last) episode and start it again with the same task.
+    Rerecord,
+}
+
+/// An episode's outcome on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum OutcomeArg {
+    /// The task succeeded.
+    Success,
+    /// The task failed.
+    Failure,
+}
+
+/// How a recorder labels its episodes' collection mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum CollectionModeArg {
+    /// The robot hand on the operator's forearm.
+    Attached,
+    /// The robot hand on a remote arm.
+    #[value(alias = "teleop")]
+    Teleoperation,
+}
+
+/// The robot agent's modes on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum ModeArg {
+    /// The hand follows the glove; an arm holds.
+    Attached,
+    /// The hand follows the glove and the arm the wrist.
+    #[value(alias = "teleoperation")]
+    Teleop,
+    /// Nothing follows.
+    Hold,
+}
+
+impl From<ModeArg> for dexmouse_protocol::net::Mode {
+    fn from(m: ModeArg) -> Self {
+        match m {
+            ModeArg::Attached => Self::Attached,
+            ModeArg::Teleop => Self::Teleop,
+            ModeArg::Hold => Self::Hold,
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -291,10 +346,7 @@ fn sim_glove(args: SimGloveArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let mut pty = Pty::open(args.link.as_deref()).context("exposing the glove's link")?;
     println!("glove link: {}", pty.host_path().display());
     tracing::info!("simulated glove at {} Hz on {}", args.rate_hz, pty.slave_path().display());
-    let stop = Arc::new(AtomicBool::new(false));
-    let watcher = stop_on(shutdown, &stop);
-    let s = dexmouse_glove_sim::run(&mut glove, &mut pty.master, &stop);
-    let _ = watcher.join();
+    let s = dexmouse_glove_sim::run(&mut glove, &mut pty.master, shutdown.flag());
     let mut stats = AgentStats::new("sim-glove");
     for (k, v) in [
         ("state_frames", s.state_frames),
@@ -305,6 +357,7 @@ fn sim_glove(args: SimGloveArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         ("host_errors", s.host_errors),
         ("unread_drops", s.unread_drops),
         ("loop_overruns", s.loop_overruns),
+        ("sched_fifo", s.sched_fifo),
     ] {
         stats.counters.insert(k.into(), v);
     }
@@ -371,25 +424,13 @@ fn sim_servos(args: SimServosArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         args.baud,
         pty.slave_path().display()
     );
-    let stop = Arc::new(AtomicBool::new(false));
-    let watcher = stop_on(shutdown, &stop);
-    serve(&mut bus, &mut pty.master, !args.unpaced, &stop);
-    let _ = watcher.join();
+    serve(&mut bus, &mut pty.master, !args.unpaced, shutdown.flag());
     let c = bus.counters();
     let mut stats = AgentStats::new("sim-servos");
     stats.counters.insert("instructions".into(), c.instructions);
     stats.counters.insert("bad_packets".into(), c.bad_packets);
     stats.counters.insert("replies".into(), c.replies);
     write_stats(stats, args.stats.as_ref())
-}
-
-/// A thread that sets `stop` when `shutdown` is triggered (for loops that take a plain flag).
-fn stop_on(shutdown: &Shutdown, stop: &Arc<AtomicBool>) -> std::thread::JoinHandle<()> {
-    let (stop, shutdown) = (stop.clone(), shutdown.clone());
-    std::thread::spawn(move || {
-        while !shutdown.sleep(Duration::from_millis(20)) {}
-        stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    })
 }
 
 fn edge(args: EdgeArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
@@ -403,107 +444,50 @@ fn edge(args: EdgeArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
 }
 
 fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
-    let profile = dexmouse_retarget::Profile::load(&args.hand)?;
-    let mut config = dexmouse_robot::RobotConfig::new(RigKeys::new(&args.rig)?, profile);
-    config.stale_after = Duration::from_millis(args.stale_ms);
-    config.feedback = !args.no_feedback;
-    config.start_mode = dexmouse_protocol::net::Mode::from_name(&args.start_mode)
-        .with_context(|| format!("--start-mode {:?}: use attached, teleop or hold", args.start_mode))?;
-    let rig = match &args.rig_config {
-        Some(path) => Some(dexmouse_robot::arm::RigConfig::load(path)?),
-        None => None,
+    let options = dexmouse_robot::devices::RobotOptions {
+        rig: args.rig,
+        hand: args.hand,
+        port: args.port,
+        driver_config: args.driver_config,
+        bus_latency_ms: args.bus_latency_ms,
+        rate_hz: args.rate_hz,
+        stale_after: Duration::from_millis(args.stale_ms),
+        feedback: !args.no_feedback,
+        object_at: args.object_at,
+        start_mode: args.start_mode.into(),
+        arm: args.arm,
+        rig_config: args.rig_config,
+        ik_rate_hz: args.ik_rate_hz,
     };
-    let mut section = rig.as_ref().and_then(|r| r.arm.clone());
-    if let Some(name) = &args.arm {
-        let s = section.get_or_insert_with(|| dexmouse_robot::arm::ArmSection {
-            model: name.clone(),
-            start_rad: None,
-            state_rate_hz: 100,
-        });
-        if &s.model != name {
-            s.model = name.clone();
-            s.start_rad = None;
-        }
-    }
-    let mut teleop = rig.map(|r| r.teleop).unwrap_or_default();
-    if let Some(rate) = args.ik_rate_hz {
-        teleop.ik_rate_hz = rate;
-    }
-    config.arm = section.map(|s| dexmouse_robot::arm::ArmSetup::new(&s, teleop)).transpose()?;
-    let arm_driver = config.arm.as_ref().map(|a| Box::new(a.sim_arm()) as Box<dyn dexmouse_arm::ArmDriver>);
-    let stats = match &args.port {
-        Some(port) => {
-            use dexmouse_hand::dynamixel::{DynamixelHand, DynamixelHandConfig};
-            let name = args.driver_config.as_deref().unwrap_or(&args.hand);
-            let driver =
-                DynamixelHandConfig::load(name).with_context(|| format!("the driver configuration {name:?}"))?;
-            anyhow::ensure!(
-                driver.joints.len() == config.profile.joint_count(),
-                "the driver configuration {name:?} has {} joints but the profile {:?} has {}",
-                driver.joints.len(),
-                config.profile.name,
-                config.profile.joint_count()
-            );
-            let path = port.to_str().context("the port's path is not UTF-8")?;
-            let serial = serialport::new(path, driver.baud_bps)
-                .timeout(Duration::from_millis(1))
-                .open_native()
-                .with_context(|| format!("opening the hand's bus at {}", port.display()))?;
-            anyhow::ensure!(
-                args.bus_latency_ms.is_finite() && (0.0..=100.0).contains(&args.bus_latency_ms),
-                "--bus-latency-ms must be between 0 and 100"
-            );
-            // The adapter's latency applies from the first ping on (a loaded machine delays a pty's replies too).
-            let margin = Duration::from_secs_f64(args.bus_latency_ms / 1000.0);
-            let hand = DynamixelHand::open_with_latency_margin(serial, driver, margin)
-                .with_context(|| format!("starting the hand on {}", port.display()))?;
-            config.rate_hz = args.rate_hz.unwrap_or(500);
-            let period = Duration::from_secs_f64(1.0 / f64::from(config.rate_hz.max(1)));
-            if hand.cycle_budget() > period {
-                tracing::warn!(
-                    "in the worst case (a servo not answering) one bus cycle takes {:?}, longer than the {} Hz loop's period: that cycle runs late; lower --rate-hz or raise the baud rate to avoid it",
-                    hand.cycle_budget(),
-                    config.rate_hz
-                );
-            }
-            let session = args.zenoh.open()?;
-            let stats =
-                dexmouse_robot::run(config, &session, dexmouse_robot::Devices { hand, arm: arm_driver }, shutdown)?;
-            let _ = session.close().wait();
-            stats
-        }
-        None => {
-            config.rate_hz = args.rate_hz.unwrap_or(200);
-            let hand = dexmouse_robot::sim_hand_for(&config.profile, args.object_at);
-            let session = args.zenoh.open()?;
-            let stats =
-                dexmouse_robot::run(config, &session, dexmouse_robot::Devices { hand, arm: arm_driver }, shutdown)?;
-            let _ = session.close().wait();
-            stats
-        }
-    };
+    let (config, devices) = dexmouse_robot::devices::assemble(&options)?;
+    let session = args.zenoh.open()?;
+    let stats = dexmouse_robot::run(config, &session, devices, shutdown)?;
+    let _ = session.close().wait();
     write_stats(stats, args.stats.as_ref())
 }
 
 fn episode(args: EpisodeArgs) -> anyhow::Result<()> {
     use dexmouse_recorder::control::{Command as C, send};
     let keys = RigKeys::new(&args.rig)?;
-    let outcome = args.outcome.as_deref().map(str::parse).transpose().map_err(anyhow::Error::msg)?;
-    let mut commands = match args.action.as_str() {
-        "start" => vec![C::Start { task: args.task.clone() }],
-        "stop" => vec![C::Stop],
-        "discard" => vec![C::Discard],
-        "rerecord" => vec![C::Rerecord],
-        "mark" => vec![C::Mark { outcome: outcome.context("mark needs --outcome success|failure")? }],
-        other => anyhow::bail!("unknown episode action {other:?}: use start, stop, discard, mark or rerecord"),
+    use dexmouse_recorder::episode::Outcome;
+    let outcome = args.outcome.map(|o| match o {
+        OutcomeArg::Success => Outcome::Success,
+        OutcomeArg::Failure => Outcome::Failure,
+    });
+    let mut commands = match args.action {
+        EpisodeAction::Start => vec![C::Start { task: args.task.clone() }],
+        EpisodeAction::Stop => vec![C::Stop],
+        EpisodeAction::Discard => vec![C::Discard],
+        EpisodeAction::Rerecord => vec![C::Rerecord],
+        EpisodeAction::Mark => vec![C::Mark { outcome: outcome.context("mark needs --outcome success|failure")? }],
     };
-    if let (Some(outcome), "stop") = (outcome, args.action.as_str()) {
+    if let (Some(outcome), EpisodeAction::Stop) = (outcome, args.action) {
         commands.insert(0, C::Mark { outcome });
     }
     let session = args.zenoh.open()?;
     for command in &commands {
-        let reply = send(&session, &keys, command, Duration::from_secs(5)).map_err(anyhow::Error::msg)?;
-        println!("{reply}");
+        let reply = send(&session, &keys, command, Duration::from_secs(5))?;
+        println!("{}", serde_json::to_string(&reply)?);
     }
     let _ = session.close().wait();
     Ok(())
@@ -525,15 +509,14 @@ fn recover(args: RecoverArgs) -> anyhow::Result<()> {
 }
 
 fn record(args: RecordArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        ["attached", "teleoperation"].contains(&args.collection_mode.as_str()),
-        "--collection-mode {:?}: expected attached or teleoperation",
-        args.collection_mode
-    );
     let mut config = dexmouse_recorder::RecorderConfig::new(RigKeys::new(&args.rig)?, args.out);
     config.task = args.task;
     config.start_at_once = !args.wait;
-    config.mode = args.collection_mode;
+    config.mode = match args.collection_mode {
+        CollectionModeArg::Attached => "attached",
+        CollectionModeArg::Teleoperation => "teleoperation",
+    }
+    .into();
     let session = args.zenoh.open()?;
     let (path, mut stats) = dexmouse_recorder::run(config, &session, shutdown)?;
     let _ = session.close().wait();

@@ -5,9 +5,18 @@ mod common;
 use common::{TempDir, dexmouse};
 
 fn fails_with(args: &[&str], needle: &str) {
+    fails_with_code(args, needle, 1);
+}
+
+/// A flag's value that is not one of its choices is a usage error (exit code 2), naming the choices.
+fn refused_by_the_parser(args: &[&str], needle: &str) {
+    fails_with_code(args, needle, 2);
+}
+
+fn fails_with_code(args: &[&str], needle: &str, code: i32) {
     let out = dexmouse().args(args).output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{args:?}: {stderr}");
+    assert_eq!(out.status.code(), Some(code), "{args:?}: {stderr}");
     assert!(!out.status.success(), "{args:?} succeeded");
     assert!(!stderr.contains("panicked"), "{args:?} panicked:\n{stderr}");
     assert!(stderr.contains(needle), "{args:?}: expected {needle:?} in:\n{stderr}");
@@ -40,7 +49,7 @@ fn bad_rig_names_and_zenoh_configs_are_refused() {
         &["edge", "--rig", "r", "--port", "/dev/null", "--zenoh-config", "/nonexistent.json5"],
         "/nonexistent.json5",
     );
-    fails_with(&["robot", "--rig", "r", "--mode", "server"], "server");
+    refused_by_the_parser(&["robot", "--rig", "r", "--mode", "server"], "possible values: peer, client, router");
 }
 
 #[test]
@@ -105,6 +114,11 @@ fn ik_and_fk_refuse_bad_input_clearly() {
     fails_with(&["fk", "--arm", "gen3", "--joints", "0,x,0,0,0,0,0"], "\"x\" is not a number");
     fails_with(&["fk", "--arm", "ur10", "--joints", "0"], "built in: gen3, fr5");
     fails_with(&["mode", "--rig", "r", "flying"], "unknown mode");
-    fails_with(&["robot", "--rig", "r", "--start-mode", "flying"], "--start-mode");
+    refused_by_the_parser(
+        &["robot", "--rig", "r", "--start-mode", "flying"],
+        "possible values: attached, teleop, hold",
+    );
+    refused_by_the_parser(&["episode", "jump", "--rig", "r"], "possible values: start, stop, discard, mark, rerecord");
+    refused_by_the_parser(&["record", "--rig", "r", "--out", "/tmp/x", "--collection-mode", "x"], "attached");
     fails_with(&["robot", "--rig", "r", "--arm", "gen3", "--ik-rate-hz", "5000"], "ik_rate_hz");
 }

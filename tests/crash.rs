@@ -6,9 +6,9 @@ mod common;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use common::{Proc, TempDir, dexmouse, free_port, net_args, now_ns, python, s, wait_for, zenoh_args};
+use common::{Proc, TempDir, Watch, dexmouse, free_port, net_args, now_ns, python, s, wait_for, zenoh_args};
 use dexmouse_net::{RigKeys, subscribe};
-use dexmouse_protocol::net::HandState;
+use dexmouse_protocol::net::{HandState, Health};
 use nix::sys::signal::Signal;
 
 #[test]
@@ -18,12 +18,8 @@ fn a_killed_recording_is_recovered_losing_at_most_a_second() {
     let _robot = Proc::spawn("robot", dir.path(), &[s(&["robot", "--rig", "crash"]), net_args(p_robot, &[])].concat());
     let out = dir.path().join("rec");
     let out_s = out.display().to_string();
-    let recorder = Proc::spawn(
-        "recorder",
-        dir.path(),
-        &[s(&["record", "--rig", "crash", "--out", &out_s]), net_args(p_rec, &[p_robot])].concat(),
-    );
-    // Watch what the robot publishes, to know what the recorder must have had.
+    // Watch what the robot publishes, to know what the recorder must have had: from before the recorder starts,
+    // so that everything it records was seen here too.
     let session = zenoh_args(free_port(), &[p_robot]).open().unwrap();
     let seen = Arc::new(Mutex::new(Vec::new()));
     let sink = seen.clone();
@@ -31,10 +27,22 @@ fn a_killed_recording_is_recovered_losing_at_most_a_second() {
         sink.lock().unwrap().push(rx.received_ns);
     })
     .unwrap();
+    wait_for(Duration::from_secs(20), "the robot's hand states", || (!seen.lock().unwrap().is_empty()).then_some(()));
+    let recorder = Proc::spawn(
+        "recorder",
+        dir.path(),
+        &[s(&["record", "--rig", "crash", "--out", &out_s]), net_args(p_rec, &[p_robot])].concat(),
+    );
     wait_for(Duration::from_secs(20), "the recording to start", || {
         std::fs::read_dir(&out).ok()?.next()?.ok().map(|e| e.path())
     });
-    std::thread::sleep(Duration::from_millis(2500));
+    // The episode's file exists: nothing that arrived before now can be missing from it for the recorder's sake.
+    let started_ns = now_ns();
+    // Until the recorder reports having written 500 messages (2.5 s of the robot's 200 Hz hand state): several of
+    // its once-a-second flushes.
+    let rec_session = zenoh_args(free_port(), &[p_rec]).open().unwrap();
+    let health = Watch::<Health>::new(&rec_session, &RigKeys::new("crash").unwrap().health("recorder"));
+    health.wait_counter(Duration::from_secs(30), "recorded", 500);
     recorder.signal(Signal::SIGKILL);
     let killed_ns = now_ns();
     let file = std::fs::read_dir(&out).unwrap().next().unwrap().unwrap().path();
@@ -55,11 +63,14 @@ fn a_killed_recording_is_recovered_losing_at_most_a_second() {
     let py: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
     assert_eq!(py["has_summary"], true);
     let recorded = py["counts"]["/dexmouse/crash/hand/state"].as_u64().unwrap();
-    // The robot's hand state at 200 Hz: what arrived here until the kill, less at most one second of it.
-    let published = seen.lock().unwrap().iter().filter(|&&t| t < killed_ns).count() as u64;
+    // The robot's hand state at 200 Hz: at most what arrived here until the kill, and at least what arrived while
+    // the episode's file existed, less at most one second of it.
+    let seen = seen.lock().unwrap().clone();
+    let published = seen.iter().filter(|&&t| t < killed_ns).count() as u64;
+    let during = seen.iter().filter(|&&t| t > started_ns && t < killed_ns).count() as u64;
     assert!(recorded > 100, "{recorded}");
     assert!(recorded <= published + 5, "recorded {recorded} of {published}");
-    assert!(published - recorded.min(published) <= 200 + 40, "lost more than a second: {recorded} of {published}");
+    assert!(during - recorded.min(during) <= 200 + 40, "lost more than a second: {recorded} of {during}");
     // The default output name sits beside the input.
     let status = dexmouse().arg("recover").arg(&file).output().unwrap();
     assert!(status.status.success());
@@ -114,19 +125,12 @@ fn a_full_disk_is_a_clear_error_and_earlier_episodes_stay_intact() {
     wait_for(Duration::from_secs(20), "the recorder's health", || (*healthy.lock().unwrap()).then_some(()));
     wait_for(Duration::from_secs(20), "the first episode", || data.join("episode-000001.mcap").exists().then_some(()));
     // JPEG-like data does not compress: random bytes.
-    let mut x: u64 = 0x2545_F491_4F6C_DD1D;
+    let mut rng = fastrand::Rng::with_seed(0x2545_F491_4F6C_DD1D);
     let mut frame = |camera: &mut TypedPublisher<CameraFrame>, size: usize| CameraFrame {
         header: camera.next_header(now_ns()),
         camera: "c".into(),
         format: "jpeg".into(),
-        data: (0..size)
-            .map(|_| {
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                (x >> 32) as u8
-            })
-            .collect(),
+        data: (0..size).map(|_| rng.u8(..)).collect(),
     };
     // A small first episode, finished properly.
     for _ in 0..5 {

@@ -27,12 +27,14 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     let glove = n("glove_frames");
     assert!(glove >= 360, "{s}");
     assert!(n("glove_sent_frames") >= glove);
-    assert_eq!(n("hand_commands"), glove, "the robot commanded the hand once per glove frame");
-    assert_eq!(n("feedback_frames"), glove, "one feedback per glove frame");
+    // Exact, also on a busy machine: a glove frame lost between the edge and the robot is a bug (the drops below
+    // say where it went), not load.
+    assert_eq!(n("hand_commands"), glove, "the robot commanded the hand once per glove frame: {s}");
+    assert_eq!(n("feedback_frames"), glove, "one feedback per glove frame: {s}");
     // The edge stops first, so feedback still in flight then may go unwritten.
     assert!(n("feedback_written") + 2 >= n("feedback_frames"), "the edge wrote every feedback to the glove: {s}");
     assert!(n("feedback_engaged_frames") > 20, "contact rendered force: {s}");
-    assert_eq!(n("feedback_releases"), 0);
+    assert_eq!(n("feedback_releases"), 0, "{s}");
     assert!(s["drops"].as_object().unwrap().values().all(|v| v == 0), "{s}");
     for k in ["glove_to_hand_p50", "glove_to_hand_p99", "force_loop_p50", "force_loop_p99"] {
         let us = s["latency_us"][k].as_u64().unwrap();
@@ -145,7 +147,7 @@ fn garbage_on_the_serial_link_is_skipped_without_losing_the_stream() {
     assert!(s["link_errors"].as_u64().unwrap() >= 20, "garbage was seen and counted: {s}");
     assert_eq!(s["drops"]["edge_glove_seq_gaps"], 0, "no good frame was lost: {s}");
     assert!(glove >= 270, "{s}");
-    assert_eq!(s["hand_commands"].as_u64().unwrap(), glove);
+    assert_eq!(s["hand_commands"].as_u64().unwrap(), glove, "{s}");
 }
 
 #[test]
@@ -155,7 +157,7 @@ fn the_loop_runs_through_a_virtual_dynamixel_leap_hand() {
     let on = run_demo(dir.path(), "leap", &["--seconds", "4.5", "--hand", "leap", "--dynamixel-hand"]);
     let glove = on["glove_frames"].as_u64().unwrap();
     assert!(glove >= 400, "{on}");
-    assert_eq!(on["hand_commands"].as_u64().unwrap(), glove);
+    assert_eq!(on["hand_commands"].as_u64().unwrap(), glove, "{on}");
     assert!(on["feedback_engaged_frames"].as_u64().unwrap() > 20, "the servos' walls produce feedback: {on}");
     let p = on["max_penetration_ticks"].as_f64().unwrap();
     assert!(p > 100.0 && p < 600.0, "the glove's wall holds the operator near the object: {p}");

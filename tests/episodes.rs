@@ -8,9 +8,16 @@ use std::io::Write;
 use std::process::Stdio;
 use std::time::Duration;
 
-use common::{Proc, TempDir, dexmouse, endpoint, free_port, net_args, python, s, wait_exit, wait_for};
+use common::{
+    Proc, TempDir, Watch, dexmouse, endpoint, free_port, net_args, python, s, wait_exit, wait_for, zenoh_args,
+};
+use dexmouse_net::RigKeys;
+use dexmouse_protocol::net::Health;
 use nix::sys::signal::Signal;
 use serde_json::Value;
+
+/// The longest any awaited event may take on a busy machine before the test fails.
+const WAIT: Duration = Duration::from_secs(20);
 
 fn index(dir: &std::path::Path) -> Vec<Value> {
     std::fs::read_to_string(dir.join("index.jsonl"))
@@ -58,6 +65,9 @@ fn episodes_are_started_stopped_marked_and_discarded_from_another_process() {
         ]
         .concat(),
     );
+    // The recorder's health counts what it has written: the test waits on that, not on time.
+    let session = zenoh_args(free_port(), &[p_rec]).open().unwrap();
+    let health = Watch::<Health>::new(&session, &RigKeys::new("ep").unwrap().health("recorder"));
     let started = wait_for(Duration::from_secs(20), "the recorder to answer", || {
         let (ok, out, _) = episode(p_rec, &["start", "--task", "pick ball"]);
         ok.then_some(out)
@@ -65,7 +75,8 @@ fn episodes_are_started_stopped_marked_and_discarded_from_another_process() {
     assert!(started.contains("\"episode\":1"), "{started}");
     let (ok, _, err) = episode(p_rec, &["start"]);
     assert!(!ok && err.contains("already recording"), "{err}");
-    std::thread::sleep(Duration::from_millis(1200));
+    // 250 messages written: more than 1.2 s of the robot's 200 Hz hand state.
+    let recorded = health.wait_counter(WAIT, "recorded", 250);
     let (ok, out, err) = episode(p_rec, &["stop", "--outcome", "success"]);
     assert!(ok, "{err}");
     assert!(out.contains("\"outcome\":\"success\""), "{out}");
@@ -74,12 +85,12 @@ fn episodes_are_started_stopped_marked_and_discarded_from_another_process() {
 
     // Episode 2 is thrown away.
     assert!(episode(p_rec, &["start", "--task", "peg"]).0);
-    std::thread::sleep(Duration::from_millis(500));
+    let recorded = health.wait_counter(WAIT, "recorded", recorded + 50);
     let (ok, out, _) = episode(p_rec, &["discard"]);
     assert!(ok && out.contains("\"discarded\":2"), "{out}");
     // Episode 3 is finished by Ctrl-C.
     assert!(episode(p_rec, &["start", "--task", "hammer"]).0);
-    std::thread::sleep(Duration::from_millis(800));
+    health.wait_counter(WAIT, "recorded", recorded + 100);
     recorder.stop();
 
     let entries = index(&data);
@@ -119,7 +130,7 @@ fn episodes_are_started_stopped_marked_and_discarded_from_another_process() {
         dir.path(),
         &[s(&["record", "--rig", "ep", "--out", &data_s]), net_args(free_port(), &[p_robot])].concat(),
     );
-    std::thread::sleep(Duration::from_millis(1000));
+    wait_for(WAIT, "the new recorder's first episode", || data.join("episode-000004.mcap").exists().then_some(()));
     again.signal(Signal::SIGINT);
     assert!(wait_exit(&mut again.child, Duration::from_secs(10)).success());
     assert_eq!(index(&data).last().unwrap()["id"], 4);
@@ -148,20 +159,28 @@ fn single_keys_in_the_recorders_terminal_control_episodes() {
         .spawn()
         .expect("script (util-linux) runs the recorder on a pseudo-terminal");
     let mut keys = term.stdin.take().unwrap();
-    let mut press = |k: &[u8], wait_ms: u64| {
+    let script_log = dir.path().join("script.log");
+    let log = || std::fs::read_to_string(&script_log).unwrap_or_default();
+    let episode_file = |id: u64| data.join(format!("episode-{id:06}.mcap"));
+    // Each key, then what it does to the dataset (every change rewrites the index; each episode is a file).
+    let mut press = |k: &[u8], what: &str, done: &dyn Fn() -> bool| {
         keys.write_all(k).unwrap();
         keys.flush().unwrap();
-        std::thread::sleep(Duration::from_millis(wait_ms));
+        wait_for(WAIT, what, || done().then_some(()));
     };
-    std::thread::sleep(Duration::from_millis(2500)); // the recorder starts
-    press(b" ", 1000); // start
-    press(b" ", 300); // stop
-    press(b"s", 300); // the last one succeeded
-    press(b" ", 600); // start another
-    press(b"\x1b[D", 600); // ← re-record it: discard and start again
-    press(b"\x1b[C", 300); // → stop
-    press(b"f", 300);
-    press(b"q", 0); // quit
+    // The recorder prints its keys once its terminal is in raw mode.
+    wait_for(WAIT, "the recorder's key help", || log().contains("keys: space").then_some(()));
+    let outcome = |i: usize| index(&data).get(i).and_then(|e| e["outcome"].as_str().map(str::to_owned));
+    press(b" ", "episode 1 to start", &|| episode_file(1).exists());
+    press(b" ", "episode 1 to stop", &|| index(&data).len() == 1);
+    press(b"s", "episode 1 marked a success", &|| outcome(0).as_deref() == Some("success"));
+    press(b" ", "episode 2 to start", &|| episode_file(2).exists());
+    // ← re-record it: discard and start again.
+    press(b"\x1b[D", "episode 2 discarded and 3 started", &|| !episode_file(2).exists() && episode_file(3).exists());
+    press(b"\x1b[C", "episode 3 to stop", &|| index(&data).len() == 2);
+    press(b"f", "episode 3 marked a failure", &|| outcome(1).as_deref() == Some("failure"));
+    keys.write_all(b"q").unwrap();
+    keys.flush().unwrap();
     let status = wait_exit(&mut term, Duration::from_secs(15));
     assert!(
         status.success(),

@@ -8,13 +8,14 @@ use std::process::Command;
 
 use dexmouse_kinematics::{ArmModel, FR5_URDF, GEN3_URDF, IkConfig, IkSolver};
 
-struct Rng(u64);
+/// The seeded generator of the tests (fastrand), floats in [0, 1).
+struct Rng(fastrand::Rng);
 impl Rng {
+    fn new(seed: u64) -> Self {
+        Self(fastrand::Rng::with_seed(seed))
+    }
     fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        self.0.f64()
     }
 }
 
@@ -57,7 +58,7 @@ fn compare(name: &str, urdf_text: &str, model: &ArmModel) {
     let dir = common::TempDir::new(&format!("pinocchio-{name}"));
     let urdf = dir.path().join(format!("{name}.urdf"));
     std::fs::write(&urdf, urdf_text).unwrap();
-    let mut rng = Rng(0x5eed ^ name.len() as u64);
+    let mut rng = Rng::new(0x5eed ^ name.len() as u64);
     let configs: Vec<Vec<f64>> = (0..1000)
         .map(|_| {
             model
@@ -130,7 +131,7 @@ fn ik_solutions_reach_their_targets_in_pinocchio() {
         let dir = common::TempDir::new(&format!("pinocchio-ik-{name}"));
         let urdf = dir.path().join(format!("{name}.urdf"));
         std::fs::write(&urdf, urdf_text).unwrap();
-        let mut rng = Rng(0xfeed ^ name.len() as u64);
+        let mut rng = Rng::new(0xfeed ^ name.len() as u64);
         let mut random = |m: &ArmModel| -> Vec<f64> {
             m.joints
                 .iter()

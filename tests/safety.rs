@@ -7,9 +7,9 @@ mod common;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use common::{Proc, TempDir, free_port, net_args, now_ns, s, wait_for, zenoh_args};
+use common::{Proc, TempDir, Watch, free_port, net_args, now_ns, s, wait_for, zenoh_args};
 use dexmouse_net::{RigKeys, subscribe};
-use dexmouse_protocol::net::{GloveSample, HandState};
+use dexmouse_protocol::net::{GloveSample, HandState, Health};
 use nix::sys::signal::Signal;
 
 const START: Duration = Duration::from_secs(20);
@@ -74,11 +74,13 @@ fn killing_the_robot_releases_the_glove_within_200_ms() {
     let delay_ms = (released.header.stamp_ns - killed_ns) as f64 / 1e6;
     assert!(delay_ms < 200.0, "force released {delay_ms:.1} ms after the robot died");
     assert!(delay_ms >= 90.0, "released before the 100 ms timeout could have expired: {delay_ms:.1} ms");
-    // It stays released, and the edge keeps running and said so exactly once.
-    std::thread::sleep(Duration::from_millis(300));
-    let later: Vec<_> =
-        seen.lock().unwrap().iter().filter(|g| g.header.stamp_ns > released.header.stamp_ns).cloned().collect();
-    assert!(later.len() > 10, "the glove stream continues");
+    // It stays released, and the edge keeps running and said so exactly once: over the next 30 glove frames
+    // (300 ms at 100 Hz).
+    let later = wait_for(Duration::from_secs(10), "the glove stream to continue", || {
+        let later: Vec<_> =
+            seen.lock().unwrap().iter().filter(|g| g.header.stamp_ns > released.header.stamp_ns).cloned().collect();
+        (later.len() >= 30).then_some(later)
+    });
     assert!(later.iter().all(|g| g.state.goal_current_ma == [0; 5] && g.state.feedback.stale));
     assert!(edge.is_running());
     edge.stop();
@@ -94,6 +96,7 @@ fn the_edge_resumes_when_the_glove_comes_back() {
     let mut edge = edge(&dir, "replug", p_edge, &[]);
     let session = zenoh_args(p_test, &[p_edge]).open().unwrap();
     let (seen, _sub) = watch_glove(&session, "replug");
+    let health = Watch::<Health>::new(&session, &RigKeys::new("replug").unwrap().health("edge"));
     wait_for(START, "glove frames", || (seen.lock().unwrap().len() > 20).then_some(()));
 
     // Unplug: the glove goes away and so does its device node (the simulator removes its link as it exits, as
@@ -101,9 +104,12 @@ fn the_edge_resumes_when_the_glove_comes_back() {
     // test's pseudo-terminal once the kernel reuses the pts number).
     first.stop();
     assert!(std::fs::symlink_metadata(dir.path().join("glove")).is_err(), "the link is gone");
-    std::thread::sleep(Duration::from_millis(700));
+    // Once the edge reports the port lost, it publishes nothing more, watched over its next two health reports
+    // (2 s: the edge's loop keeps running, retrying the port).
+    health.wait_counter(Duration::from_secs(10), "port_losses", 1);
     let unplugged_ns = now_ns();
-    std::thread::sleep(Duration::from_millis(300));
+    let reports = health.len();
+    health.wait_until(Duration::from_secs(10), "two more health reports of the edge", |h| h.len() >= reports + 2);
     assert!(seen.lock().unwrap().iter().all(|g| g.header.stamp_ns < unplugged_ns), "no frames while the glove is gone");
     assert!(edge.is_running(), "the edge survives the port vanishing");
 
@@ -137,10 +143,19 @@ fn the_robot_holds_the_hand_when_the_glove_goes_stale() {
     });
     edge.signal(Signal::SIGKILL);
     let killed_ns = now_ns();
-    std::thread::sleep(Duration::from_millis(700));
+    // The robot notices (after its 100 ms stale timeout) and reports holding; from 150 ms after that (on the
+    // robot's clock: the simulated hand has reached its last target by then) 40 states (200 ms at 200 Hz) must
+    // show the hand still.
+    let held_ns = wait_for(Duration::from_secs(10), "the robot to report holding", || {
+        states.lock().unwrap().iter().find(|(t, s)| *t > killed_ns && s.holding).map(|(_, s)| s.header.stamp_ns)
+    });
+    wait_for(Duration::from_secs(10), "40 hand states while holding", || {
+        let n = states.lock().unwrap().iter().filter(|(_, s)| s.header.stamp_ns > held_ns + 150_000_000).count();
+        (n >= 40).then_some(())
+    });
     let states = states.lock().unwrap();
-    let after: Vec<&HandState> = states.iter().filter(|(t, _)| *t > killed_ns + 250_000_000).map(|(_, s)| s).collect();
-    assert!(after.len() > 20, "hand state keeps being published while holding");
+    let after: Vec<&HandState> =
+        states.iter().filter(|(_, s)| s.header.stamp_ns > held_ns + 150_000_000).map(|(_, s)| s).collect();
     assert!(after.iter().all(|s| s.holding), "the robot reports that it holds");
     let first = &after[0].positions_rad;
     for s in &after {

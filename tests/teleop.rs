@@ -7,14 +7,16 @@ mod common;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use common::{Proc, TempDir, dexmouse, free_port, net_args, python, run_demo, s, wait_for, zenoh_args};
+use common::{Proc, TempDir, Watch, dexmouse, free_port, net_args, python, run_demo, s, wait_for, zenoh_args};
 use dexmouse_kinematics::ArmModel;
 use dexmouse_net::{RigKeys, subscribe};
-use dexmouse_protocol::net::{ArmState, HandCommand, Mode, RobotMode};
+use dexmouse_protocol::net::{ArmState, GloveSample, HandCommand, Mode, RobotMode};
 use nix::sys::signal::Signal;
 use serde_json::Value;
 
 const START: Duration = Duration::from_secs(20);
+/// The longest any awaited event may take on a busy machine before the test fails.
+const WAIT: Duration = Duration::from_secs(20);
 
 #[test]
 fn demo_in_teleop_mode_drives_the_arm_and_records_it() {
@@ -80,6 +82,8 @@ struct Rig {
     arm: Arc<Mutex<Vec<(Instant, ArmState)>>>,
     hand: Arc<Mutex<Vec<(Instant, HandCommand)>>>,
     modes: Arc<Mutex<Vec<RobotMode>>>,
+    /// The edge's glove samples as this test receives them: the glove's clock for the waits.
+    gloves: Watch<GloveSample>,
     _subs: Vec<Box<dyn std::any::Any>>,
 }
 
@@ -114,6 +118,7 @@ fn rig(name: &str, tracker_extra: &[&str]) -> Rig {
     })
     .unwrap();
     let s3 = subscribe::<RobotMode, _>(&session, &keys.robot_mode(), move |rx| m.lock().unwrap().push(rx.msg)).unwrap();
+    let gloves = Watch::new(&session, &keys.glove_state());
     let r = Rig {
         _dir: dir,
         robot,
@@ -126,6 +131,7 @@ fn rig(name: &str, tracker_extra: &[&str]) -> Rig {
         arm,
         hand,
         modes,
+        gloves,
         _subs: vec![Box::new(s1), Box::new(s2), Box::new(s3)],
     };
     wait_for(START, "arm states and hand commands", || {
@@ -153,6 +159,34 @@ impl Rig {
     fn arm_since(&self, t: Instant) -> Vec<ArmState> {
         self.arm.lock().unwrap().iter().filter(|(at, _)| *at >= t).map(|(_, s)| s.clone()).collect()
     }
+
+    fn hand_commands(&self) -> usize {
+        self.hand.lock().unwrap().len()
+    }
+
+    /// Waits until `n` more glove samples than `from` have arrived here (the glove runs at 100 Hz); returns the
+    /// count then.
+    fn wait_gloves(&self, from: usize, n: usize, what: &str) -> usize {
+        wait_for(WAIT, &format!("{n} glove samples ({what})"), || {
+            let now = self.gloves.len();
+            (now >= from + n).then_some(now)
+        })
+    }
+
+    /// Waits until the arm states received since `t` end in `n` states that hold still (disengaged, one commanded
+    /// position); returns those states since `t`.
+    fn wait_arm_held(&self, t: Instant, n: usize, what: &str) -> Vec<ArmState> {
+        wait_for(WAIT, what, || {
+            let states = self.arm_since(t);
+            (held_still(&states) >= n).then_some(states)
+        })
+    }
+}
+
+/// How many of the last `states` hold still: disengaged, all commanding the last one's position.
+fn held_still(states: &[ArmState]) -> usize {
+    let Some(last) = states.last() else { return 0 };
+    states.iter().rev().take_while(|s| !s.engaged && s.commanded_rad == last.commanded_rad).count()
 }
 
 /// No two consecutive commanded arm positions (100 Hz state samples) are further apart than the joints' velocity
@@ -176,15 +210,28 @@ fn assert_arm_never_jumps(states: &[ArmState]) {
 fn modes_switch_live_while_the_glove_moves_without_jumps() {
     let r = rig("modes", &[]);
     assert_eq!(r.mode(None).unwrap()["mode"], "attached");
+    // From before the request: `dexmouse mode` returns some time after the switch took effect (a process that
+    // starts, opens a session and exits: long on a busy machine), so the engagement is found in the arm's states.
+    let t_teleop = Instant::now();
     let reply = r.mode(Some("teleop")).unwrap();
     assert_eq!((reply["mode"].as_str(), reply["previous"].as_str()), (Some("teleop"), Some("attached")));
-    let t_teleop = Instant::now();
-    std::thread::sleep(Duration::from_millis(2500));
-    let teleop = r.arm_since(t_teleop);
+    // 2.5 s of teleoperation from the clutch's engagement (the arm's state at 100 Hz).
+    let all = wait_for(WAIT, "250 arm states in teleop", || {
+        let states = r.arm_since(t_teleop);
+        let engaged = states.iter().position(|s| s.engaged)?;
+        (states.len() >= engaged + 250).then_some(states)
+    });
+    let engaged = all.iter().position(|s| s.engaged).unwrap();
+    let teleop = &all[engaged..];
     assert!(teleop.iter().skip(10).all(|s| s.engaged), "the clutch engaged");
-    // Engaging does not move the arm; then the arm follows the moving tracker.
-    let first = &teleop[0].commanded_rad;
-    assert!(teleop[..5].iter().all(|s| s.commanded_rad.iter().zip(first).all(|(a, b)| (a - b).abs() < 1e-3)));
+    // Engaging does not move the arm (from where it stood before); then the arm follows the moving tracker.
+    let first = &all[engaged.saturating_sub(1)].commanded_rad;
+    assert!(
+        teleop[..5].iter().all(|s| s.commanded_rad.iter().zip(first).all(|(a, b)| (a - b).abs() < 1e-3)),
+        "the arm moved as the clutch engaged: {:?} -> {:?}",
+        first,
+        teleop[..5].iter().map(|s| &s.commanded_rad).collect::<Vec<_>>()
+    );
     let tip = |s: &ArmState| s.tip_position_m;
     let moved = teleop.iter().map(|s| (tip(s)[1] - tip(&teleop[0])[1]).abs()).fold(0.0, f64::max);
     assert!(moved > 0.005, "the tip follows the tracker: moved {moved} m");
@@ -192,38 +239,74 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
     // Hold: the hand stops taking glove frames, the arm decelerates and stays.
     assert_eq!(r.mode(Some("hold")).unwrap()["previous"], "teleop");
     let t_hold = Instant::now();
-    // Commands already in flight when the switch took effect still arrive; none after.
-    std::thread::sleep(Duration::from_millis(200));
-    let hand_before = r.hand.lock().unwrap().len();
-    std::thread::sleep(Duration::from_millis(1300));
-    let hand_during = r.hand.lock().unwrap().len();
+    let hand_at_switch = r.hand_commands();
+    // Commands already in flight when the switch took effect still arrive (a few of the glove's 10 ms frames);
+    // none after. 30 glove frames later (300 ms at 100 Hz) they are all in.
+    let gloves = r.wait_gloves(r.gloves.len(), 30, "after the switch to hold");
+    let hand_before = r.hand_commands();
+    assert!(hand_before - hand_at_switch <= 10, "{} hand commands after hold", hand_before - hand_at_switch);
+    // The hold is watched for 100 glove frames (1 s at 100 Hz, longer on a busy machine), and until the arm has
+    // stood still for 50 of its states.
+    r.wait_gloves(gloves, 100, "while holding");
+    let held = r.wait_arm_held(t_hold, 50, "the arm to stop and hold");
+    let hand_during = r.hand_commands();
     assert_eq!(hand_during, hand_before, "no hand commands while holding");
-    let held = r.arm_since(t_hold + Duration::from_millis(700));
-    assert!(
-        held.len() > 50 && held.iter().all(|s| !s.engaged && s.commanded_rad == held[0].commanded_rad),
-        "the arm holds"
-    );
+    let held_cmd = held.last().unwrap().commanded_rad.clone();
     let last_held_cmd = r.hand.lock().unwrap().last().unwrap().1.targets_rad.clone();
 
     // Attached: the hand blends back to the glove from where it was held, the arm stays put.
     assert_eq!(r.mode(Some("attached")).unwrap()["previous"], "hold");
     let t_att = Instant::now();
-    std::thread::sleep(Duration::from_millis(1500));
-    // Every command after the hold (the `dexmouse mode` process returns a little after the switch took effect).
+    // Every command after the hold (the `dexmouse mode` process returns a little after the switch took effect):
+    // the 0.5 s blend (50 glove frames) and 50 frames of following.
+    wait_for(WAIT, "100 hand commands after the hold", || (r.hand_commands() >= hand_during + 100).then_some(()));
     let resumed: Vec<HandCommand> = r.hand.lock().unwrap()[hand_during..].iter().map(|(_, c)| c.clone()).collect();
-    assert!(resumed.len() > 50, "the hand follows the glove again");
     let step = resumed[0].targets_rad.iter().zip(&last_held_cmd).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
-    assert!(step < 0.05, "the first command after hold starts where the hand was held ({step} rad away)");
-    for w in resumed.windows(2) {
+    assert!(step < 0.01, "the first command after hold is where the hand was held ({step} rad away)");
+    // No jump: between two commands the hand moves by at most the glove's own step (its targets, retargeted here
+    // from the glove frames the commands answer) plus one frame's advance of the blend (at most
+    // MAX_BLEND_STEP / blend = 10 ms / 500 ms of the way from the held targets), whatever the glove's stream did.
+    let profile = dexmouse_retarget::Profile::builtin("blue-robin").unwrap();
+    let glove_targets = |seq: u32| {
+        let gloves = r.gloves.seen();
+        let g = gloves.iter().find(|(_, g)| g.state.seq == seq).map(|(_, g)| g.state.clone());
+        let g = g.unwrap_or_else(|| panic!("glove frame {seq} was not seen by the test"));
+        let mut t = vec![0.0f32; profile.joint_count()];
+        profile.retarget(&g, &mut t);
+        t
+    };
+    let per_frame = dexmouse_robot::hand_loop::MAX_BLEND_STEP.as_secs_f32() / 0.5;
+    for (k, w) in resumed.windows(2).enumerate() {
         let d = w[1].targets_rad.iter().zip(&w[0].targets_rad).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
-        assert!(d < 0.1, "hand command jumped {d} rad");
+        let (t0, t1) = (glove_targets(w[0].glove_seq), glove_targets(w[1].glove_seq));
+        let glove_step = t1.iter().zip(&t0).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        let from_held = t0.iter().zip(&last_held_cmd).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        let bound = glove_step + per_frame * from_held + 1e-4;
+        // What separated the two commands says why a step is large: lost glove frames, a pause of the glove's
+        // stream (far apart at the edge), or the robot lagging (far apart at the robot only).
+        let dt_s = (w[1].header.stamp_ns as f64 - w[0].header.stamp_ns as f64) / 1e9;
+        assert!(
+            d <= bound,
+            "hand command jumped {d} rad (bound {bound}: the glove's own step {glove_step} + the blend's) between \
+             commands {k} and {} after the hold: glove seq {} -> {}, {:.1} ms apart at the edge, {:.1} ms apart at \
+             the robot",
+            k + 1,
+            w[0].glove_seq,
+            w[1].glove_seq,
+            (w[1].glove_stamp_ns as f64 - w[0].glove_stamp_ns as f64) / 1e6,
+            dt_s * 1e3,
+        );
     }
     let attached = r.arm_since(t_att);
-    assert!(attached.iter().all(|s| s.commanded_rad == held[0].commanded_rad), "the arm holds in attached mode");
+    assert!(attached.iter().all(|s| s.commanded_rad == held_cmd), "the arm holds in attached mode");
 
     // Teleop again: the clutch re-engages at the held pose, without a jump.
     r.mode(Some("teleop")).unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
+    let t_again = Instant::now();
+    wait_for(WAIT, "150 arm states in teleop again, engaged", || {
+        let states = r.arm_since(t_again);
+        (states.len() >= 150 && states.iter().any(|s| s.engaged)).then_some(())
+    });
     assert_arm_never_jumps(&r.arm_since(t_teleop));
     let modes: Vec<Mode> = r.modes.lock().unwrap().iter().map(|m| m.mode).collect();
     for m in [Mode::Attached, Mode::Teleop, Mode::Hold] {
@@ -240,21 +323,24 @@ fn a_stale_or_lost_pose_stops_the_arm_and_it_resumes_without_a_jump() {
     let mut r = rig("stale", &["--lose-tracking-at", "4", "--lose-tracking-for", "1.5"]);
     r.mode(Some("teleop")).unwrap();
     let t0 = Instant::now();
-    wait_for(Duration::from_secs(15), "tracking lost", || r.arm_since(t0).iter().any(|s| !s.engaged).then_some(()));
+    wait_for(WAIT, "the clutch to engage", || r.arm_since(t0).iter().any(|s| s.engaged).then_some(()));
+    wait_for(Duration::from_secs(15), "tracking lost", || {
+        let states = r.arm_since(t0);
+        let engaged = states.iter().position(|s| s.engaged)?;
+        states[engaged..].iter().any(|s| !s.engaged).then_some(())
+    });
     let lost = Instant::now();
-    std::thread::sleep(Duration::from_millis(700));
-    let stopped = r.arm_since(lost + Duration::from_millis(500));
-    assert!(stopped.iter().all(|s| !s.engaged && s.commanded_rad == stopped[0].commanded_rad), "stopped and holding");
+    // While tracking is lost (1.5 s) the arm comes to a stop and holds there for 20 states (200 ms at 100 Hz).
+    r.wait_arm_held(lost, 20, "the arm to stop and hold while tracking is lost");
     wait_for(Duration::from_secs(5), "tracking back", || r.arm_since(lost).iter().any(|s| s.engaged).then_some(()));
-    std::thread::sleep(Duration::from_millis(1000));
+    let back = Instant::now();
+    wait_for(WAIT, "100 arm states after tracking came back", || (r.arm_since(back).len() >= 100).then_some(()));
     assert_arm_never_jumps(&r.arm_since(t0));
 
     // The tracker dies: its poses stop, the arm decelerates to a stop and holds; the agents keep running.
     r.tracker.signal(Signal::SIGKILL);
     let killed = Instant::now();
-    std::thread::sleep(Duration::from_millis(1200));
-    let after = r.arm_since(killed + Duration::from_millis(800));
-    assert!(after.len() > 20 && after.iter().all(|s| !s.engaged && s.commanded_rad == after[0].commanded_rad));
+    r.wait_arm_held(killed, 40, "the arm to stop and hold after the tracker died");
     assert_arm_never_jumps(&r.arm_since(t0));
     assert!(r.robot.is_running());
     let log = r.robot.log_text();

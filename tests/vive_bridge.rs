@@ -207,8 +207,14 @@ fn the_bridge_waits_for_its_peer_and_stops_cleanly_on_ctrl_c() {
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut b = bridge(&dir, &["--simulate", "--connect", &endpoint, "--rig", "vive-wait"]);
-    // Nobody listens yet: a client cannot open its session, and the bridge keeps trying instead of exiting.
-    std::thread::sleep(Duration::from_millis(2500));
+    // Nobody listens yet: a client cannot open its session, and the bridge keeps trying instead of exiting. It has
+    // tried once it says so; it must then still be trying 1.5 s later (a window in which nothing may happen: on a
+    // busy machine the bridge tries less often in it, which makes this check weaker, never wrong).
+    wait_for(Duration::from_secs(20), "the bridge's first failed attempt", || {
+        assert!(b.child.try_wait().unwrap().is_none(), "the bridge exited: {}\n{HINT}", text(&b.log));
+        text(&b.log).contains("cannot open the Zenoh session").then_some(())
+    });
+    std::thread::sleep(Duration::from_millis(1500));
     assert!(b.child.try_wait().unwrap().is_none(), "the bridge gave up: {}\n{HINT}", text(&b.log));
     let session = zenoh_args(port, &[]).open().unwrap();
     let keys = RigKeys::new("vive-wait").unwrap();

@@ -3,30 +3,15 @@
 //!
 //! It covers the whole packet from the first header byte through the last parameter, after byte stuffing.
 
-const TABLE: [u16; 256] = make_table();
-
-const fn make_table() -> [u16; 256] {
-    let mut table = [0u16; 256];
-    let mut i = 0;
-    while i < 256 {
-        let mut crc = (i as u16) << 8;
-        let mut bit = 0;
-        while bit < 8 {
-            crc = if crc & 0x8000 != 0 { (crc << 1) ^ 0x8005 } else { crc << 1 };
-            bit += 1;
-        }
-        table[i] = crc;
-        i += 1;
-    }
-    table
-}
+/// CRC-16/UMTS from the `crc` crate. Its 256-entry table is computed at compile time and, being a `static`, lives
+/// once in read-only memory (a `const` could be copied to the stack at each use); nothing allocates.
+static CRC: crc::Crc<u16> = crc::Crc::<u16>::new(&crc::CRC_16_UMTS);
 
 /// Continues a CRC over `data` (start with 0).
-pub fn crc16(mut crc: u16, data: &[u8]) -> u16 {
-    for &b in data {
-        crc = (crc << 8) ^ TABLE[usize::from((crc >> 8) as u8 ^ b)];
-    }
-    crc
+pub fn crc16(crc: u16, data: &[u8]) -> u16 {
+    let mut digest = CRC.digest_with_initial(crc);
+    digest.update(data);
+    digest.finalize()
 }
 
 #[cfg(test)]
@@ -35,8 +20,9 @@ mod tests {
 
     #[test]
     fn table_matches_the_sdk_and_the_check_value() {
-        assert_eq!(&TABLE[..9], &[0x0000, 0x8005, 0x800F, 0x000A, 0x801B, 0x001E, 0x0014, 0x8011, 0x8033]);
-        assert_eq!(&TABLE[254..], &[0x8207, 0x0202]);
+        let table = &CRC.table()[0];
+        assert_eq!(&table[..9], &[0x0000, 0x8005, 0x800F, 0x000A, 0x801B, 0x001E, 0x0014, 0x8011, 0x8033]);
+        assert_eq!(&table[254..], &[0x8207, 0x0202]);
         assert_eq!(crc16(0, b"123456789"), 0xFEE8);
         assert_eq!(crc16(crc16(0, b"1234"), b"56789"), 0xFEE8, "continuable");
     }

@@ -99,32 +99,23 @@ fn impossible_lengths_are_errors() {
     assert_eq!(errors[0], DecodeError::BadLength(0xFFFF));
 }
 
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn byte(&mut self) -> u8 {
-        // Biased toward the bytes that matter: header and stuffing bytes.
-        match self.next() % 8 {
-            0 => 0xFF,
-            1 => 0xFD,
-            2 => 0x00,
-            _ => self.next() as u8,
-        }
+/// A random byte, biased toward the bytes that matter: header and stuffing bytes.
+fn byte(rng: &mut fastrand::Rng) -> u8 {
+    match rng.u8(..8) {
+        0 => 0xFF,
+        1 => 0xFD,
+        2 => 0x00,
+        _ => rng.u8(..),
     }
 }
 
 /// Property: arbitrary bytes never panic, and never yield a packet that was not sent (CRC).
 #[test]
 fn arbitrary_bytes_never_panic() {
-    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut rng = fastrand::Rng::with_seed(0x9E37_79B9_7F4A_7C15);
     for _ in 0..300 {
-        let len = (rng.next() % 600) as usize;
-        let noise: Vec<u8> = (0..len).map(|_| rng.byte()).collect();
+        let len = rng.usize(..600);
+        let noise: Vec<u8> = (0..len).map(|_| byte(&mut rng)).collect();
         let (packets, _) = decode_all(&noise);
         for (_, _, params) in packets {
             assert!(params.len() < 600);
@@ -135,18 +126,18 @@ fn arbitrary_bytes_never_panic() {
 /// Property: every valid packet embedded in noise is found, in order, whatever the chunking.
 #[test]
 fn every_packet_embedded_in_noise_is_found() {
-    let mut rng = Rng(42);
+    let mut rng = fastrand::Rng::with_seed(42);
     for round in 0..2000 {
         let mut stream = Vec::new();
         let mut sent = Vec::new();
-        for k in 0..(1 + rng.next() % 6) {
-            let noise_len = (rng.next() % 30) as usize;
+        for k in 0..rng.usize(1..7) {
+            let noise_len = rng.usize(..30);
             // Noise may hold header bytes and even whole false headers with long lengths.
-            stream.extend((0..noise_len).map(|_| rng.byte()));
-            if rng.next().is_multiple_of(5) {
+            stream.extend((0..noise_len).map(|_| byte(&mut rng)));
+            if rng.u8(..5) == 0 {
                 stream.extend([0xFF, 0xFF, 0xFD, 0x00, 0x01, 0x50, 0x00]);
             }
-            let data: Vec<u8> = (0..(rng.next() % 40)).map(|_| rng.byte()).collect();
+            let data: Vec<u8> = (0..rng.usize(..40)).map(|_| byte(&mut rng)).collect();
             let id = (round * 7 + k) as u8 % 200;
             stream.extend(write_packet(id, 0x74, &data));
             let mut expect = vec![0x74, 0x00];
@@ -158,7 +149,7 @@ fn every_packet_embedded_in_noise_is_found() {
         let mut got = Vec::new();
         let mut rest = &stream[..];
         while !rest.is_empty() {
-            let chunk = 1 + (rng.next() % 50) as usize;
+            let chunk = rng.usize(1..51);
             let take = chunk.min(rest.len());
             let n = dec.push(&rest[..take]);
             rest = &rest[n..];

@@ -105,26 +105,20 @@ fn reads_beyond_the_table_are_errors_and_no_input_panics() {
     assert_eq!(s.read(0, 229), Err(status_error::ACCESS));
     assert_eq!(s.read(227, 1).map(|b| b.len()), Ok(1));
     assert_eq!(s.read(14, 6), Ok(std::vec![0; 6]), "reserved bytes read 0");
-    let mut seed = 0x2545_F491_4F6C_DD1Du64;
-    let mut next = move || {
-        seed ^= seed << 13;
-        seed ^= seed >> 7;
-        seed ^= seed << 17;
-        seed
-    };
+    let mut rng = fastrand::Rng::with_seed(0x2545_F491_4F6C_DD1D);
     for i in 0..20_000u64 {
-        let addr = (next() % 240) as u16;
-        let data: std::vec::Vec<u8> = (0..next() % 12).map(|_| next() as u8).collect();
+        let addr = rng.u16(..240);
+        let data: std::vec::Vec<u8> = (0..rng.usize(..12)).map(|_| rng.u8(..)).collect();
         let now = ms(i / 4);
         let _ = s.write(now, addr, &data);
         let _ = s.reg_write(now, addr, &data);
         if i % 7 == 0 {
             let _ = s.action(now);
         }
-        let _ = s.read(addr, (next() % 300) as u16);
+        let _ = s.read(addr, rng.u16(..300));
         if i % 1000 == 0 {
-            let _ = s.factory_reset((next() % 4) as u8);
-            s.set_position_ticks(f64::from(next() as u32 as i32));
+            let _ = s.factory_reset(rng.u8(..4));
+            s.set_position_ticks(f64::from(rng.i32(..)));
         }
     }
     s.set_position_ticks(f64::NAN);

@@ -5,7 +5,7 @@
 //! [`OVERRUN_REPORT_INTERVAL`] (summed in between). What to look at when checking a newly built glove.
 
 use std::fmt;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use dexmouse_protocol::link::{EncoderStatus, GloveState};
 
@@ -72,12 +72,12 @@ pub struct GloveMonitor {
     last_overruns: Option<u32>,
     overruns: u64,
     unreported_overruns: u64,
-    last_report: Option<Instant>,
+    last_report: Option<Duration>,
 }
 
 impl GloveMonitor {
-    /// Takes one frame received at `now`; calls `notice` for what changed.
-    pub fn observe(&mut self, state: &GloveState, now: Instant, mut notice: impl FnMut(Notice)) {
+    /// Takes one frame received at `now` (any monotonic time, e.g. since the agent started); calls `notice` for what changed.
+    pub fn observe(&mut self, state: &GloveState, now: Duration, mut notice: impl FnMut(Notice)) {
         if !state.encoder.is_healthy() {
             self.encoder_fault_frames += 1;
         }
@@ -99,7 +99,7 @@ impl GloveMonitor {
         self.last_overruns = Some(count);
         self.overruns += u64::from(new);
         self.unreported_overruns += u64::from(new);
-        let due = self.last_report.is_none_or(|t| now.duration_since(t) >= OVERRUN_REPORT_INTERVAL);
+        let due = self.last_report.is_none_or(|t| now.saturating_sub(t) >= OVERRUN_REPORT_INTERVAL);
         if self.unreported_overruns > 0 && due {
             notice(Notice::Overruns {
                 new: self.unreported_overruns,
@@ -137,7 +137,7 @@ mod tests {
         }
     }
 
-    fn notices(m: &mut GloveMonitor, s: &GloveState, now: Instant) -> Vec<Notice> {
+    fn notices(m: &mut GloveMonitor, s: &GloveState, now: Duration) -> Vec<Notice> {
         let mut out = Vec::new();
         m.observe(s, now, |n| out.push(n));
         out
@@ -145,7 +145,7 @@ mod tests {
 
     #[test]
     fn encoder_faults_are_reported_when_they_appear_and_clear() {
-        let (mut m, t) = (GloveMonitor::default(), Instant::now());
+        let (mut m, t) = (GloveMonitor::default(), Duration::from_secs(100));
         let ok = EncoderStatus::default();
         let missing = EncoderStatus { magnet_missing: true, ..ok };
         assert_eq!(notices(&mut m, &state(ok, 0), t), []);
@@ -161,7 +161,7 @@ mod tests {
 
     #[test]
     fn overruns_are_summed_and_reported_at_most_every_ten_seconds() {
-        let (mut m, t) = (GloveMonitor::default(), Instant::now());
+        let (mut m, t) = (GloveMonitor::default(), Duration::from_secs(100));
         assert_eq!(notices(&mut m, &state(EncoderStatus::default(), 0), t), []);
         let first = notices(&mut m, &state(EncoderStatus::default(), 2), t);
         assert_eq!(first, [Notice::Overruns { new: 2, since_boot: 2, jitter_max_us: 40 }]);
@@ -177,7 +177,7 @@ mod tests {
     #[test]
     fn a_glove_that_boots_with_overruns_is_reported_at_once() {
         let mut m = GloveMonitor::default();
-        let n = notices(&mut m, &state(EncoderStatus::default(), 3), Instant::now());
+        let n = notices(&mut m, &state(EncoderStatus::default(), 3), Duration::ZERO);
         assert_eq!(n, [Notice::Overruns { new: 3, since_boot: 3, jitter_max_us: 40 }]);
     }
 }

@@ -33,10 +33,15 @@ impl PortOpener for SerialOpener {
         // Bytes that arrived before we opened belong to an earlier session.
         let _ = port.clear(serialport::ClearBuffer::Input);
         let mut writer = port.try_clone().map_err(io::Error::from)?;
-        writer.set_timeout(Duration::from_millis(20)).map_err(io::Error::from)?;
+        writer.set_timeout(WRITE_TIMEOUT).map_err(io::Error::from)?;
         Ok(GloveLink { reader: Box::new(port), writer: Box::new(writer) })
     }
 }
+
+/// The write timeout of the serial port: the longest a write (from Zenoh's feedback callback) waits for room in
+/// the port's buffer. A frame is 30 bytes, a few hundred microseconds of wire time at 1 Mbit/s; a port that stays
+/// full for a millisecond is not being drained, and the frame is counted as a write error.
+pub const WRITE_TIMEOUT: Duration = Duration::from_millis(1);
 
 /// True for the errors a read with a timeout returns when nothing arrived.
 pub fn is_timeout(e: &io::Error) -> bool {

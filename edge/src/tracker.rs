@@ -9,7 +9,9 @@
 use std::f64::consts::TAU;
 use std::time::{Duration, Instant};
 
-use dexmouse_net::telemetry::{AgentStats, HealthReporter};
+use dexmouse_net::AgentScaffold;
+use dexmouse_net::contracts::SimTrackerDescription;
+use dexmouse_net::telemetry::AgentStats;
 use dexmouse_net::{NetError, Qos, RigKeys, Shutdown, TypedPublisher, unix_now_ns};
 use dexmouse_protocol::net::{LinkState, WristPose};
 
@@ -95,18 +97,16 @@ pub fn run(
     config.validate()?;
     let keys = &config.keys;
     let mut publisher = TypedPublisher::<WristPose>::declare(session, &keys.wrist_pose(), Qos::State)?;
-    let mut health = HealthReporter::new(session, keys, AGENT)?;
-    let _clock = dexmouse_net::clock::serve_clock(session, keys, AGENT)?;
-    let described = serde_json::json!({
-        "agent": AGENT,
-        "source": "sim",
-        "rate_hz": config.rate_hz,
-        "center_m": config.center_m,
-        "amplitude_m": config.amplitude_m,
-        "period_s": config.period_s,
-        "version": env!("CARGO_PKG_VERSION"),
-    });
-    let _config = dexmouse_net::clock::serve_static(session, &keys.config(AGENT), described.to_string().into_bytes())?;
+    let description = SimTrackerDescription {
+        agent: AGENT.into(),
+        source: "sim".into(),
+        rate_hz: config.rate_hz,
+        center_m: config.center_m,
+        amplitude_m: config.amplitude_m,
+        period_s: config.period_s,
+        version: env!("CARGO_PKG_VERSION").into(),
+    };
+    let mut agent = AgentScaffold::start(session, keys, AGENT, &description)?;
     tracing::info!("simulated tracker for rig {:?} at {} Hz", keys.rig(), config.rate_hz);
     let period = Duration::from_secs_f64(1.0 / config.rate_hz);
     let start = Instant::now();
@@ -129,7 +129,7 @@ pub fn run(
         };
         let _ = publisher.put(&pose);
         let link = if tracked { LinkState::Up } else { LinkState::Stale };
-        health.tick(Instant::now(), link, || {
+        agent.health(Instant::now(), link, || {
             vec![("poses".into(), publisher.sequenced()), ("untracked".into(), untracked)]
         });
     }
@@ -137,8 +137,7 @@ pub fn run(
     stats.counters.insert("poses".into(), publisher.sequenced());
     stats.counters.insert("untracked".into(), untracked);
     stats.published.insert(publisher.key(), publisher.sequenced());
-    let (k, n) = health.published();
-    stats.published.insert(k, n);
+    agent.finish(&mut stats);
     Ok(stats)
 }
 

@@ -5,15 +5,16 @@ use std::io::{Read, Write};
 use std::os::unix::net::UnixStream;
 use std::path::Path;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
 
 use dexmouse_edge::port::{GloveLink, PortOpener};
 use dexmouse_edge::{EdgeConfig, EdgeError, run};
 use dexmouse_glove_sim::{SimGlove, SimGloveConfig, push_frame};
-use dexmouse_net::{RigKeys, Shutdown, ZenohArgs};
+use dexmouse_net::{RigKeys, Shutdown, ZenohArgs, subscribe};
 use dexmouse_protocol::PROTOCOL_VERSION;
 use dexmouse_protocol::link::GloveMessage;
+use dexmouse_protocol::net::GloveSample;
 
 /// Hands out one end of a socket pair; the test holds the other.
 struct SocketOpener(Option<UnixStream>);
@@ -76,20 +77,35 @@ fn corrupt_bytes_are_counted_and_the_stream_survives() {
         let mut glove = SimGlove::new(cfg).unwrap();
         dexmouse_glove_sim::run(&mut glove, &mut theirs, &glove_stop)
     });
+    // The edge runs until this session has received 150 of its glove samples (1.5 s of a 100 Hz glove on an idle
+    // machine; longer on a busy one), however long starting up took.
+    let session = session();
+    let published = Arc::new(AtomicU64::new(0));
+    let counter = published.clone();
+    let keys = RigKeys::new("garbage").unwrap();
+    let (_sub, _) = subscribe::<GloveSample, _>(&session, &keys.glove_state(), move |_| {
+        counter.fetch_add(1, Ordering::Relaxed);
+    })
+    .unwrap();
     let shutdown = Shutdown::new();
-    let timer = {
+    let stopper = {
         let shutdown = shutdown.clone();
         std::thread::spawn(move || {
-            std::thread::sleep(Duration::from_millis(1500));
+            let deadline = Instant::now() + Duration::from_secs(30);
+            while published.load(Ordering::Relaxed) < 150 && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(5));
+            }
             shutdown.trigger();
+            published.load(Ordering::Relaxed)
         })
     };
-    let stats = run(config("garbage"), &session(), &mut SocketOpener(Some(ours)), &shutdown).unwrap();
-    timer.join().unwrap();
+    let stats = run(config("garbage"), &session, &mut SocketOpener(Some(ours)), &shutdown).unwrap();
+    let received = stopper.join().unwrap();
     stop.store(true, Ordering::Relaxed);
     let sim = glove.join().unwrap();
     let c = |k: &str| stats.counters[k];
-    assert!(c("glove_frames") > 100, "{stats:?}");
+    assert!(received >= 150, "only {received} glove samples within 30 s: {stats:?}");
+    assert!(c("glove_frames") >= 150, "{stats:?}");
     assert!(c("frame_errors") + c("decode_errors") >= sim.garbage_bursts / 2, "{stats:?} {sim:?}");
     assert!(c("frame_errors") > 10);
     assert_eq!(c("seq_gaps"), 0, "no good frame was lost");

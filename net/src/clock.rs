@@ -180,26 +180,71 @@ pub fn query_all(
     Ok(out)
 }
 
-/// Sends one query to `key` (with `payload`, if any) and returns the first answer as JSON, or the answerer's error
-/// reply as text. `who` names the answerer in the errors ("no {who} answered on KEY within ...").
-pub fn ask_json(
+/// Why [`ask`] got no answer it could use.
+#[derive(Debug, thiserror::Error)]
+pub enum AskError {
+    /// Nothing answered within the timeout.
+    #[error("no {who} answered on {key} within {timeout:?}")]
+    NoReply {
+        /// Who was asked (`recorder`, `robot agent`).
+        who: String,
+        /// The key asked.
+        key: String,
+        /// How long it waited.
+        timeout: Duration,
+    },
+    /// The answerer refused, with this reason (its error reply, as text).
+    #[error("{0}")]
+    Refused(String),
+    /// The answer is not the JSON of the expected type.
+    #[error("the {who}'s answer on {key} does not decode: {source}")]
+    Decode {
+        /// Who answered.
+        who: String,
+        /// The key asked.
+        key: String,
+        /// Why it does not decode.
+        #[source]
+        source: serde_json::Error,
+    },
+    /// Zenoh could not send the query.
+    #[error("asking the {who} on {key}: {source}")]
+    Zenoh {
+        /// Who was asked.
+        who: String,
+        /// The key asked.
+        key: String,
+        /// Zenoh's error.
+        #[source]
+        source: zenoh::Error,
+    },
+}
+
+/// Sends one query to `key` (with `payload`, if any) and decodes the first answer as JSON of `T`; an error reply
+/// is [`AskError::Refused`] with its text. `who` names the answerer in the errors ("no {who} answered on KEY
+/// within ...").
+pub fn ask<T: serde::de::DeserializeOwned>(
     session: &zenoh::Session,
     key: &str,
     payload: Option<Vec<u8>>,
     timeout: Duration,
     who: &str,
-) -> Result<serde_json::Value, String> {
+) -> Result<T, AskError> {
     let mut get = session.get(key).timeout(timeout);
     if let Some(p) = payload {
         get = get.payload(p);
     }
-    let replies = get.wait().map_err(|e| format!("asking the {who}: {e}"))?;
+    let replies = get.wait().map_err(|source| AskError::Zenoh { who: who.to_owned(), key: key.to_owned(), source })?;
     match replies.recv_timeout(timeout) {
         Ok(Some(reply)) => match reply.result() {
-            Ok(sample) => serde_json::from_slice(&sample.payload().to_bytes()).map_err(|e| e.to_string()),
-            Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
+            Ok(sample) => serde_json::from_slice(&sample.payload().to_bytes()).map_err(|source| AskError::Decode {
+                who: who.to_owned(),
+                key: key.to_owned(),
+                source,
+            }),
+            Err(e) => Err(AskError::Refused(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned())),
         },
-        _ => Err(format!("no {who} answered on {key} within {timeout:?}")),
+        _ => Err(AskError::NoReply { who: who.to_owned(), key: key.to_owned(), timeout }),
     }
 }
 
@@ -217,5 +262,38 @@ mod tests {
         // An asymmetric path errs by half the asymmetry, bounded by half the round trip.
         let e = ClockEstimate::from_timestamps(0, 3_000_000, 3_000_000, 4_000_000);
         assert_eq!((e.offset_ns, e.rtt_ns), (1_000_000, 4_000_000));
+    }
+
+    #[test]
+    fn ask_decodes_the_answer_or_says_why_not() {
+        use crate::contracts::ModeReply;
+        use dexmouse_protocol::net::Mode;
+        let session = crate::ZenohArgs { no_multicast_scouting: true, ..Default::default() }.open().unwrap();
+        let t = Duration::from_secs(2);
+        let good = serde_json::to_vec(&ModeReply { mode: Mode::Teleop, previous: Mode::Attached }).unwrap();
+        let _good = serve_static(&session, "ask-test/good", good).unwrap();
+        let reply: ModeReply = ask(&session, "ask-test/good", None, t, "robot agent").unwrap();
+        assert_eq!(reply, ModeReply { mode: Mode::Teleop, previous: Mode::Attached });
+
+        let _bad = serve_static(&session, "ask-test/bad", br#"{"mode":"teleop"}"#.to_vec()).unwrap();
+        let e = ask::<ModeReply>(&session, "ask-test/bad", None, t, "robot agent").unwrap_err();
+        assert!(matches!(&e, AskError::Decode { key, .. } if key == "ask-test/bad"), "{e}");
+        assert!(e.to_string().contains("missing field `previous`"), "{e}");
+
+        let _refuses = session
+            .declare_queryable("ask-test/refuses")
+            .callback(|q| {
+                let _ = q.reply_err("no episode is recording").wait();
+            })
+            .wait()
+            .unwrap();
+        let e = ask::<ModeReply>(&session, "ask-test/refuses", None, t, "recorder").unwrap_err();
+        assert!(matches!(&e, AskError::Refused(r) if r == "no episode is recording"), "{e}");
+
+        let short = Duration::from_millis(200);
+        let e = ask::<ModeReply>(&session, "ask-test/nobody", None, short, "recorder").unwrap_err();
+        assert!(matches!(&e, AskError::NoReply { key, timeout, .. } if key == "ask-test/nobody" && *timeout == short));
+        assert_eq!(e.to_string(), "no recorder answered on ask-test/nobody within 200ms");
+        let _ = session.close().wait();
     }
 }

@@ -10,7 +10,7 @@
 //! | `dexmouse/<rig>/arm/state` | `ArmState` | robot, at its state rate (100 Hz) |
 //! | `dexmouse/<rig>/robot/mode` | `RobotMode` | robot, on change and once a second |
 //! | `dexmouse/<rig>/robot/set-mode` | queryable: `?to=attached\|teleop\|hold` → JSON | robot |
-//! | `dexmouse/<rig>/camera/<name>` | `CameraFrame` | edge (cameras) |
+//! | `dexmouse/<rig>/camera/<name>` | `CameraFrame` | a `camera` agent (none ships yet; the recorder records the key) |
 //! | `dexmouse/<rig>/health/<agent>` | `Health` | every agent, once a second |
 //! | `dexmouse/<rig>/clock/<agent>` | queryable: `ClockRequest` → `ClockReply` | every agent |
 //! | `dexmouse/<rig>/config/<agent>` | queryable: the agent's configuration as JSON | every agent |
@@ -135,7 +135,7 @@ pub fn publisher_of(stream: &str) -> Option<&str> {
     match stream {
         "glove/state" => Some("edge"),
         "wrist/pose" => Some("tracker"),
-        s if s.starts_with("camera/") => Some("edge"),
+        s if s.starts_with("camera/") => Some("camera"),
         "glove/feedback" | "hand/command" | "hand/state" | "arm/state" | "robot/mode" => Some("robot"),
         _ => stream.strip_prefix("health/"),
     }
@@ -155,7 +155,7 @@ mod tests {
         assert_eq!(k.stream("dexmouse/lab-2/hand/state"), None);
         assert_eq!(publisher_of("glove/state"), Some("edge"));
         assert_eq!(publisher_of("health/recorder"), Some("recorder"));
-        assert_eq!(publisher_of("camera/left"), Some("edge"));
+        assert_eq!(publisher_of("camera/left"), Some("camera"));
         assert_eq!(publisher_of("other/stream"), None);
         for bad in ["", "a/b", "a*", "with space", "x?y"] {
             assert!(RigKeys::new(bad).is_err(), "{bad:?}");

@@ -9,15 +9,22 @@
 //! - [`telemetry`]: counters, latency histograms, the once-a-second health report, and the stats file an agent
 //!   writes when it stops.
 //! - [`shutdown`]: the shutdown signal every `run` function takes.
-//! - [`clock`]: clock probes: every agent answers on its own key; a peer estimates offset and round trip.
+//! - [`agent`]: the scaffold every agent declares: health, clock and configuration under its name.
+//! - [`clock`]: clock probes: every agent answers on its own key; a peer estimates offset and round trip. Also
+//!   static replies and [`clock::ask`], one typed JSON query.
+//! - [`contracts`]: the JSON replies of queryables (`hand/info`, `config/<agent>`, modes, episodes) and the names
+//!   in every agent's stats, as serde types shared by producer and reader.
 
+pub mod agent;
 pub mod clock;
+pub mod contracts;
 pub mod keys;
 pub mod session;
 pub mod shutdown;
 pub mod telemetry;
 pub mod typed;
 
+pub use agent::AgentScaffold;
 pub use keys::RigKeys;
 pub use session::ZenohArgs;
 pub use shutdown::Shutdown;

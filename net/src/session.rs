@@ -1,8 +1,9 @@
 //! The network flags every agent takes, and opening a Zenoh session from them.
 //!
-//! Flags are applied on top of the configuration file in this order: `--mode`, `--listen`, `--connect`,
-//! `--no-multicast-scouting`. With none of them an agent is a Zenoh peer with Zenoh's defaults (multicast
-//! scouting on), which is what a single-machine lab wants; `deploy/zenoh/` has configurations for real rigs.
+//! The configuration starts from the `--zenoh-config` file if one is given, else from Zenoh's defaults with
+//! [`TUNING`] applied; the flags are applied on top in this order: `--mode`, `--listen`, `--connect`,
+//! `--no-multicast-scouting`. With no file and no flags an agent is a Zenoh peer with multicast scouting on, which is
+//! what a single-machine lab wants; `deploy/zenoh/` has configurations for real rigs (they carry the same tuning).
 
 use std::path::PathBuf;
 
@@ -10,15 +11,37 @@ use zenoh::Wait;
 
 use crate::NetError;
 
+/// Zenoh's modes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ZenohMode {
+    /// Talks to peers directly (and routes for no one).
+    Peer,
+    /// Talks only through the router it connects to.
+    Client,
+    /// Routes for its clients and peers.
+    Router,
+}
+
+impl ZenohMode {
+    /// The mode's name in a Zenoh configuration.
+    pub fn name(self) -> &'static str {
+        match self {
+            ZenohMode::Peer => "peer",
+            ZenohMode::Client => "client",
+            ZenohMode::Router => "router",
+        }
+    }
+}
+
 /// The common Zenoh flags, flattened into every agent's arguments.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct ZenohArgs {
     /// A Zenoh configuration file (JSON5); the flags below override it.
     #[arg(long = "zenoh-config", value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
-    /// Zenoh mode: peer, client or router.
-    #[arg(long, value_name = "MODE")]
-    pub mode: Option<String>,
+    /// Zenoh mode.
+    #[arg(long, value_enum, value_name = "MODE")]
+    pub mode: Option<ZenohMode>,
     /// Endpoints to connect to, e.g. tcp/192.168.1.10:7447 (repeatable or comma-separated).
     #[arg(long, value_name = "ENDPOINT", value_delimiter = ',')]
     pub connect: Vec<String>,
@@ -31,22 +54,26 @@ pub struct ZenohArgs {
 }
 
 impl ZenohArgs {
-    /// The Zenoh configuration these flags describe.
+    /// The Zenoh configuration these flags describe: the file's, or Zenoh's defaults with [`TUNING`], then the
+    /// flags.
     pub fn to_config(&self) -> Result<zenoh::Config, NetError> {
         let mut config = match &self.zenoh_config {
             Some(path) => {
                 zenoh::Config::from_file(path).map_err(|e| NetError::Config(format!("{}: {e}", path.display())))?
             }
-            None => zenoh::Config::default(),
+            None => {
+                let mut config = zenoh::Config::default();
+                for (key, value) in TUNING {
+                    config.insert_json5(key, value).map_err(|e| NetError::Config(format!("{key} = {value}: {e}")))?;
+                }
+                config
+            }
         };
         let mut set = |key: &str, value: String| {
             config.insert_json5(key, &value).map_err(|e| NetError::Config(format!("{key} = {value}: {e}")))
         };
-        if let Some(mode) = &self.mode {
-            if !["peer", "client", "router"].contains(&mode.as_str()) {
-                return Err(NetError::Config(format!("--mode {mode:?}: expected peer, client or router")));
-            }
-            set("mode", format!("{mode:?}"))?;
+        if let Some(mode) = self.mode {
+            set("mode", format!("{:?}", mode.name()))?;
         }
         if !self.listen.is_empty() {
             set("listen/endpoints", json_list(&self.listen))?;
@@ -72,8 +99,8 @@ impl ZenohArgs {
         if let Some(path) = &self.zenoh_config {
             args.extend(["--zenoh-config".to_owned(), path.display().to_string()]);
         }
-        if let Some(mode) = &self.mode {
-            args.extend(["--mode".to_owned(), mode.clone()]);
+        if let Some(mode) = self.mode {
+            args.extend(["--mode".to_owned(), mode.name().to_owned()]);
         }
         for e in &self.connect {
             args.extend(["--connect".to_owned(), e.clone()]);
@@ -88,12 +115,19 @@ impl ZenohArgs {
     }
 }
 
-/// What the agents change from Zenoh's defaults when no configuration file is given (the files in `deploy/zenoh/`
-/// carry the same settings). The real-time and interactive-high queues (control and state streams) hold 8 batches
-/// instead of 2, and a message waits up to 20 ms instead of 1 ms for a free batch before it is dropped: on a loaded
-/// machine Zenoh's transmit task can be descheduled for longer than that, which otherwise drops samples although
-/// nothing is congested (measured in BENCHMARKS.md: a 1 kHz load lost 7–13 of 135 600 samples a minute with smaller
-/// settings, none with these). A put waits only while the transport is stalled, never in steady state.
+/// What [`ZenohArgs::to_config`] changes from Zenoh's defaults when no configuration file is given (the files in
+/// `deploy/zenoh/` carry the same settings; a file given with `--zenoh-config` is used as it is). The real-time and
+/// interactive-high queues (control and state streams) hold 8 batches instead of 2, and a message waits up to 20 ms
+/// instead of 1 ms for a free batch before it is dropped.
+///
+/// In Zenoh 1.10 every express sample takes a batch of its own, so at 1 kHz two batches are 2 ms of samples, and a
+/// sample that finds no free batch after `wait_before_drop` is dropped and marks the queue congested: until the
+/// transmit task frees a batch, every further sample of that priority is dropped at once. The transmit task is one
+/// thread per process (`ZRuntime::TX`), so a process descheduled for about 3 ms on a loaded machine lost samples
+/// although nothing was congested; with these settings it takes 28 ms. Measured in BENCHMARKS.md ("Sustained 1 kHz"):
+/// a 60 s demo at 1 kHz beside two CPU-bound processes lost 2405 glove samples between edge and robot and 5831
+/// samples on the way to the recorder with Zenoh's defaults, and 1 and 0 with these. The cost: a put waits (up to
+/// 20 ms) while its queue is full, never in steady state; a publisher with several subscribers waits for the slowest.
 pub const TUNING: &[(&str, &str)] = &[
     ("transport/link/tx/queue/size/real_time", "8"),
     ("transport/link/tx/queue/size/interactive_high", "8"),
@@ -111,7 +145,7 @@ mod tests {
     #[test]
     fn flags_land_in_the_config() {
         let args = ZenohArgs {
-            mode: Some("client".into()),
+            mode: Some(ZenohMode::Client),
             connect: vec!["tcp/127.0.0.1:7447".into()],
             listen: vec!["tcp/127.0.0.1:0".into()],
             no_multicast_scouting: true,
@@ -125,9 +159,35 @@ mod tests {
     }
 
     #[test]
+    fn the_tuning_applies_without_a_file_and_a_file_wins() {
+        let c = ZenohArgs::default().to_config().unwrap();
+        for (key, value) in TUNING {
+            assert_eq!(c.get_json(key).unwrap(), *value, "{key}");
+        }
+        let path = std::env::temp_dir().join(format!("dexmouse-session-{}.json5", std::process::id()));
+        std::fs::write(&path, "{ transport: { link: { tx: { queue: { size: { real_time: 3 } } } } } }").unwrap();
+        let from_file = ZenohArgs { zenoh_config: Some(path.clone()), ..Default::default() }.to_config().unwrap();
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!(from_file.get_json("transport/link/tx/queue/size/real_time").unwrap(), "3");
+        // Nothing of the tuning is added to a file's settings: its other keys keep Zenoh's defaults.
+        assert_eq!(
+            from_file.get_json("transport/link/tx/queue/congestion_control/drop/wait_before_drop").unwrap(),
+            "1000"
+        );
+    }
+
+    #[test]
     fn bad_flags_and_files_are_clear_errors() {
-        let bad_mode = ZenohArgs { mode: Some("server".into()), ..Default::default() };
-        assert!(bad_mode.to_config().unwrap_err().to_string().contains("server"));
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            zenoh: ZenohArgs,
+        }
+        let bad_mode = Cli::try_parse_from(["x", "--mode", "server"]).err().unwrap().to_string();
+        assert!(bad_mode.contains("server") && bad_mode.contains("peer, client, router"), "{bad_mode}");
+        let router = Cli::try_parse_from(["x", "--mode", "router"]).unwrap();
+        assert_eq!(router.zenoh.to_config().unwrap().get_json("mode").unwrap(), "\"router\"");
         let bad_endpoint = ZenohArgs { connect: vec!["nonsense".into()], ..Default::default() };
         assert!(bad_endpoint.to_config().is_err());
         let missing = ZenohArgs { zenoh_config: Some("/nonexistent/z.json5".into()), ..Default::default() };

@@ -10,95 +10,141 @@ use serde::{Deserialize, Serialize};
 use crate::typed::{Qos, TypedPublisher};
 use crate::{NetError, RigKeys};
 
-/// A latency histogram with fixed memory: 1 µs buckets to 2 ms, 10 µs to 20 ms, 100 µs to 200 ms, then one
-/// overflow bucket. Recording is O(1); percentiles are exact to the bucket width.
+/// Integer counts in an HDR histogram with 3 significant digits over `0..=high`, and the exact largest value.
 #[derive(Debug, Clone)]
-pub struct LatencyHistogram {
-    buckets: Vec<u64>,
-    count: u64,
-    max_us: u64,
+struct Counts {
+    hist: hdrhistogram::Histogram<u64>,
+    max: u64,
 }
 
-const FINE: u64 = 2_000;
-const MEDIUM: u64 = 20_000;
-const COARSE: u64 = 200_000;
-const BUCKETS: usize = (FINE + (MEDIUM - FINE) / 10 + (COARSE - MEDIUM) / 100 + 1) as usize;
+impl Counts {
+    const SIGNIFICANT_DIGITS: u8 = 3;
+
+    fn new(high: u64) -> Self {
+        let hist = hdrhistogram::Histogram::new_with_bounds(1, high.max(2), Self::SIGNIFICANT_DIGITS)
+            .expect("1 ≤ high/2 and 3 significant digits are valid bounds");
+        Self { hist, max: 0 }
+    }
+
+    fn record(&mut self, value: u64) {
+        self.hist.saturating_record(value);
+        self.max = self.max.max(value);
+    }
+
+    fn count(&self) -> u64 {
+        self.hist.len()
+    }
+
+    /// The highest value equivalent to the `q`-quantile's bucket, at most the largest recorded value; the
+    /// largest recorded value for the top bucket, where values above `high` are counted.
+    fn quantile(&self, q: f64) -> Option<u64> {
+        if self.hist.is_empty() {
+            return None;
+        }
+        let v = self.hist.value_at_quantile(q.clamp(0.0, 1.0));
+        Some(if v >= self.hist.high() { self.max } else { v.min(self.max) })
+    }
+}
+
+/// A latency histogram with fixed memory (about 120 KiB): an HDR histogram (`hdrhistogram`) of whole
+/// microseconds with 3 significant digits up to [`LatencyHistogram::HIGH_US`], plus the exact largest latency.
+///
+/// Recording is O(1). A quantile is the highest value of its bucket, capped at the largest recorded latency: exact
+/// below 2048 µs, and beyond never below the true value and at most 0.1 % above it. Latencies above `HIGH_US` are
+/// counted in the top bucket, which reports the largest.
+#[derive(Debug, Clone)]
+pub struct LatencyHistogram(Counts);
 
 impl Default for LatencyHistogram {
     fn default() -> Self {
-        Self { buckets: vec![0; BUCKETS], count: 0, max_us: 0 }
+        Self(Counts::new(Self::HIGH_US))
     }
 }
 
 impl LatencyHistogram {
-    fn bucket(us: u64) -> usize {
-        (if us < FINE {
-            us
-        } else if us < MEDIUM {
-            FINE + (us - FINE) / 10
-        } else if us < COARSE {
-            FINE + (MEDIUM - FINE) / 10 + (us - MEDIUM) / 100
-        } else {
-            BUCKETS as u64 - 1
-        }) as usize
-    }
-
-    fn bucket_floor_us(b: usize) -> u64 {
-        let b = b as u64;
-        let medium_start = FINE;
-        let coarse_start = FINE + (MEDIUM - FINE) / 10;
-        if b < medium_start {
-            b
-        } else if b < coarse_start {
-            FINE + (b - medium_start) * 10
-        } else {
-            MEDIUM + (b - coarse_start) * 100
-        }
-    }
+    /// The largest latency resolved to 3 significant digits: 10 s.
+    pub const HIGH_US: u64 = 10_000_000;
 
     /// Records one latency in microseconds.
     pub fn record_us(&mut self, us: u64) {
-        self.buckets[Self::bucket(us)] += 1;
-        self.count += 1;
-        self.max_us = self.max_us.max(us);
+        self.0.record(us);
     }
 
-    /// Records the latency from `from_ns` to `to_ns` (both Unix-epoch ns); a negative span (clocks disagree)
-    /// records as 0.
+    /// Records the latency from `from_ns` to `to_ns` (both Unix-epoch ns), in whole µs; a negative span (clocks
+    /// disagree) records as 0.
     pub fn record_span_ns(&mut self, from_ns: u64, to_ns: u64) {
         self.record_us(to_ns.saturating_sub(from_ns) / 1000);
     }
 
     /// How many latencies were recorded.
     pub fn count(&self) -> u64 {
-        self.count
+        self.0.count()
     }
 
-    /// The `q`-quantile (0..=1) in microseconds (the lower edge of its bucket), or `None` when empty.
+    /// The `q`-quantile (0..=1) in microseconds (see the type's accuracy), or `None` when empty.
     pub fn quantile_us(&self, q: f64) -> Option<u64> {
-        if self.count == 0 {
-            return None;
-        }
-        let rank = ((q.clamp(0.0, 1.0) * self.count as f64).ceil() as u64).max(1);
-        let mut seen = 0;
-        for (b, &n) in self.buckets.iter().enumerate() {
-            seen += n;
-            if seen >= rank {
-                return Some(if b == BUCKETS - 1 { self.max_us } else { Self::bucket_floor_us(b) });
-            }
-        }
-        Some(self.max_us)
+        self.0.quantile(q)
     }
 
-    /// p50, p90, p99 and max.
+    /// p50, p90, p99 and the exact max.
     pub fn summary(&self) -> LatencySummary {
         LatencySummary {
-            count: self.count,
+            count: self.count(),
             p50_us: self.quantile_us(0.5).unwrap_or(0),
             p90_us: self.quantile_us(0.9).unwrap_or(0),
             p99_us: self.quantile_us(0.99).unwrap_or(0),
-            max_us: self.max_us,
+            max_us: self.0.max,
         }
+    }
+}
+
+/// A histogram of non-negative `f64` values (a duration in µs, a distance in mm) with fixed memory: the values
+/// are counted as whole multiples of `resolution` in an HDR histogram with 3 significant digits up to `high`,
+/// plus the exact largest value.
+///
+/// A quantile is the highest value of its bucket, capped at the largest recorded value: never below the true value
+/// (once rounded to `resolution`), and at most 0.1 % above it. Values above `high` are counted in the top bucket,
+/// which reports the largest. Non-finite values are not recorded; negative ones are recorded as 0.
+#[derive(Debug, Clone)]
+pub struct ValueHistogram {
+    counts: Counts,
+    resolution: f64,
+}
+
+impl ValueHistogram {
+    /// A histogram that resolves `resolution` (for example 0.001 to count µs as ns) up to `high` (in the values'
+    /// unit); its memory grows with the logarithm of `high / resolution` (about 200 KiB for 10¹⁰).
+    ///
+    /// # Panics
+    /// If `resolution` is not positive and finite, or `high / resolution` is not below 2⁶³.
+    pub fn new(resolution: f64, high: f64) -> Self {
+        assert!(resolution.is_finite() && resolution > 0.0, "resolution must be positive: {resolution}");
+        let high_counts = (high / resolution).ceil();
+        assert!(high_counts < 2f64.powi(63), "high / resolution too large: {high_counts}");
+        Self { counts: Counts::new(high_counts as u64), resolution }
+    }
+
+    /// Records one value (non-finite values are skipped).
+    pub fn record(&mut self, value: f64) {
+        if value.is_finite() {
+            // `as` saturates: negative values count as 0, huge ones as u64::MAX (the top bucket).
+            self.counts.record((value / self.resolution).round() as u64);
+        }
+    }
+
+    /// How many values were recorded.
+    pub fn count(&self) -> u64 {
+        self.counts.count()
+    }
+
+    /// The `q`-quantile (0..=1), or `None` when empty.
+    pub fn quantile(&self, q: f64) -> Option<f64> {
+        self.counts.quantile(q).map(|n| n as f64 * self.resolution)
+    }
+
+    /// The largest recorded value (to `resolution`), or `None` when empty.
+    pub fn max(&self) -> Option<f64> {
+        (self.count() > 0).then_some(self.counts.max as f64 * self.resolution)
     }
 }
 
@@ -149,6 +195,30 @@ impl AgentStats {
         std::fs::write(path, json).map_err(|source| NetError::Io { path: path.display().to_string(), source })
     }
 
+    /// The counter `name`; a missing one is an error naming the agent and the counter.
+    pub fn counter(&self, name: &str) -> Result<u64, MissingStat> {
+        self.counters.get(name).copied().ok_or_else(|| self.missing(StatKind::Counter, name))
+    }
+
+    /// The value `name`; a missing one is an error naming the agent and the value.
+    pub fn value(&self, name: &str) -> Result<f64, MissingStat> {
+        self.values.get(name).copied().ok_or_else(|| self.missing(StatKind::Value, name))
+    }
+
+    /// The latency summary `name`; a missing one is an error naming the agent and the latency.
+    pub fn latency_summary(&self, name: &str) -> Result<LatencySummary, MissingStat> {
+        self.latency.get(name).copied().ok_or_else(|| self.missing(StatKind::Latency, name))
+    }
+
+    /// The note `name`; a missing one is an error naming the agent and the note.
+    pub fn note(&self, name: &str) -> Result<&str, MissingStat> {
+        self.notes.get(name).map(String::as_str).ok_or_else(|| self.missing(StatKind::Note, name))
+    }
+
+    fn missing(&self, kind: StatKind, name: &str) -> MissingStat {
+        MissingStat { agent: self.agent.clone(), kind, name: name.to_owned() }
+    }
+
     /// Reads a stats file.
     pub fn read(path: &Path) -> Result<Self, NetError> {
         let bytes = std::fs::read(path).map_err(|source| NetError::Io { path: path.display().to_string(), source })?;
@@ -157,6 +227,42 @@ impl AgentStats {
             source: std::io::Error::new(std::io::ErrorKind::InvalidData, e),
         })
     }
+}
+
+/// Which map of [`AgentStats`] an entry is in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StatKind {
+    /// [`AgentStats::counters`].
+    Counter,
+    /// [`AgentStats::values`].
+    Value,
+    /// [`AgentStats::latency`].
+    Latency,
+    /// [`AgentStats::notes`].
+    Note,
+}
+
+impl std::fmt::Display for StatKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            StatKind::Counter => "counter",
+            StatKind::Value => "value",
+            StatKind::Latency => "latency",
+            StatKind::Note => "note",
+        })
+    }
+}
+
+/// An entry a reader of [`AgentStats`] needs is not there.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("the {agent}'s stats have no {kind} {name:?}")]
+pub struct MissingStat {
+    /// The agent whose stats they are.
+    pub agent: String,
+    /// Which map.
+    pub kind: StatKind,
+    /// The entry's name.
+    pub name: String,
 }
 
 /// The process's peak resident set size in MiB, where the OS reports it (Linux).
@@ -220,28 +326,68 @@ mod tests {
     use super::*;
 
     #[test]
-    fn quantiles_are_exact_to_the_bucket() {
+    fn quantiles_are_within_three_significant_digits() {
         let mut h = LatencyHistogram::default();
         assert_eq!(h.quantile_us(0.5), None);
+        assert_eq!(h.summary(), LatencySummary::default());
         for us in 1..=1000 {
             h.record_us(us);
         }
+        assert_eq!(h.count(), 1000);
+        // Below 2048 every µs has its own bucket: exact.
         assert_eq!(h.quantile_us(0.5), Some(500));
         assert_eq!(h.quantile_us(0.99), Some(990));
         assert_eq!(h.quantile_us(1.0), Some(1000));
+        assert_eq!(h.quantile_us(0.0), Some(1));
         h.record_us(15_555);
         h.record_us(150_555);
-        h.record_us(5_000_000);
-        assert_eq!(h.quantile_us(1.0), Some(5_000_000));
-        assert_eq!(h.summary().max_us, 5_000_000);
+        h.record_us(50_000_000); // above HIGH_US: the top bucket, reported as the exact max
+        assert_eq!(h.quantile_us(1.0), Some(50_000_000));
+        assert_eq!(h.summary().max_us, 50_000_000);
+        assert_eq!(h.summary().count, 1003);
+
+        // Above 2048 µs: the bucket's highest value, never below the latency and within 0.1 % above it, and
+        // never above the largest latency recorded.
+        for us in [2_049u64, 15_555, 150_555, 1_234_567, 9_999_999] {
+            let mut h = LatencyHistogram::default();
+            h.record_us(us);
+            h.record_us(us + 1);
+            let p50 = h.quantile_us(0.5).unwrap();
+            assert!(p50 >= us && p50 <= us + us / 1000, "{us} µs reported as {p50}");
+            assert_eq!(h.quantile_us(1.0), Some(us + 1));
+        }
         let mut h = LatencyHistogram::default();
         h.record_us(15_555);
-        assert_eq!(h.quantile_us(0.5), Some(15_550));
-        let mut h = LatencyHistogram::default();
-        h.record_us(150_555);
-        assert_eq!(h.quantile_us(0.5), Some(150_500));
+        assert_eq!(h.quantile_us(0.5), Some(15_555), "capped at the max");
         h.record_span_ns(10, 5);
-        assert_eq!(h.quantile_us(0.0), Some(0));
+        assert_eq!(h.quantile_us(0.0), Some(0), "a negative span records as 0");
+        h.record_span_ns(1_000, 2_000_999);
+        assert_eq!(h.summary().max_us, 15_555);
+        assert_eq!(h.count(), 3);
+    }
+
+    #[test]
+    fn value_histogram_scales_and_skips_non_finite_values() {
+        let mut h = ValueHistogram::new(0.001, 1e7);
+        assert_eq!((h.quantile(0.5), h.max()), (None, None));
+        h.record(f64::NAN);
+        h.record(f64::INFINITY);
+        assert_eq!(h.count(), 0);
+        for i in 1..=1000 {
+            h.record(f64::from(i) * 0.5); // 0.5 ..= 500.0
+        }
+        h.record(-3.0);
+        assert_eq!(h.count(), 1001);
+        assert_eq!(h.quantile(0.0), Some(0.0), "negative values count as 0");
+        let p50 = h.quantile(0.5).unwrap();
+        assert!((250.0..=250.0 * 1.001).contains(&p50), "p50 {p50}");
+        let p99 = h.quantile(0.99).unwrap();
+        assert!((495.0..=495.0 * 1.001).contains(&p99), "p99 {p99}");
+        assert_eq!(h.quantile(1.0), Some(500.0));
+        assert_eq!(h.max(), Some(500.0));
+        h.record(1e9); // above high
+        assert_eq!(h.max(), Some(1e9));
+        assert_eq!(h.quantile(1.0), Some(1e9));
     }
 
     #[test]

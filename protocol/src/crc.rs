@@ -1,28 +1,15 @@
 //! CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor), the serial link's frame check.
+//! The `crc` crate's catalogue calls it CRC-16/IBM-3740.
 //!
 //! Check value: `crc16(b"123456789") == 0x29B1`.
 
-const TABLE: [u16; 256] = make_table();
-
-const fn make_table() -> [u16; 256] {
-    let mut table = [0u16; 256];
-    let mut i = 0;
-    while i < 256 {
-        let mut crc = (i as u16) << 8;
-        let mut bit = 0;
-        while bit < 8 {
-            crc = if crc & 0x8000 != 0 { (crc << 1) ^ 0x1021 } else { crc << 1 };
-            bit += 1;
-        }
-        table[i] = crc;
-        i += 1;
-    }
-    table
-}
+/// CRC-16/CCITT-FALSE from the `crc` crate. Its 256-entry table is computed at compile time and, being a
+/// `static`, lives once in read-only memory (a `const` could be copied to the stack at each use); nothing allocates.
+static CRC: crc::Crc<u16> = crc::Crc::<u16>::new(&crc::CRC_16_IBM_3740);
 
 /// CRC-16/CCITT-FALSE of `data`.
 pub fn crc16(data: &[u8]) -> u16 {
-    data.iter().fold(0xFFFF, |crc, &b| (crc << 8) ^ TABLE[usize::from((crc >> 8) as u8 ^ b)])
+    CRC.checksum(data)
 }
 
 #[cfg(test)]

@@ -260,14 +260,19 @@ mod tests {
     }
 
     #[test]
+    fn frame_bytes_are_pinned() {
+        // The wire bytes, CRC included, of the glove's hello and the host's hello (see link.rs): a new CRC
+        // implementation must produce exactly these.
+        assert_eq!(frame(&[0, 7, 1, 2, 3, 1, 100]), [0x01, 0x09, 0x07, 0x01, 0x02, 0x03, 0x01, 0x64, 0xF5, 0x38, 0x00]);
+        assert_eq!(frame(&[0, 1]), [0x01, 0x04, 0x01, 0x2E, 0x0D, 0x00]);
+    }
+
+    #[test]
     fn arbitrary_bytes_never_panic() {
-        let mut x: u32 = 0x1234_5678;
+        let mut rng = fastrand::Rng::with_seed(0x1234_5678);
         let mut dec = FrameDecoder::new();
         for _ in 0..200_000 {
-            x ^= x << 13;
-            x ^= x >> 17;
-            x ^= x << 5;
-            let b = [(x & 0xFF) as u8 % 5]; // many zeros and small codes
+            let b = [rng.u8(..5)]; // many zeros and small codes
             let _ = dec.push(&b);
         }
     }

@@ -3,16 +3,58 @@
 //!
 //! A query on `dexmouse/<rig>/recorder/episode` carries its command as JSON in the payload
 //! (`{"action": "start", "task": "pick ball"}`) or as selector parameters (`?action=stop`); the recorder answers with
-//! JSON (`{"ok": true, "episode": 3, ...}`) once the command has been carried out, or with an error saying why not.
+//! an [`EpisodeReply`] as JSON (`{"episode": 3, "task": ..., "file": ...}`) once the command has been carried out,
+//! or with an error reply saying why not ([`ControlError`]).
 
+use std::path::Path;
 use std::sync::mpsc::Sender;
 use std::time::Duration;
 
+use dexmouse_net::clock::AskError;
+pub use dexmouse_net::contracts::EpisodeReply;
 use dexmouse_net::zenoh::Wait;
 use dexmouse_net::{NetError, RigKeys};
 use serde::{Deserialize, Serialize};
 
+use crate::RecorderError;
 use crate::episode::Outcome;
+
+/// Why an episode command was not carried out.
+#[derive(Debug, thiserror::Error)]
+pub enum ControlError {
+    /// The query's payload is not an episode command.
+    #[error("bad episode command: {0}")]
+    BadCommand(#[source] serde_json::Error),
+    /// The query has neither a payload nor an `action` parameter.
+    #[error("an episode command needs an action")]
+    NoAction,
+    /// Start while an episode is recording.
+    #[error("episode {0} is already recording")]
+    AlreadyRecording(u64),
+    /// Stop while no episode is recording.
+    #[error("no episode is recording")]
+    NotRecording,
+    /// Discard with neither a current nor a finished episode.
+    #[error("no episode to discard")]
+    NothingToDiscard,
+    /// Mark with neither a current nor a finished episode.
+    #[error("no episode to mark")]
+    NothingToMark,
+    /// Writing the episode or the index failed.
+    #[error(transparent)]
+    Recorder(#[from] RecorderError),
+}
+
+impl ControlError {
+    /// As the recorder's error, for a command the recorder gives itself (the first episode, the last one at
+    /// shutdown): a write failure as it is, any other reason as an error about the dataset folder `dir`.
+    pub fn into_recorder_error(self, dir: &Path) -> RecorderError {
+        match self {
+            ControlError::Recorder(e) => e,
+            other => RecorderError::Io { path: dir.display().to_string(), reason: other.to_string() },
+        }
+    }
+}
 
 /// What the recorder is asked to do.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -50,36 +92,44 @@ pub struct Request {
 }
 
 impl Request {
-    /// Answers the request: JSON on success, the reason on failure (logged for terminal commands).
-    pub fn answer(self, result: Result<serde_json::Value, String>) {
+    /// Answers the request: the reply as JSON on success, the reason on failure (logged for terminal commands).
+    pub fn answer(self, result: Result<EpisodeReply, ControlError>) {
+        // An EpisodeReply always serializes (numbers and strings).
+        let json = |r: &EpisodeReply| serde_json::to_string(r).unwrap_or_default();
         match (self.query, result) {
-            (Some(q), Ok(v)) => {
-                let _ = q.reply(q.key_expr().clone(), v.to_string()).wait();
+            (Some(q), Ok(r)) => {
+                let _ = q.reply(q.key_expr().clone(), json(&r)).wait();
             }
             (Some(q), Err(e)) => {
-                let _ = q.reply_err(e).wait();
+                let _ = q.reply_err(e.to_string()).wait();
             }
-            (None, Ok(v)) => tracing::info!("{v}"),
+            (None, Ok(r)) => tracing::info!("{}", json(&r)),
             (None, Err(e)) => tracing::warn!("{e}"),
         }
     }
 }
 
-fn parse(query: &dexmouse_net::zenoh::query::Query) -> Result<Command, String> {
-    if let Some(payload) = query.payload() {
-        let bytes = payload.to_bytes();
-        if !bytes.is_empty() {
-            return serde_json::from_slice(&bytes).map_err(|e| format!("bad episode command: {e}"));
+fn parse(query: &dexmouse_net::zenoh::query::Query) -> Result<Command, ControlError> {
+    let payload = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+    let params = query.parameters();
+    parse_command(&payload, |name| params.get(name))
+}
+
+/// The command in a query's `payload` (JSON), or else in its selector parameters (`param(name)`).
+fn parse_command<'a>(payload: &[u8], param: impl Fn(&str) -> Option<&'a str>) -> Result<Command, ControlError> {
+    if !payload.is_empty() {
+        return serde_json::from_slice(payload).map_err(ControlError::BadCommand);
+    }
+    let action = param("action").ok_or(ControlError::NoAction)?;
+    // The parameters as the command's JSON object, so both forms are read by the same serde definition.
+    let mut object = serde_json::Map::new();
+    object.insert("action".into(), action.into());
+    for name in ["task", "outcome"] {
+        if let Some(v) = param(name) {
+            object.insert(name.into(), v.into());
         }
     }
-    let params = query.parameters();
-    let action = params.get("action").ok_or("an episode command needs an action")?;
-    let json = serde_json::json!({
-        "action": action,
-        "task": params.get("task"),
-        "outcome": params.get("outcome"),
-    });
-    serde_json::from_value(json).map_err(|e| format!("bad episode command: {e}"))
+    serde_json::from_value(object.into()).map_err(ControlError::BadCommand)
 }
 
 /// Declares the episode control queryable; commands go to `tx`.
@@ -96,7 +146,7 @@ pub fn serve(
                 let _ = tx.send(Request { command, query: Some(query) });
             }
             Err(e) => {
-                let _ = query.reply_err(e).wait();
+                let _ = query.reply_err(e.to_string()).wait();
             }
         })
         .wait()
@@ -109,9 +159,10 @@ pub fn send(
     keys: &RigKeys,
     command: &Command,
     timeout: Duration,
-) -> Result<serde_json::Value, String> {
-    let payload = serde_json::to_vec(command).map_err(|e| e.to_string())?;
-    dexmouse_net::clock::ask_json(session, &keys.episode_control(), Some(payload), timeout, "recorder")
+) -> Result<EpisodeReply, AskError> {
+    // A Command always serializes (a tag and strings).
+    let payload = serde_json::to_vec(command).unwrap_or_default();
+    dexmouse_net::clock::ask(session, &keys.episode_control(), Some(payload), timeout, "recorder")
 }
 
 /// Single-key control in the recorder's terminal (raw mode while it lives, restored on drop).
@@ -170,5 +221,39 @@ pub mod keyboard {
             }
         });
         Some(Keyboard { saved })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn commands_come_as_json_or_as_selector_parameters() {
+        let none = |_: &str| None;
+        let json = br#"{"action": "start", "task": "pick ball"}"#;
+        assert_eq!(parse_command(json, none).unwrap(), Command::Start { task: Some("pick ball".into()) });
+        let params = |pairs: &'static [(&'static str, &'static str)]| {
+            move |name: &str| pairs.iter().find(|(k, _)| *k == name).map(|(_, v)| *v)
+        };
+        assert_eq!(parse_command(b"", params(&[("action", "stop")])).unwrap(), Command::Stop);
+        assert_eq!(parse_command(b"", params(&[("action", "start")])).unwrap(), Command::Start { task: None });
+        assert_eq!(
+            parse_command(b"", params(&[("action", "mark"), ("outcome", "success")])).unwrap(),
+            Command::Mark { outcome: Outcome::Success }
+        );
+        assert!(matches!(parse_command(b"", none), Err(ControlError::NoAction)));
+        let bad = parse_command(b"", params(&[("action", "mark"), ("outcome", "meh")])).unwrap_err();
+        assert!(matches!(bad, ControlError::BadCommand(_)) && bad.to_string().starts_with("bad episode command"));
+        assert!(matches!(parse_command(b"{not json", none), Err(ControlError::BadCommand(_))));
+    }
+
+    #[test]
+    fn a_refusal_given_to_itself_names_the_dataset() {
+        let e = ControlError::AlreadyRecording(3).into_recorder_error(Path::new("/data/set"));
+        assert_eq!(e.to_string(), "/data/set: episode 3 is already recording");
+        let io = RecorderError::Io { path: "/data/set/episode-000003.mcap".into(), reason: "disk full".into() };
+        let e = ControlError::Recorder(io).into_recorder_error(Path::new("/data/set"));
+        assert_eq!(e.to_string(), "/data/set/episode-000003.mcap: disk full", "a write failure names its file");
     }
 }

@@ -12,26 +12,8 @@ use serde::{Deserialize, Serialize};
 use crate::RecorderError;
 use crate::writer::StreamCount;
 
-/// How an episode went, as the operator marked it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Outcome {
-    /// The task succeeded.
-    Success,
-    /// The task failed.
-    Failure,
-}
-
-impl std::str::FromStr for Outcome {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "success" => Ok(Outcome::Success),
-            "failure" => Ok(Outcome::Failure),
-            _ => Err(format!("outcome {s:?}: expected success or failure")),
-        }
-    }
-}
+/// How an episode went, as the operator marked it (defined with the episode replies, which carry it).
+pub use dexmouse_net::contracts::{Outcome, UnknownOutcome};
 
 /// One line of the index.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

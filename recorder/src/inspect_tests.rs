@@ -37,15 +37,8 @@ fn clock_estimate(stamp_ns: u64, agent: &str, offset_ns: i64, rtt_ns: u64) -> Ve
 
 /// Pseudo-random bytes, so that chunks do not compress to nothing.
 fn noise(seed: u64, n: usize) -> Vec<u8> {
-    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    (0..n)
-        .map(|_| {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            x as u8
-        })
-        .collect()
+    let mut rng = fastrand::Rng::with_seed(seed);
+    (0..n).map(|_| rng.u8(..)).collect()
 }
 
 /// The test recording: an episode metadata record; three clock estimates (edge twice, robot once); 100 glove

@@ -35,8 +35,11 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, TrySendError, channel, sync_channel};
 use std::time::{Duration, Instant};
 
+use control::{ControlError, EpisodeReply};
+use dexmouse_net::AgentScaffold;
 use dexmouse_net::clock::{ClockEstimate, probe_all, query_all};
-use dexmouse_net::telemetry::{AgentStats, HealthReporter};
+use dexmouse_net::contracts::{AgentDescription, HandInfo, RecorderCounters, RecorderDescription};
+use dexmouse_net::telemetry::AgentStats;
 use dexmouse_net::zenoh::Wait;
 use dexmouse_net::{NetError, RigKeys, Shutdown, unix_now_ns};
 use dexmouse_protocol::net::LinkState;
@@ -138,15 +141,19 @@ struct Recorder<'a> {
     recorded: u64,
     outside_episodes: u64,
     episodes: u64,
+    /// Sequence gaps over every finished episode's streams: samples lost upstream.
+    gaps: u64,
+    /// Agents whose `config/<agent>` did not decode as their description (logged once each).
+    misdescribed: std::collections::HashSet<String>,
 }
 
 impl Recorder<'_> {
-    fn start(&mut self, task: Option<String>) -> Result<serde_json::Value, String> {
+    fn start(&mut self, task: Option<String>) -> Result<EpisodeReply, ControlError> {
         if let Some(c) = &self.current {
-            return Err(format!("episode {} is already recording", c.id));
+            return Err(ControlError::AlreadyRecording(c.id));
         }
         let (id, path) = self.dataset.next_episode();
-        let mut sink = McapSink::create(&path).map_err(|e| e.to_string())?;
+        let mut sink = McapSink::create(&path)?;
         let task = task.unwrap_or_else(|| self.config.task.clone());
         let start_ns = unix_now_ns();
         let meta = BTreeMap::from([
@@ -157,9 +164,9 @@ impl Recorder<'_> {
             ("software_version".to_owned(), concat!("dexmouse ", env!("CARGO_PKG_VERSION")).to_owned()),
             ("start_ns".to_owned(), start_ns.to_string()),
         ]);
-        sink.metadata("episode", meta).map_err(|e| e.to_string())?;
+        sink.metadata("episode", meta)?;
         for (agent, e) in self.clocks.clone() {
-            self.write_clock(&mut sink, &agent, &e).map_err(|e| e.to_string())?;
+            self.write_clock(&mut sink, &agent, &e)?;
         }
         tracing::info!("episode {id} ({task:?}) recording to {}", path.display());
         self.current = Some(Current {
@@ -175,15 +182,15 @@ impl Recorder<'_> {
         // first health report arrives.
         let configs =
             query_all(self.session, &self.config.keys.config("*"), Duration::from_millis(300)).unwrap_or_default();
-        self.describe(configs).map_err(|e| e.to_string())?;
-        self.describe_hand().map_err(|e| e.to_string())?;
-        Ok(serde_json::json!({ "ok": true, "episode": id, "task": task, "file": path.display().to_string() }))
+        self.describe(configs)?;
+        self.describe_hand()?;
+        Ok(EpisodeReply::Started { episode: id, task, file: path.display().to_string() })
     }
 
-    fn stop(&mut self) -> Result<serde_json::Value, String> {
-        let c = self.current.take().ok_or("no episode is recording")?;
+    fn stop(&mut self) -> Result<EpisodeReply, ControlError> {
+        let c = self.current.take().ok_or(ControlError::NotRecording)?;
         let path = c.sink.path().to_path_buf();
-        let summary = c.sink.finish().map_err(|e| e.to_string())?;
+        let summary = c.sink.finish()?;
         let end_ns = unix_now_ns();
         let entry = EpisodeEntry {
             id: c.id,
@@ -197,6 +204,7 @@ impl Recorder<'_> {
             streams: summary.streams,
         };
         let gaps: u64 = entry.streams.values().map(|s| s.gaps).sum();
+        self.gaps += gaps;
         tracing::info!(
             "episode {} finished: {:.1} s, {} messages on {} channels, {gaps} gaps",
             c.id,
@@ -204,32 +212,37 @@ impl Recorder<'_> {
             summary.messages,
             summary.channels
         );
-        let reply = serde_json::json!({ "ok": true, "episode": c.id, "messages": summary.messages, "gaps": gaps,
-            "duration_s": entry.duration_s, "file": path.display().to_string() });
-        self.dataset.add(entry).map_err(|e| e.to_string())?;
+        let reply = EpisodeReply::Stopped {
+            episode: c.id,
+            messages: summary.messages,
+            gaps,
+            duration_s: entry.duration_s,
+            file: path.display().to_string(),
+        };
+        self.dataset.add(entry)?;
         self.last_file = Some(path);
         self.episodes += 1;
         Ok(reply)
     }
 
-    fn discard(&mut self) -> Result<serde_json::Value, String> {
+    fn discard(&mut self) -> Result<EpisodeReply, ControlError> {
         if let Some(c) = self.current.take() {
             let path = c.sink.path().to_path_buf();
             let _ = c.sink.finish();
             let _ = std::fs::remove_file(&path);
             tracing::info!("episode {} discarded", c.id);
-            return Ok(serde_json::json!({ "ok": true, "discarded": c.id }));
+            return Ok(EpisodeReply::Discarded { discarded: c.id });
         }
-        match self.dataset.discard_last().map_err(|e| e.to_string())? {
+        match self.dataset.discard_last()? {
             Some(id) => {
                 tracing::info!("episode {id} discarded");
-                Ok(serde_json::json!({ "ok": true, "discarded": id }))
+                Ok(EpisodeReply::Discarded { discarded: id })
             }
-            None => Err("no episode to discard".into()),
+            None => Err(ControlError::NothingToDiscard),
         }
     }
 
-    fn execute(&mut self, command: control::Command) -> Result<serde_json::Value, String> {
+    fn execute(&mut self, command: control::Command) -> Result<EpisodeReply, ControlError> {
         use control::Command;
         match command {
             Command::Start { task } => self.start(task),
@@ -240,11 +253,11 @@ impl Recorder<'_> {
             Command::Mark { outcome } => match &mut self.current {
                 Some(c) => {
                     c.outcome = Some(outcome);
-                    Ok(serde_json::json!({ "ok": true, "episode": c.id, "outcome": outcome }))
+                    Ok(EpisodeReply::Marked { episode: c.id, outcome })
                 }
-                None => match self.dataset.mark_last(outcome).map_err(|e| e.to_string())? {
-                    Some(id) => Ok(serde_json::json!({ "ok": true, "episode": id, "outcome": outcome })),
-                    None => Err("no episode to mark".into()),
+                None => match self.dataset.mark_last(outcome)? {
+                    Some(id) => Ok(EpisodeReply::Marked { episode: id, outcome }),
+                    None => Err(ControlError::NothingToMark),
                 },
             },
             Command::Rerecord => {
@@ -255,7 +268,7 @@ impl Recorder<'_> {
                 self.discard()?;
                 self.start(task)
             }
-            Command::Quit => Ok(serde_json::json!({ "ok": true, "quitting": true })),
+            Command::Quit => Ok(EpisodeReply::Quitting { quitting: true }),
         }
     }
 
@@ -293,13 +306,20 @@ impl Recorder<'_> {
         Ok(())
     }
 
-    /// Writes agents' configurations (query answers `(key, json)`) into the current episode's metadata, once each.
+    /// Writes agents' configurations (query answers `(key, json)`) into the current episode's metadata, once each,
+    /// as the agent sent them (entry `json`). One that does not decode as its agent's [`AgentDescription`] is
+    /// recorded all the same, with a warning (once per agent).
     fn describe(&mut self, configs: Vec<(String, Vec<u8>)>) -> Result<(), RecorderError> {
         let prefix = self.config.keys.config("");
         let Some(c) = self.current.as_mut() else { return Ok(()) };
         for (key, json) in configs {
             let agent = key.strip_prefix(&prefix).unwrap_or(&key).to_owned();
             if c.described.insert(agent.clone()) {
+                if let Err(e) = AgentDescription::decode(&agent, &json) {
+                    if self.misdescribed.insert(agent.clone()) {
+                        tracing::warn!("{key} is not a description of the {agent} (recorded as it is): {e}");
+                    }
+                }
                 let entry = BTreeMap::from([("json".to_owned(), String::from_utf8_lossy(&json).into_owned())]);
                 c.sink.metadata(&format!("config/{agent}"), entry)?;
             }
@@ -421,8 +441,16 @@ pub fn run(
         })
         .wait()
         .map_err(|e| NetError::Zenoh { context: "subscribing to the rig".into(), source: e })?;
-    let mut health = HealthReporter::new(session, &config.keys, AGENT)?;
-    let _clock = dexmouse_net::clock::serve_clock(session, &config.keys, AGENT)?;
+    let description = RecorderDescription {
+        agent: AGENT.into(),
+        rig: config.keys.rig().into(),
+        out_dir: config.out_dir.display().to_string(),
+        task: config.task.clone(),
+        start_at_once: config.start_at_once,
+        mode: config.mode.clone(),
+        version: env!("CARGO_PKG_VERSION").into(),
+    };
+    let mut agent = AgentScaffold::start(session, &config.keys, AGENT, &description)?;
     let (control_tx, control_rx) = channel::<control::Request>();
     let _control = control::serve(session, &config.keys, control_tx.clone())?;
     let _keyboard = if std::io::IsTerminal::is_terminal(&std::io::stdin()) {
@@ -474,44 +502,56 @@ pub fn run(
         recorded: 0,
         outside_episodes: 0,
         episodes: 0,
+        gaps: 0,
+        misdescribed: Default::default(),
     };
     // Give the first clock probe (and the hand's description) a moment, so the first episode starts aligned.
     if let Ok(p) = probe_rx.recv_timeout(Duration::from_millis(500)) {
         rec.on_probe(p)?;
     }
     if config.start_at_once {
-        rec.start(None).map_err(|reason| RecorderError::Io { path: config.out_dir.display().to_string(), reason })?;
+        rec.start(None).map_err(|e| e.into_recorder_error(&config.out_dir))?;
     }
-    let result = write_loop(&mut rec, &rx, &control_rx, &probe_rx, &mut health, &dropped, shutdown);
+    let result = write_loop(&mut rec, &rx, &control_rx, &probe_rx, &mut agent, &dropped, shutdown);
     drop(subscriber);
     // Write what is still queued, then finish the episode.
     while let Ok(s) = rx.try_recv() {
         rec.on_sample(&s)?;
     }
     if rec.current.is_some() {
-        rec.stop().map_err(|reason| RecorderError::Io { path: config.out_dir.display().to_string(), reason })?;
+        rec.stop().map_err(|e| e.into_recorder_error(&config.out_dir))?;
     }
     shutdown.trigger();
     let _ = prober.join();
     result?;
 
     let mut stats = AgentStats::new(AGENT);
-    stats.counters.insert("recorded".into(), rec.recorded);
-    stats.counters.insert("dropped".into(), dropped.load(Ordering::Relaxed));
-    stats.counters.insert("outside_episodes".into(), rec.outside_episodes);
-    stats.counters.insert("episodes".into(), rec.episodes);
-    let (health_key, health_count) = health.published();
-    stats.published.insert(health_key, health_count);
+    RecorderCounters {
+        recorded: rec.recorded,
+        dropped: dropped.load(Ordering::Relaxed),
+        outside_episodes: rec.outside_episodes,
+        episodes: rec.episodes,
+        gaps: rec.gaps,
+    }
+    .write_into(&mut stats);
+    agent.finish(&mut stats);
     let path = rec.last_file.clone().unwrap_or_else(|| config.out_dir.clone());
     Ok((path, stats))
 }
 
-/// The robot's `hand/info`: its profile's name and joint names.
+/// The robot's `hand/info` ([`HandInfo`]): its profile's name and joint names; `None` for an answer that is not
+/// one (logged once per process).
 fn hand_info(json: &[u8]) -> Option<(String, Vec<String>)> {
-    let v: serde_json::Value = serde_json::from_slice(json).ok()?;
-    let names =
-        v.get("joint_names")?.as_array()?.iter().map(|n| n.as_str().map(str::to_owned)).collect::<Option<_>>()?;
-    Some((v.get("profile")?.as_str()?.to_owned(), names))
+    static LOGGED: AtomicBool = AtomicBool::new(false);
+    match serde_json::from_slice::<HandInfo>(json) {
+        Ok(info) => Some((info.profile, info.joint_names)),
+        Err(e) => {
+            if !LOGGED.swap(true, Ordering::Relaxed) {
+                tracing::warn!("the robot's hand/info is not a hand description: {e}");
+            }
+            None
+        }
+    }
 }
 
 fn write_loop(
@@ -519,7 +559,7 @@ fn write_loop(
     rx: &Receiver<Sample>,
     control_rx: &Receiver<control::Request>,
     probe_rx: &Receiver<Probe>,
-    health: &mut HealthReporter,
+    agent: &mut AgentScaffold,
     dropped: &AtomicU64,
     shutdown: &Shutdown,
 ) -> Result<(), RecorderError> {
@@ -549,7 +589,7 @@ fn write_loop(
             last_flush = now;
         }
         let link = if rec.current.is_some() { LinkState::Up } else { LinkState::Stale };
-        health.tick(now, link, || {
+        agent.health(now, link, || {
             vec![
                 ("recorded".to_owned(), rec.recorded),
                 ("dropped".to_owned(), dropped.load(Ordering::Relaxed)),
@@ -570,4 +610,18 @@ fn write_loop(
 pub fn dexmouse_header(encoding: &str, payload: &[u8]) -> Option<dexmouse_protocol::net::Header> {
     encoding.strip_prefix(dexmouse_protocol::net::ENCODING_PREFIX)?.strip_prefix(';')?;
     dexmouse_protocol::codec::decode_prefix::<dexmouse_protocol::net::Header>(payload).ok().map(|(h, _)| h)
+}
+
+#[cfg(test)]
+mod hand_info_tests {
+    #[test]
+    fn hand_info_reads_the_robots_answer_and_nothing_else() {
+        let json = br#"{"profile":"blue-robin","joint_names":["thumb","index"]}"#;
+        assert_eq!(
+            super::hand_info(json),
+            Some(("blue-robin".to_owned(), vec!["thumb".to_owned(), "index".to_owned()]))
+        );
+        assert_eq!(super::hand_info(br#"{"profile":"blue-robin","joint_names":[1]}"#), None);
+        assert_eq!(super::hand_info(b"not json"), None);
+    }
 }

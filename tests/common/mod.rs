@@ -3,9 +3,11 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use dexmouse_net::ZenohArgs;
+use dexmouse_protocol::net::{Health, NetMessage};
 
 /// The binary under test.
 pub fn dexmouse() -> Command {
@@ -97,6 +99,56 @@ pub fn wait_for<T>(timeout: Duration, what: &str, mut f: impl FnMut() -> Option<
         }
         assert!(Instant::now() < deadline, "timed out after {timeout:?} waiting for {what}");
         std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Every message of type `T` that a test's own Zenoh session receives on one key, with its arrival time here
+/// (Unix ns), in arrival order. Tests wait on it for events: a count, a counter in a health report, a state.
+pub struct Watch<T> {
+    seen: Arc<Mutex<Vec<(u64, T)>>>,
+    _sub: Box<dyn std::any::Any>,
+}
+
+impl<T: NetMessage + Send + 'static> Watch<T> {
+    /// Subscribes `session` to `key`.
+    pub fn new(session: &dexmouse_net::Session, key: &str) -> Self {
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let sink = seen.clone();
+        let sub = dexmouse_net::subscribe::<T, _>(session, key, move |rx| {
+            sink.lock().unwrap().push((rx.received_ns, rx.msg));
+        })
+        .unwrap();
+        Self { seen, _sub: Box::new(sub) }
+    }
+
+    /// What arrived so far (locked: do not hold it while waiting).
+    pub fn seen(&self) -> MutexGuard<'_, Vec<(u64, T)>> {
+        self.seen.lock().unwrap()
+    }
+
+    /// How many arrived so far.
+    pub fn len(&self) -> usize {
+        self.seen().len()
+    }
+
+    /// Waits until `f` holds for what arrived so far; fails the test after `timeout`.
+    pub fn wait_until(&self, timeout: Duration, what: &str, mut f: impl FnMut(&[(u64, T)]) -> bool) {
+        wait_for(timeout, what, || f(&self.seen()).then_some(()));
+    }
+}
+
+impl Watch<Health> {
+    /// The counter `name` in the newest health report that has it.
+    pub fn counter(&self, name: &str) -> Option<u64> {
+        self.seen().iter().rev().find_map(|(_, h)| h.counters.iter().find(|(k, _)| k == name).map(|&(_, v)| v))
+    }
+
+    /// Waits until the newest health report's counter `name` is at least `at_least`; returns it.
+    pub fn wait_counter(&self, timeout: Duration, name: &str, at_least: u64) -> u64 {
+        let agent = self.seen().last().map(|(_, h)| h.agent.clone()).unwrap_or_default();
+        wait_for(timeout, &format!("{agent} health counter {name} >= {at_least}"), || {
+            self.counter(name).filter(|&v| v >= at_least)
+        })
     }
 }
 

@@ -6,14 +6,19 @@
 //! - [`operator`]: the scripted operator: fingers as loads on the virtual actuators, the passive thumb abduction.
 //! - [`SimGlove`]: one cycle at a time, sans-io: bytes from the host in, bytes to the host out.
 //! - [`run`]: the loop at the firmware's rate.
+//! - [`sched`]: the loop thread's scheduling priority.
 
 pub mod operator;
+pub mod sched;
 
 use std::future::Future;
 use std::io::{Read, Write};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::task::{Context, Poll, Waker};
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+use nix::sys::time::TimeSpec;
+use nix::time::{ClockId, ClockNanosleepFlags};
 
 use dexmouse_dynamixel::control_table::{XL330_M077, baud_rate_code, items};
 use dexmouse_dynamixel::virtual_bus::{Reply, VirtualBus};
@@ -93,6 +98,8 @@ pub struct SimStats {
     pub actuator_errors: u64,
     /// Deadlines the loop missed (its cycle ran past the next cycle's start), as the state frames report them.
     pub loop_overruns: u64,
+    /// 1 if [`run`]'s loop ran under `SCHED_FIFO` ([`sched::raise_loop_priority`]), else 0.
+    pub sched_fifo: u64,
 }
 
 /// The glove's servo bus, in memory: the firmware core's packets go to five virtual XL330s.
@@ -332,14 +339,42 @@ pub fn push_frame(msg: &GloveMessage, out: &mut Vec<u8>) {
     }
 }
 
+/// Now on `CLOCK_MONOTONIC`, in ns: the clock [`run`] schedules and sleeps on.
+fn monotonic_ns() -> u64 {
+    nix::time::clock_gettime(ClockId::CLOCK_MONOTONIC)
+        .map_or(0, |t| (t.tv_sec() as u64).saturating_mul(1_000_000_000).saturating_add(t.tv_nsec() as u64))
+}
+
+/// Sleeps until `deadline_ns` on `CLOCK_MONOTONIC`, with an absolute `clock_nanosleep`: no drift from computing a
+/// relative duration first, and a deadline already past returns at once.
+fn sleep_until(deadline_ns: u64) {
+    let wake = TimeSpec::from_duration(Duration::from_nanos(deadline_ns));
+    while let Err(nix::errno::Errno::EINTR) =
+        nix::time::clock_nanosleep(ClockId::CLOCK_MONOTONIC, ClockNanosleepFlags::TIMER_ABSTIME, &wake)
+    {}
+}
+
 /// Runs `glove` on `port` at its loop rate until `shutdown` is set. Returns the final stats.
 ///
 /// The port must not block on reads (a zero or very short timeout): each cycle drains what the host sent, runs,
 /// writes, then sleeps until the next deadline of the firmware's schedule ([`SimGlove::finish_cycle`]), so the
-/// state frames report this process's real loop timing.
+/// state frames report this process's real loop timing. The sleep is absolute on `CLOCK_MONOTONIC`, and this
+/// thread's timer slack is set to 1 µs (Linux's default lets every sleep end up to 50 µs late).
+///
+/// On a busy machine a normal thread that wakes at its deadline waits for a core, so first the calling thread's
+/// priority is raised with [`sched::raise_loop_priority`] (`SCHED_FIFO` at priority [`sched::FIFO_PRIORITY`] where
+/// the process may, else the lowest nice value from [`sched::TARGET_NICE`] up that it may set); the thread keeps it
+/// after `run` returns, so call `run` on the thread that exists for the loop. A `SCHED_FIFO` loop cannot starve the
+/// machine because it sleeps every cycle until a deadline never before the end of the cycle's work: per period it
+/// runs for its busy time only (the state frames' `busy_max_us`), see [`sched`]. The returned
+/// [`SimStats::sched_fifo`] tells whether it ran real-time.
 pub fn run<P: Read + Write + ?Sized>(glove: &mut SimGlove, port: &mut P, shutdown: &AtomicBool) -> SimStats {
-    let start = Instant::now();
-    let elapsed_us = || start.elapsed().as_micros() as u64;
+    glove.stats.sched_fifo = u64::from(sched::raise_loop_priority().is_fifo());
+    if let Err(e) = nix::sys::prctl::set_timerslack(1_000) {
+        tracing::warn!("cannot set the loop's timer slack to 1 us ({e}): its deadlines may be late by up to 50 us");
+    }
+    let start_ns = monotonic_ns();
+    let elapsed_us = || monotonic_ns().saturating_sub(start_ns) / 1000;
     let mut inbuf = [0u8; 1024];
     let mut out = Vec::with_capacity(4 * MAX_FRAME);
     while !shutdown.load(Ordering::Relaxed) {
@@ -359,10 +394,7 @@ pub fn run<P: Read + Write + ?Sized>(glove: &mut SimGlove, port: &mut P, shutdow
             out.clear();
         }
         let next_us = glove.finish_cycle(elapsed_us());
-        let now_us = elapsed_us();
-        if next_us > now_us {
-            std::thread::sleep(Duration::from_micros(next_us - now_us));
-        }
+        sleep_until(start_ns.saturating_add(next_us.saturating_mul(1000)));
     }
     glove.stats()
 }

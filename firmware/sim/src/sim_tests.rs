@@ -137,3 +137,14 @@ fn state_frames_report_a_healthy_encoder_and_the_loops_timing() {
     let periods: Vec<u64> = states.windows(2).map(|w| w[1].glove_time_us - w[0].glove_time_us).collect();
     assert!(periods.iter().all(|&p| p == 10_000), "the schedule is the firmware's 100 Hz grid");
 }
+
+#[test]
+fn the_loop_never_wakes_before_its_deadline() {
+    // A deadline in the past returns at once; a future one is never early.
+    super::sleep_until(0);
+    for offset_us in [20u64, 300, 2_000] {
+        let deadline_ns = super::monotonic_ns() + offset_us * 1000;
+        super::sleep_until(deadline_ns);
+        assert!(super::monotonic_ns() >= deadline_ns, "woke before a deadline {offset_us} us ahead");
+    }
+}

@@ -6,14 +6,16 @@ use std::path::Path;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use dexmouse_arm::{ArmDriver, ArmLimits, JointLimits, PoseInput, SimArm, Teleop, TeleopConfig};
-use dexmouse_kinematics::{ArmModel, Isometry3, UnitQuaternion, Vector3, pose_parts};
+use dexmouse_arm::{ArmDriver, SimArm, TeleopConfig};
+use dexmouse_kinematics::ArmModel;
+use dexmouse_net::contracts::ArmCounters;
 use dexmouse_net::telemetry::AgentStats;
 use dexmouse_net::{Qos, RigKeys, Shutdown, TypedPublisher, subscribe, unix_now_ns};
-use dexmouse_protocol::net::{ArmState, Mode, WristPose};
+use dexmouse_protocol::net::{ArmState, WristPose};
 use serde::Deserialize;
 
 use crate::RobotError;
+use crate::arm_loop::{ArmLoop, ArmOutputs, ArmReport, Notice};
 use crate::mode::ModeCell;
 
 /// The `[arm]` table of a rig config.
@@ -108,70 +110,57 @@ impl ArmSetup {
     }
 }
 
-/// Quantiles of a stream of values, from a bounded uniform sample (reservoir sampling).
-#[derive(Debug, Clone, Default)]
-pub(crate) struct Quantiles {
-    samples: Vec<f64>,
-    seen: u64,
-    rng: u64,
+/// Quantiles of a stream of non-negative values (µs, mm) in fixed memory: a
+/// [`ValueHistogram`](dexmouse_net::telemetry::ValueHistogram) resolving 0.001 (ns of a µs, µm of a mm) up to
+/// 10⁷, to 3 significant digits; `quantile(1.0)` is the largest value. Non-finite values are skipped.
+#[derive(Debug, Clone)]
+pub(crate) struct Quantiles(dexmouse_net::telemetry::ValueHistogram);
+
+impl Default for Quantiles {
+    fn default() -> Self {
+        Self(dexmouse_net::telemetry::ValueHistogram::new(0.001, 1e7))
+    }
 }
 
 impl Quantiles {
-    const CAPACITY: usize = 100_000;
-
     pub(crate) fn record(&mut self, v: f64) {
-        if !v.is_finite() {
-            return;
-        }
-        self.seen += 1;
-        if self.samples.len() < Self::CAPACITY {
-            self.samples.push(v);
-            return;
-        }
-        self.rng = self.rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        let k = (self.rng >> 33) % self.seen;
-        if (k as usize) < Self::CAPACITY {
-            self.samples[k as usize] = v;
-        }
+        self.0.record(v);
     }
 
     pub(crate) fn quantile(&self, q: f64) -> Option<f64> {
-        let mut s = self.samples.clone();
-        if s.is_empty() {
-            return None;
-        }
-        s.sort_by(f64::total_cmp);
-        Some(s[((s.len() - 1) as f64 * q).round() as usize])
+        self.0.quantile(q)
     }
 }
 
-/// A wrist pose further than this from the tracker's origin is taken as corrupt.
-const MAX_POSE_DISTANCE_M: f64 = 100.0;
-
-/// The newest pose as teleoperation takes it; `Err(seq)` for a pose that cannot be one (non-finite, absurdly far,
-/// a zero quaternion): the caller counts it, and teleoperation sees no pose.
-fn pose_input(latest: &Mutex<Option<(Instant, WristPose)>>, now: Instant) -> Option<Result<PoseInput, u64>> {
-    let guard = latest.lock().unwrap_or_else(|p| p.into_inner());
-    let (at, pose) = guard.as_ref()?;
-    let [x, y, z, w] = pose.orientation_xyzw;
-    let p = pose.position_m;
-    let far = p.iter().any(|v| !v.is_finite() || v.abs() > MAX_POSE_DISTANCE_M);
-    let Some(q) = nalgebra_quat(w, x, y, z).filter(|_| !far) else { return Some(Err(pose.header.seq)) };
-    Some(Ok(PoseInput {
-        tracker_in_world: Isometry3::from_parts(Vector3::new(p[0], p[1], p[2]).into(), q),
-        age: now.saturating_duration_since(*at),
-        tracked: pose.tracked,
-        seq: pose.header.seq,
-    }))
+/// The arm loop's I/O: the state publisher and the log.
+struct ArmIo {
+    state_pub: TypedPublisher<ArmState>,
+    arm: String,
+    joint_names: Vec<String>,
 }
 
-fn nalgebra_quat(w: f64, x: f64, y: f64, z: f64) -> Option<UnitQuaternion<f64>> {
-    let q = dexmouse_kinematics::nalgebra::Quaternion::new(w, x, y, z);
-    let n = q.norm();
-    (n.is_finite() && n > 1e-6).then(|| UnitQuaternion::from_quaternion(q))
+impl ArmOutputs for ArmIo {
+    fn arm_state(&mut self, r: ArmReport) {
+        let state = ArmState {
+            header: self.state_pub.next_header(unix_now_ns()),
+            arm: self.arm.clone(),
+            joint_names: self.joint_names.clone(),
+            positions_rad: r.positions_rad,
+            velocities_rad_s: r.velocities_rad_s,
+            commanded_rad: r.commanded_rad,
+            tip_position_m: r.tip_position_m,
+            tip_orientation_xyzw: r.tip_orientation_xyzw,
+            engaged: r.engaged,
+        };
+        let _ = self.state_pub.put(&state);
+    }
+
+    fn notice(&mut self, notice: Notice) {
+        tracing::warn!("{notice}");
+    }
 }
 
-/// Runs the arm loop until `shutdown`; adds its figures to `stats`.
+/// Runs the arm loop until `shutdown`, paced at the arm's rate on this thread; adds its figures to `stats`.
 pub(crate) fn run(
     setup: &ArmSetup,
     driver: Box<dyn ArmDriver>,
@@ -181,46 +170,32 @@ pub(crate) fn run(
     shutdown: &Shutdown,
     stats: &Mutex<AgentStats>,
 ) -> Result<(), RobotError> {
-    let n = setup.model.dof();
-    if driver.joint_count() != n {
-        return Err(RobotError::Config(format!("the arm driver has {} joints, the model {n}", driver.joint_count())));
-    }
-    let period = setup.teleop.control_period();
-    let mut arm = ArmLimits::new(driver, JointLimits::of(&setup.model, 1.0), period)
-        .map_err(|e| RobotError::Arm(e.to_string()))?;
     let start = Instant::now();
-    let first = arm.read(Duration::ZERO).map_err(|e| RobotError::Arm(format!("first reading: {e}")))?;
-    if first.positions_rad.len() != n {
-        return Err(RobotError::Arm(format!(
-            "the arm reported {} joints, the model has {n}",
-            first.positions_rad.len()
-        )));
-    }
-    let mut teleop = Teleop::new(setup.model.clone(), setup.teleop.clone(), &first.positions_rad)
-        .map_err(|e| RobotError::Config(e.to_string()))?;
-    let latest: Arc<Mutex<Option<(Instant, WristPose)>>> = Arc::new(Mutex::new(None));
+    let (mode_now, mut seen_version) = mode.get();
+    let mut arm_loop = ArmLoop::new(setup, driver, mode_now, Duration::ZERO)?;
+    // The newest pose and when it arrived (time since `start`, the loop's clock).
+    let latest: Arc<Mutex<Option<(Duration, WristPose)>>> = Arc::new(Mutex::new(None));
     let sink = latest.clone();
     let (_pose_sub, pose_decode_errors) = subscribe::<WristPose, _>(session, &keys.wrist_pose(), move |rx| {
-        *sink.lock().unwrap_or_else(|p| p.into_inner()) = Some((Instant::now(), rx.msg));
+        *sink.lock().unwrap_or_else(|p| p.into_inner()) = Some((start.elapsed(), rx.msg));
     })?;
-    let mut state_pub = TypedPublisher::<ArmState>::declare(session, &keys.arm_state(), Qos::State)?;
-    let state_every = (setup.teleop.control_rate_hz / f64::from(setup.state_rate_hz)).round().max(1.0) as u64;
+    let mut io = ArmIo {
+        state_pub: TypedPublisher::declare(session, &keys.arm_state(), Qos::State)?,
+        arm: setup.model.name.clone(),
+        joint_names: setup.model.joints.iter().map(|j| j.name.clone()).collect(),
+    };
     tracing::info!(
-        "arm {:?} ({n} joints): commands at {} Hz, IK at {} Hz",
+        "arm {:?} ({} joints): commands at {} Hz, IK at {} Hz",
         setup.model.name,
+        setup.model.dof(),
         setup.teleop.control_rate_hz,
         setup.teleop.ik_rate_hz
     );
 
-    let joint_names: Vec<String> = setup.model.joints.iter().map(|j| j.name.clone()).collect();
-    let mut ik_us = Quantiles::default();
-    let mut tracking_mm = Quantiles::default();
-    let mut seen_version = u64::MAX;
-    let (mut cycles, mut late_cycles, mut arm_errors, mut bad_poses) = (0u64, 0u64, 0u64, 0u64);
-    let mut last_bad_pose: Option<u64> = None;
-    let mut error_logged = false;
-    let mut reading = first;
+    let period = setup.teleop.control_period();
+    let mut late_cycles = 0u64;
     let mut next = start;
+    let mut pose: Option<(Duration, WristPose)> = None;
     while !shutdown.is_triggered() {
         next += period;
         let wait = next.saturating_duration_since(Instant::now());
@@ -231,113 +206,52 @@ pub(crate) fn run(
         } else {
             std::thread::sleep(wait);
         }
-        let now = start.elapsed();
-        cycles += 1;
         if mode.version() != seen_version {
             let (m, version) = mode.get();
             seen_version = version;
-            // Any switch releases the clutch; into teleop it re-engages (at rest) at the pose held then.
-            teleop.release();
-            if m == Mode::Teleop {
-                teleop.engage();
-            }
+            arm_loop.on_mode(m);
         }
-        // A failed or non-finite reading keeps the last good one: the cycle still runs, so the command stays
-        // continuous.
-        match arm.read(now) {
-            Ok(r) if r.positions_rad.len() == n && r.positions_rad.iter().all(|v| v.is_finite()) => reading = r,
-            other => {
-                arm_errors += 1;
-                if !error_logged {
-                    let why = other.err().map_or_else(|| "non-finite or wrong-length joints".into(), |e| e.to_string());
-                    tracing::warn!(
-                        "arm read failed: {why}; keeping the last reading (further failures are only counted)"
-                    );
-                    error_logged = true;
-                }
+        // Copy the newest pose out only when it is new (its sequence number changed).
+        let newer = match latest.lock().unwrap_or_else(|p| p.into_inner()).as_ref() {
+            Some((at, p)) if pose.as_ref().is_none_or(|(_, have)| have.header.seq != p.header.seq) => {
+                Some((*at, p.clone()))
             }
-        }
-        let pose = match pose_input(&latest, Instant::now()) {
-            Some(Ok(p)) => Some(p),
-            Some(Err(seq)) => {
-                if last_bad_pose != Some(seq) {
-                    last_bad_pose = Some(seq);
-                    bad_poses += 1;
-                    if bad_poses == 1 {
-                        tracing::warn!(
-                            "a wrist pose is not finite or over {MAX_POSE_DISTANCE_M} m away: ignored (further ones are only counted)"
-                        );
-                    }
-                }
-                None
-            }
-            None => None,
+            _ => None,
         };
-        if let Some(tick) = teleop.step(now, &reading, pose.as_ref()) {
-            ik_us.record(tick.solve_ns as f64 / 1000.0);
-            tracking_mm.record(tick.tracking_error_m * 1000.0);
+        if newer.is_some() {
+            pose = newer;
         }
-        if let Err(e) = arm.command(now, teleop.command()) {
-            arm_errors += 1;
-            if !error_logged {
-                tracing::warn!(
-                    "arm command failed: {e}; continuing from what was last sent (further failures are only counted)"
-                );
-                error_logged = true;
-            }
-            if let Some((q, v)) = arm.last_sent() {
-                let (q, v) = (q.to_vec(), v.to_vec());
-                teleop.resync(&q, &v);
-            }
-        }
-        if cycles % state_every == 0 {
-            let tip = setup.model.fk(&reading.positions_rad).unwrap_or_else(|_| Isometry3::identity());
-            let (p, [w, x, y, z]) = pose_parts(&tip);
-            let state = ArmState {
-                header: state_pub.next_header(unix_now_ns()),
-                arm: setup.model.name.clone(),
-                joint_names: joint_names.clone(),
-                positions_rad: reading.positions_rad.clone(),
-                velocities_rad_s: reading.velocities_rad_s.clone(),
-                commanded_rad: arm
-                    .last_sent()
-                    .map_or_else(|| teleop.command().positions_rad.clone(), |(q, _)| q.to_vec()),
-                tip_position_m: p,
-                tip_orientation_xyzw: [x, y, z, w],
-                engaged: teleop.is_engaged(),
-            };
-            let _ = state_pub.put(&state);
-        }
+        arm_loop.step(start.elapsed(), pose.as_ref().map(|(at, p)| (*at, p)), &mut io);
     }
 
-    let c = teleop.counters();
-    let l = arm.counters();
+    let c = arm_loop.teleop_counters();
+    let l = arm_loop.limit_counters();
+    let a = arm_loop.counters();
     let mut s = stats.lock().unwrap_or_else(|p| p.into_inner());
-    for (k, v) in [
-        ("arm_cycles", cycles),
-        ("arm_late_cycles", late_cycles),
-        ("arm_errors", arm_errors),
-        ("ik_solves", c.ik_solves),
-        ("ik_failures", c.ik_failures),
-        ("clutch_engagements", c.engagements),
-        ("pose_losses", c.pose_losses),
-        ("workspace_clamped", c.workspace_clamped),
-        ("arm_position_clamped", l.position_clamped),
-        ("arm_velocity_limited", l.velocity_limited),
-        ("arm_acceleration_limited", l.acceleration_limited),
-        ("arm_commands_refused", l.refused),
-        ("wrist_pose_decode_errors", pose_decode_errors.count()),
-        ("wrist_poses_rejected", bad_poses),
-    ] {
-        s.counters.insert(k.into(), v);
+    ArmCounters {
+        arm_cycles: a.cycles,
+        arm_late_cycles: late_cycles,
+        arm_errors: a.arm_errors,
+        ik_solves: c.ik_solves,
+        ik_failures: c.ik_failures,
+        clutch_engagements: c.engagements,
+        pose_losses: c.pose_losses,
+        workspace_clamped: c.workspace_clamped,
+        arm_position_clamped: l.position_clamped,
+        arm_velocity_limited: l.velocity_limited,
+        arm_acceleration_limited: l.acceleration_limited,
+        arm_commands_refused: l.refused,
+        wrist_pose_decode_errors: pose_decode_errors.count(),
+        wrist_poses_rejected: a.wrist_poses_rejected,
     }
-    for (k, q) in [("ik_solve_us", &ik_us), ("arm_tracking_error_mm", &tracking_mm)] {
+    .write_into(&mut s);
+    for (k, q) in [("ik_solve_us", &arm_loop.ik_us), ("arm_tracking_error_mm", &arm_loop.tracking_mm)] {
         for (suffix, p) in [("p50", 0.5), ("p99", 0.99), ("max", 1.0)] {
             if let Some(v) = q.quantile(p) {
                 s.values.insert(format!("{k}_{suffix}"), v);
             }
         }
     }
-    s.published.insert(state_pub.key(), state_pub.sequenced());
+    s.published.insert(io.state_pub.key(), io.state_pub.sequenced());
     Ok(())
 }

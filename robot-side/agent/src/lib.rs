@@ -14,14 +14,31 @@
 //! current pose or decelerates to a stop.
 //!
 //! # Layout
-//! - [`RobotConfig`] and [`run`]: the hand loop, event-driven on glove frames with a periodic tick; the arm loop
-//!   runs beside it on its own thread.
+//! - [`hand_loop`]: the hand loop as a state machine (glove frames, modes and ticks with `now` in; hand commands,
+//!   feedback, hand states and notices out), unit-tested with simulated time.
+//! - [`arm_loop`]: the arm loop as a state machine, one step per arm cycle.
+//! - [`RobotConfig`] and [`run`]: the thin runner. Glove frames are handled in Zenoh's receive callback when the
+//!   hand answers at once ([`HandDriver::is_immediate`]: no hand-off to another thread), else on the hand thread;
+//!   that thread also runs the hand loop's tick. The arm loop runs beside it on its own thread, paced at the arm's
+//!   rate.
+//! - [`devices`]: the configuration and the devices (simulated or Dynamixel hand, simulated arm) assembled from
+//!   the command line's options.
 //! - [`mode`]: the shared mode, its queryable and its client.
-//! - [`arm`]: rig configs, the arm setup and the arm loop.
+//! - [`arm`]: rig configs, the arm setup and the arm loop's runner.
 //! - [`sim_hand_for`]: the simulated hand for a profile, holding an object.
 
 pub mod arm;
+pub mod arm_loop;
+pub mod devices;
+pub mod hand_loop;
 pub mod mode;
+
+#[cfg(test)]
+#[path = "arm_loop_tests.rs"]
+mod arm_loop_tests;
+#[cfg(test)]
+#[path = "hand_loop_tests.rs"]
+mod hand_loop_tests;
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{RecvTimeoutError, TrySendError, sync_channel};
@@ -29,15 +46,19 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use dexmouse_arm::ArmDriver;
-use dexmouse_hand::{HandDriver, JointLimit, SafetyLimits, SimHand, SimHandConfig, SimJoint};
-use dexmouse_net::telemetry::{AgentStats, HealthReporter, LatencyHistogram};
+use dexmouse_hand::{HandDriver, HandReading, JointLimit, SimHand, SimHandConfig, SimJoint};
+use dexmouse_net::contracts::{
+    ArmDescription, FrameDescription, HandInfo, RobotCounters, RobotDescription, RobotLatency, RobotValues,
+};
+use dexmouse_net::telemetry::{AgentStats, LatencyHistogram};
 use dexmouse_net::typed::Received;
-use dexmouse_net::{NetError, Qos, RigKeys, Shutdown, TypedPublisher, subscribe, unix_now_ns};
-use dexmouse_protocol::glove::GloveChannel;
+use dexmouse_net::{AgentScaffold, NetError, Qos, RigKeys, Shutdown, TypedPublisher, subscribe, unix_now_ns};
+use dexmouse_protocol::glove::{ACTUATOR_COUNT, GloveChannel};
 use dexmouse_protocol::net::{
-    FeedbackCommand, GloveSample, HandCommand, HandState, JointFault, LinkState, Mode, RobotMode,
+    FeedbackCommand, GloveSample, HandCommand, HandState, Header, JointFault, Mode, RobotMode,
 };
 use dexmouse_retarget::Profile;
+use hand_loop::{HandLoop, HandLoopConfig, HandOutputs, Notice};
 
 /// The agent's name in health reports.
 pub const AGENT: &str = "robot";
@@ -155,18 +176,8 @@ pub fn sim_hand_for(profile: &Profile, object_at: f32) -> SimHand {
     })
 }
 
-#[derive(Debug, Default)]
-struct Counters {
-    glove_samples: u64,
-    glove_seq_gaps: u64,
-    hand_errors: u64,
-    holds: u64,
-    joint_faults: u64,
-    queue_drops: Arc<AtomicU64>,
-}
-
 /// Runs the robot agent with `devices` until `shutdown`; returns its stats.
-pub fn run<H: HandDriver>(
+pub fn run<H: HandDriver + 'static>(
     config: RobotConfig,
     session: &dexmouse_net::Session,
     devices: Devices<H>,
@@ -180,7 +191,7 @@ pub fn run<H: HandDriver>(
         (None, Some(_)) => return Err(RobotError::Config("an arm driver was given without its configuration".into())),
     };
     let mode = mode::ModeCell::new(Mode::Hold, arm_setup.is_some());
-    mode.set(config.start_mode, "start").map_err(RobotError::Config)?;
+    mode.set(config.start_mode, "start").map_err(|e| RobotError::Config(e.to_string()))?;
     let stats = Mutex::new(AgentStats::new(AGENT));
     let arm_shutdown = shutdown.clone();
     std::thread::scope(|scope| {
@@ -213,7 +224,99 @@ pub fn run<H: HandDriver>(
     Ok(stats.into_inner().unwrap_or_else(|p| p.into_inner()))
 }
 
-fn run_hand<H: HandDriver>(
+/// The hand loop's I/O: the control publishers (hand commands and feedback go out at once, from whichever thread
+/// handled the glove frame), hand states kept for the agent's thread to publish once it released the lock, the
+/// latency it measures, the log.
+struct HandIo {
+    command_pub: TypedPublisher<HandCommand>,
+    /// The hand command of the frame at hand: published after the feedback, which the glove is waiting for (the
+    /// command's stamp is taken when the hand accepted it, before either put).
+    pending_command: Option<HandCommand>,
+    feedback_pub: TypedPublisher<FeedbackCommand>,
+    states: Vec<HandState>,
+    glove_to_hand: LatencyHistogram,
+}
+
+impl HandOutputs for HandIo {
+    fn hand_command(&mut self, glove: &GloveSample, targets_rad: &[f32]) {
+        let written_ns = unix_now_ns();
+        self.glove_to_hand.record_span_ns(glove.header.stamp_ns, written_ns);
+        let cmd = HandCommand {
+            header: self.command_pub.next_header(written_ns),
+            glove_seq: glove.state.seq,
+            glove_stamp_ns: glove.header.stamp_ns,
+            targets_rad: targets_rad.to_vec(),
+        };
+        self.pending_command = Some(cmd);
+    }
+
+    fn feedback(&mut self, glove: &GloveSample, robot_position_ticks: [Option<i32>; ACTUATOR_COUNT]) {
+        let fb = FeedbackCommand {
+            header: self.feedback_pub.next_header(unix_now_ns()),
+            glove_seq: glove.state.seq,
+            glove_stamp_ns: glove.header.stamp_ns,
+            robot_position_ticks,
+        };
+        let _ = self.feedback_pub.put(&fb);
+    }
+
+    fn hand_state(&mut self, r: &HandReading, holding: bool) {
+        let state = HandState {
+            // Stamped and numbered when published.
+            header: Header::default(),
+            positions_rad: r.positions_rad.clone(),
+            currents_ma: r.currents_ma.clone(),
+            holding,
+            faults: r
+                .faults
+                .iter()
+                .map(|f| JointFault { joint: f.joint as u16, servo_id: f.id, reason: f.reason.clone() })
+                .collect(),
+        };
+        self.states.push(state);
+    }
+
+    fn notice(&mut self, notice: Notice) {
+        match notice {
+            Notice::GloveBack => tracing::info!("{notice}"),
+            _ => tracing::warn!("{notice}"),
+        }
+    }
+}
+
+/// The hand loop and its I/O, behind one lock: taken by Zenoh's callback for each glove frame (or by the agent's
+/// thread, see [`HandDriver::is_immediate`]) and by the agent's thread for each tick.
+struct HandShared<H: HandDriver> {
+    hand_loop: HandLoop<H>,
+    io: HandIo,
+    mode_version: u64,
+}
+
+impl<H: HandDriver> HandShared<H> {
+    /// Applies a mode change the loop has not seen yet.
+    fn sync_mode(&mut self, cell: &mode::ModeCell, now: Duration) {
+        if cell.version() != self.mode_version {
+            let (m, v) = cell.get();
+            self.mode_version = v;
+            self.hand_loop.on_mode(now, m);
+        }
+    }
+
+    fn on_glove(&mut self, cell: &mode::ModeCell, now: Duration, sample: &GloveSample) {
+        self.sync_mode(cell, now);
+        let Self { hand_loop, io, .. } = self;
+        hand_loop.on_glove(now, sample, io);
+        if let Some(cmd) = io.pending_command.take() {
+            let _ = io.command_pub.put(&cmd);
+        }
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+fn run_hand<H: HandDriver + 'static>(
     config: &RobotConfig,
     session: &dexmouse_net::Session,
     hand: H,
@@ -223,296 +326,163 @@ fn run_hand<H: HandDriver>(
 ) -> Result<(), RobotError> {
     let profile = &config.profile;
     let n = profile.joint_count();
-    if hand.joint_count() != n {
-        return Err(RobotError::Config(format!(
-            "profile {:?} has {n} joints but the hand has {}",
-            profile.name,
-            hand.joint_count()
-        )));
-    }
     if config.rate_hz == 0 || config.rate_hz > 10_000 {
         return Err(RobotError::Config(format!("rate_hz {} is not in 1..=10000", config.rate_hz)));
     }
-    let limits = profile.joints.iter().map(|j| JointLimit { min_rad: j.min_rad, max_rad: j.max_rad }).collect();
-    let mut hand = SafetyLimits::new(hand, limits, config.max_velocity_rad_s)?;
+    let period = Duration::from_secs_f64(1.0 / f64::from(config.rate_hz));
+    let in_callback = hand.is_immediate();
+    let start = Instant::now();
+    let loop_config =
+        HandLoopConfig { stale_after: config.stale_after, blend: config.blend, feedback: config.feedback, period };
+    let (mode_now, mode_version) = mode_cell.get();
+    let hand_loop =
+        HandLoop::new(loop_config, profile.clone(), hand, config.max_velocity_rad_s, mode_now, Duration::ZERO)?;
     let keys = &config.keys;
-    let mut command_pub = TypedPublisher::<HandCommand>::declare(session, &keys.hand_command(), Qos::Control)?;
+    let io = HandIo {
+        command_pub: TypedPublisher::declare(session, &keys.hand_command(), Qos::Control)?,
+        pending_command: None,
+        feedback_pub: TypedPublisher::declare(session, &keys.glove_feedback(), Qos::Control)?,
+        states: Vec::with_capacity(1),
+        glove_to_hand: LatencyHistogram::default(),
+    };
     let mut state_pub = TypedPublisher::<HandState>::declare(session, &keys.hand_state(), Qos::State)?;
-    let mut feedback_pub = TypedPublisher::<FeedbackCommand>::declare(session, &keys.glove_feedback(), Qos::Control)?;
+    let mut states = Vec::with_capacity(1);
+    let shared = Arc::new(Mutex::new(HandShared { hand_loop, io, mode_version }));
     let mut mode_pub = TypedPublisher::<RobotMode>::declare(session, &keys.robot_mode(), Qos::State)?;
     let _mode_control = mode::serve(session, keys, mode_cell.clone())?;
-    let mut health = HealthReporter::new(session, keys, AGENT)?;
-    let _clock = dexmouse_net::clock::serve_clock(session, keys, AGENT)?;
-    let described = serde_json::json!({
-        "agent": AGENT,
-        "rig": keys.rig(),
-        "hand": profile.name,
-        "joints": n,
-        "rate_hz": config.rate_hz,
-        "stale_after_ms": config.stale_after.as_millis() as u64,
-        "feedback": config.feedback,
-        "max_velocity_rad_s": config.max_velocity_rad_s,
-        "start_mode": config.start_mode.name(),
-        "blend_ms": config.blend.as_millis() as u64,
-        "arm": config.arm.as_ref().map(|a| serde_json::json!({
-            "model": a.model.name,
-            "joints": a.model.joints.iter().map(|j| j.name.clone()).collect::<Vec<_>>(),
-            "ik_rate_hz": a.teleop.ik_rate_hz,
-            "control_rate_hz": a.teleop.control_rate_hz,
-            "workspace_min_m": a.teleop.workspace_min_m,
-            "workspace_max_m": a.teleop.workspace_max_m,
-            "tracker_to_hand": { "xyz": a.teleop.tracker_to_hand.xyz, "rpy": a.teleop.tracker_to_hand.rpy },
-            "motion_scale": a.teleop.motion_scale,
-        })),
-        "version": env!("CARGO_PKG_VERSION"),
-    });
-    let _config = dexmouse_net::clock::serve_static(session, &keys.config(AGENT), described.to_string().into_bytes())?;
-    let info = serde_json::json!({ "profile": profile.name, "joint_names": profile.joint_names() });
-    let _info = dexmouse_net::clock::serve_static(session, &keys.hand_info(), info.to_string().into_bytes())?;
+    let description = RobotDescription {
+        agent: AGENT.into(),
+        rig: keys.rig().into(),
+        hand: profile.name.clone(),
+        joints: n,
+        rate_hz: config.rate_hz,
+        stale_after_ms: config.stale_after.as_millis() as u64,
+        feedback: config.feedback,
+        max_velocity_rad_s: config.max_velocity_rad_s,
+        start_mode: config.start_mode,
+        blend_ms: config.blend.as_millis() as u64,
+        arm: config.arm.as_ref().map(|a| ArmDescription {
+            model: a.model.name.clone(),
+            joints: a.model.joints.iter().map(|j| j.name.clone()).collect(),
+            ik_rate_hz: a.teleop.ik_rate_hz,
+            control_rate_hz: a.teleop.control_rate_hz,
+            workspace_min_m: a.teleop.workspace_min_m,
+            workspace_max_m: a.teleop.workspace_max_m,
+            tracker_to_hand: FrameDescription { xyz: a.teleop.tracker_to_hand.xyz, rpy: a.teleop.tracker_to_hand.rpy },
+            motion_scale: a.teleop.motion_scale,
+        }),
+        version: env!("CARGO_PKG_VERSION").into(),
+    };
+    let mut agent = AgentScaffold::start(session, keys, AGENT, &description)?;
+    let info = HandInfo {
+        profile: profile.name.clone(),
+        joint_names: profile.joint_names().into_iter().map(str::to_owned).collect(),
+    };
+    let info = serde_json::to_vec(&info).map_err(|e| RobotError::Config(format!("describing the hand: {e}")))?;
+    let _info = dexmouse_net::clock::serve_static(session, &keys.hand_info(), info)?;
 
-    let mut c = Counters::default();
-    let (tx, rx) = sync_channel::<Received<GloveSample>>(256);
-    let drops = c.queue_drops.clone();
-    let (_glove_sub, glove_decode_errors) = subscribe::<GloveSample, _>(session, &keys.glove_state(), move |rx| {
-        if let Err(TrySendError::Full(_)) = tx.try_send(rx) {
-            drops.fetch_add(1, Ordering::Relaxed);
-        }
-    })?;
-    tracing::info!("robot agent for rig {:?} driving a {:?} hand ({n} joints)", keys.rig(), profile.name);
-
-    let start = Instant::now();
-    let period = Duration::from_secs_f64(1.0 / f64::from(config.rate_hz));
-    let mut next_tick = start;
-    let mut targets = vec![0.0f32; n];
-    let mut last_glove: Option<Instant> = None;
-    let mut last_glove_seq: Option<u32> = None;
-    let mut holding = true;
-    let mut hand_error_logged = false;
-    let mut fault_logged = false;
-    let mut fresh: Option<(Instant, dexmouse_hand::HandReading)> = None;
-    let mut glove_to_hand = LatencyHistogram::default();
-    let mut max_penetration_ticks = 0i32;
-    // The targets last sent, and a blend from them toward the glove's when following resumes.
-    let mut commanded: Option<Vec<f32>> = hand.read(Duration::ZERO).ok().map(|r| r.positions_rad);
-    let mut blend_from: Option<(Instant, Vec<f32>)> = None;
-    let (mut mode_now, mut mode_version) = mode_cell.get();
-    let mut next_mode_report = start;
-
-    while !shutdown.is_triggered() {
-        if mode_cell.version() != mode_version {
-            let (m, v) = mode_cell.get();
-            let resumed = mode_now == Mode::Hold && m != Mode::Hold;
-            (mode_now, mode_version) = (m, v);
-            if resumed {
-                blend_from = commanded.clone().map(|from| (Instant::now(), from));
+    // Glove frames: decided in the callback for an immediate hand (no hand-off, no wake-up of another thread), or
+    // handed to this thread through a bounded queue.
+    let queue_drops = Arc::new(AtomicU64::new(0));
+    let (tx, rx) = sync_channel::<Received<GloveSample>>(if in_callback { 0 } else { 256 });
+    let (_glove_sub, glove_decode_errors) = {
+        let (shared, cell, drops) = (shared.clone(), mode_cell.clone(), queue_drops.clone());
+        subscribe::<GloveSample, _>(session, &keys.glove_state(), move |rx| {
+            if in_callback {
+                lock(&shared).on_glove(&cell, start.elapsed(), &rx.msg);
+            } else if let Err(TrySendError::Full(_)) = tx.try_send(rx) {
+                drops.fetch_add(1, Ordering::Relaxed);
             }
-            next_mode_report = Instant::now();
+        })?
+    };
+    tracing::info!(
+        "robot agent for rig {:?} driving a {:?} hand ({n} joints; glove frames handled {})",
+        keys.rig(),
+        profile.name,
+        if in_callback { "in the receive callback" } else { "on the hand thread" }
+    );
+
+    let counters = |s: &HandShared<H>| {
+        stat_counters(&s.hand_loop, queue_drops.load(Ordering::Relaxed), glove_decode_errors.count())
+    };
+    let mut next_mode_report = Instant::now();
+    let mut reported_version = u64::MAX;
+    while !shutdown.is_triggered() {
+        let now = start.elapsed();
+        let (next_tick, link) = {
+            let mut s = lock(&shared);
+            s.sync_mode(mode_cell, now);
+            let HandShared { hand_loop, io, .. } = &mut *s;
+            let next = hand_loop.on_tick(now, io);
+            std::mem::swap(&mut states, &mut io.states);
+            (next, hand_loop.link_state())
+        };
+        for mut state in states.drain(..) {
+            state.header = state_pub.next_header(unix_now_ns());
+            let _ = state_pub.put(&state);
         }
-        if Instant::now() >= next_mode_report {
-            next_mode_report += Duration::from_secs(1);
+        // The mode, on every change and once a second.
+        let version = mode_cell.version();
+        if version != reported_version || Instant::now() >= next_mode_report {
+            reported_version = version;
+            next_mode_report = Instant::now() + Duration::from_secs(1);
             let (mode, reason, _) = mode_cell.describe();
             let report = RobotMode { header: mode_pub.next_header(unix_now_ns()), mode, reason };
             let _ = mode_pub.put(&report);
         }
-        let wait = next_tick.saturating_duration_since(Instant::now());
+        agent.health(Instant::now(), link, || counters(&lock(&shared)).to_pairs());
+
+        let wait = (start + next_tick).saturating_duration_since(Instant::now()).min(Duration::from_millis(20));
+        if in_callback {
+            shutdown.sleep(wait);
+            continue;
+        }
         match rx.recv_timeout(wait) {
-            Ok(rx) => {
-                let sample = rx.msg;
-                c.glove_samples += 1;
-                if let Some(prev) = last_glove_seq {
-                    let gap = sample.state.seq.wrapping_sub(prev).wrapping_sub(1);
-                    if gap != 0 && gap < u32::MAX / 2 {
-                        c.glove_seq_gaps += u64::from(gap);
-                    }
+            Ok(first) => {
+                let mut s = lock(&shared);
+                s.on_glove(mode_cell, start.elapsed(), &first.msg);
+                while let Ok(more) = rx.try_recv() {
+                    s.on_glove(mode_cell, start.elapsed(), &more.msg);
                 }
-                last_glove_seq = Some(sample.state.seq);
-                last_glove = Some(Instant::now());
-                if holding {
-                    if c.glove_samples > 1 {
-                        tracing::info!("glove state is back: following the glove again");
-                    }
-                    if commanded.is_none() {
-                        // Nothing sent yet and no reading at start: where the hand is now is where to blend from.
-                        commanded = hand.read(start.elapsed()).ok().map(|r| r.positions_rad);
-                    }
-                    blend_from = commanded.clone().map(|from| (Instant::now(), from));
-                }
-                holding = false;
-                if mode_now == Mode::Hold {
-                    continue;
-                }
-
-                profile.retarget(&sample.state, &mut targets);
-                if let Some((since, from)) = &blend_from {
-                    let alpha = since.elapsed().as_secs_f32() / config.blend.as_secs_f32().max(1e-6);
-                    if alpha >= 1.0 {
-                        blend_from = None;
-                    } else {
-                        for (t, f) in targets.iter_mut().zip(from) {
-                            *t = f + alpha * (*t - f);
-                        }
-                    }
-                }
-                let now = start.elapsed();
-                if let Err(e) = hand.command(now, &targets) {
-                    c.hand_errors += 1;
-                    if !hand_error_logged {
-                        tracing::warn!("hand command failed: {e} (further failures are only counted)");
-                        hand_error_logged = true;
-                    }
-                    continue;
-                }
-                let written_ns = unix_now_ns();
-                glove_to_hand.record_span_ns(sample.header.stamp_ns, written_ns);
-                let cmd = HandCommand {
-                    header: command_pub.next_header(written_ns),
-                    glove_seq: sample.state.seq,
-                    glove_stamp_ns: sample.header.stamp_ns,
-                    targets_rad: targets.clone(),
-                };
-                let _ = command_pub.put(&cmd);
-                // What the safety limits let through, which may lag the target: blends start from there.
-                let sent = hand.last_command_rad().unwrap_or(&cmd.targets_rad);
-                match &mut commanded {
-                    Some(c) if c.len() == sent.len() => c.copy_from_slice(sent),
-                    c => *c = Some(sent.to_vec()),
-                }
-
-                // Where the fingers are now, in the glove's ticks: the glove renders the difference.
-                let reading = match hand.read(start.elapsed()) {
-                    Ok(r) => r,
-                    Err(e) => {
-                        c.hand_errors += 1;
-                        if !hand_error_logged {
-                            tracing::warn!("hand read failed: {e} (further failures are only counted)");
-                            hand_error_logged = true;
-                        }
-                        continue;
-                    }
-                };
-                let robot_ticks = profile.feedback_ticks(&reading.positions_rad);
-                for (q_robot, q_operator) in robot_ticks.iter().zip(sample.state.position_ticks) {
-                    if let Some(q_robot) = q_robot {
-                        max_penetration_ticks = max_penetration_ticks.max(q_robot - q_operator);
-                    }
-                }
-                if config.feedback {
-                    let fb = FeedbackCommand {
-                        header: feedback_pub.next_header(unix_now_ns()),
-                        glove_seq: sample.state.seq,
-                        glove_stamp_ns: sample.header.stamp_ns,
-                        robot_position_ticks: robot_ticks,
-                    };
-                    let _ = feedback_pub.put(&fb);
-                }
-                fresh = Some((Instant::now(), reading));
             }
             Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => break,
         }
-
-        let now = Instant::now();
-        if now < next_tick {
-            continue;
-        }
-        next_tick += period;
-        if now > next_tick + period * 10 {
-            next_tick = now + period;
-        }
-        if !holding && last_glove.is_none_or(|t| now.duration_since(t) > config.stale_after) {
-            holding = true;
-            c.holds += 1;
-            tracing::warn!("no glove state for {} ms: holding the hand where it is", config.stale_after.as_millis());
-        }
-        // A reading taken for a glove frame within the last half period is published as is: the bus is not read
-        // twice for one period.
-        let reading = match fresh.take().filter(|(t, _)| now.duration_since(*t) < period / 2) {
-            Some((_, r)) => Ok(r),
-            None => hand.read(start.elapsed()),
-        };
-        let hand_fault = match reading {
-            Ok(r) => {
-                let faulted = !r.faults.is_empty();
-                if faulted && !fault_logged {
-                    let list: Vec<String> =
-                        r.faults.iter().map(|f| format!("joint {} ({})", f.joint, f.reason)).collect();
-                    tracing::warn!(
-                        "hand faults: {}; the other joints keep working (further faults only counted)",
-                        list.join(", ")
-                    );
-                    fault_logged = true;
-                }
-                c.joint_faults += r.faults.len() as u64;
-                let state = HandState {
-                    header: state_pub.next_header(unix_now_ns()),
-                    positions_rad: r.positions_rad,
-                    currents_ma: r.currents_ma,
-                    holding: holding || mode_now == Mode::Hold,
-                    faults: r
-                        .faults
-                        .into_iter()
-                        .map(|f| JointFault { joint: f.joint as u16, servo_id: f.id, reason: f.reason })
-                        .collect(),
-                };
-                let _ = state_pub.put(&state);
-                faulted
-            }
-            Err(e) => {
-                c.hand_errors += 1;
-                if !hand_error_logged {
-                    tracing::warn!("hand read failed: {e} (further failures are only counted)");
-                    hand_error_logged = true;
-                }
-                true
-            }
-        };
-        let link = if hand_fault {
-            LinkState::Down
-        } else if holding {
-            LinkState::Stale
-        } else {
-            LinkState::Up
-        };
-        health.tick(now, link, || {
-            counters_list(&c, command_pub.sequenced(), feedback_pub.sequenced(), state_pub.sequenced())
-        });
     }
 
-    let mut stats = out.lock().unwrap_or_else(|p| p.into_inner());
-    stats.counters.extend(counters_list(&c, command_pub.sequenced(), feedback_pub.sequenced(), state_pub.sequenced()));
-    stats.counters.insert("glove_decode_errors".into(), glove_decode_errors.count());
-    let safety = hand.counters();
-    stats.counters.insert("targets_clamped".into(), safety.clamped);
-    stats.counters.insert("targets_rate_limited".into(), safety.rate_limited);
-    stats.counters.insert("targets_non_finite".into(), safety.non_finite);
-    stats.latency.insert("glove_to_hand".into(), glove_to_hand.summary());
-    stats.values.insert("max_penetration_ticks".into(), f64::from(max_penetration_ticks.max(0)));
-    for p in [command_pub.key(), state_pub.key(), feedback_pub.key()].into_iter().zip([
-        command_pub.sequenced(),
-        state_pub.sequenced(),
-        feedback_pub.sequenced(),
-    ]) {
-        stats.published.insert(p.0, p.1);
+    let s = lock(&shared);
+    let mut stats = lock(out);
+    counters(&s).write_into(&mut stats);
+    RobotLatency { glove_to_hand: s.io.glove_to_hand.summary() }.write_into(&mut stats);
+    RobotValues { max_penetration_ticks: f64::from(s.hand_loop.max_penetration_ticks()) }.write_into(&mut stats);
+    for (key, count) in [
+        (s.io.command_pub.key(), s.io.command_pub.sequenced()),
+        (state_pub.key(), state_pub.sequenced()),
+        (s.io.feedback_pub.key(), s.io.feedback_pub.sequenced()),
+    ] {
+        stats.published.insert(key, count);
     }
-    let (health_key, health_count) = health.published();
-    stats.published.insert(health_key, health_count);
     stats.published.insert(mode_pub.key(), mode_pub.sequenced());
+    agent.finish(&mut stats);
     Ok(())
 }
 
-fn counters_list(c: &Counters, commands: u64, feedback: u64, states: u64) -> Vec<(String, u64)> {
-    [
-        ("glove_samples", c.glove_samples),
-        ("glove_seq_gaps", c.glove_seq_gaps),
-        ("glove_queue_drops", c.queue_drops.load(Ordering::Relaxed)),
-        ("hand_commands", commands),
-        ("feedback_published", feedback),
-        ("hand_states", states),
-        ("hand_errors", c.hand_errors),
-        ("holds", c.holds),
-        ("joint_faults", c.joint_faults),
-    ]
-    .into_iter()
-    .map(|(k, v)| (k.to_owned(), v))
-    .collect()
+/// The counters as the stats file and the health report name them.
+fn stat_counters<H: HandDriver>(l: &HandLoop<H>, queue_drops: u64, glove_decode_errors: u64) -> RobotCounters {
+    let (c, safety) = (l.counters(), l.safety_counters());
+    RobotCounters {
+        glove_samples: c.glove_samples,
+        glove_seq_gaps: c.glove_seq_gaps,
+        glove_queue_drops: queue_drops,
+        hand_commands: c.hand_commands,
+        feedback_published: c.feedback,
+        hand_states: c.hand_states,
+        hand_errors: c.hand_errors,
+        holds: c.holds,
+        joint_faults: c.joint_faults,
+        glove_decode_errors,
+        targets_clamped: safety.clamped,
+        targets_rate_limited: safety.rate_limited,
+        targets_non_finite: safety.non_finite,
+    }
 }

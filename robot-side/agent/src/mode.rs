@@ -6,9 +6,22 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
+use dexmouse_net::clock::AskError;
+use dexmouse_net::contracts::ModeReply;
 use dexmouse_net::zenoh::Wait;
 use dexmouse_net::{NetError, RigKeys};
 use dexmouse_protocol::net::Mode;
+
+/// Why a mode switch was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ModeError {
+    /// Teleoperation was asked of an agent without an arm.
+    #[error("this robot agent drives no arm: start it with --arm (or an [arm] in --rig-config) for teleoperation")]
+    NoArm,
+    /// The request named no mode.
+    #[error("unknown mode {0:?}: one of {modes}", modes = Mode::ALL.map(Mode::name).join(", "))]
+    Unknown(String),
+}
 
 /// The mode, shared by the hand loop, the arm loop and the queryable. Every change bumps a version, so a loop
 /// notices a change even when the mode is back where it was by its next cycle (teleop → hold → teleop re-latches
@@ -45,11 +58,9 @@ impl ModeCell {
     }
 
     /// Switches to `mode`; returns the previous mode. Teleoperation needs an arm.
-    pub fn set(&self, mode: Mode, reason: &str) -> Result<Mode, String> {
+    pub fn set(&self, mode: Mode, reason: &str) -> Result<Mode, ModeError> {
         if mode == Mode::Teleop && !self.has_arm {
-            return Err("this robot agent drives no arm: start it with --arm (or an [arm] in --rig-config) for \
-                        teleoperation"
-                .into());
+            return Err(ModeError::NoArm);
         }
         let mut s = self.state.lock().unwrap_or_else(|p| p.into_inner());
         let previous = s.0;
@@ -62,7 +73,7 @@ impl ModeCell {
     }
 }
 
-fn parse(query: &dexmouse_net::zenoh::query::Query) -> Result<Option<Mode>, String> {
+fn parse(query: &dexmouse_net::zenoh::query::Query) -> Result<Option<Mode>, ModeError> {
     let from_payload = query.payload().map(|p| String::from_utf8_lossy(&p.to_bytes()).trim().to_owned());
     let name = match from_payload.filter(|s| !s.is_empty()) {
         Some(s) => Some(s),
@@ -70,14 +81,13 @@ fn parse(query: &dexmouse_net::zenoh::query::Query) -> Result<Option<Mode>, Stri
     };
     match name {
         None => Ok(None),
-        Some(n) => Mode::from_name(&n)
-            .map(Some)
-            .ok_or_else(|| format!("unknown mode {n:?}: one of {}", Mode::ALL.map(Mode::name).join(", "))),
+        Some(n) => Mode::from_name(&n).map(Some).ok_or(ModeError::Unknown(n)),
     }
 }
 
 /// Declares the mode switch queryable: `?to=<mode>` (or the mode's name as the payload) switches, no parameter
-/// asks; the answer is `{"mode": ..., "previous": ...}` as JSON, or an error reply naming the problem.
+/// asks; the answer is a [`ModeReply`] as JSON (`{"mode": ..., "previous": ...}`), or an error reply naming the
+/// problem.
 pub fn serve(
     session: &dexmouse_net::Session,
     keys: &RigKeys,
@@ -95,11 +105,12 @@ pub fn serve(
                     None => current,
                 };
                 let (mode, _) = cell.get();
-                Ok(serde_json::json!({ "mode": mode.name(), "previous": previous.name() }))
+                Ok(ModeReply { mode, previous })
             });
             let _ = match answer {
-                Ok(v) => query.reply(reply_key.clone(), v.to_string()).wait(),
-                Err(e) => query.reply_err(e).wait(),
+                // A ModeReply always serializes (two strings).
+                Ok(r) => query.reply(reply_key.clone(), serde_json::to_vec(&r).unwrap_or_default()).wait(),
+                Err(e) => query.reply_err(e.to_string()).wait(),
             };
         })
         .wait()
@@ -112,7 +123,28 @@ pub fn request(
     keys: &RigKeys,
     mode: Option<Mode>,
     timeout: Duration,
-) -> Result<serde_json::Value, String> {
+) -> Result<ModeReply, AskError> {
     let payload = mode.map(|m| m.name().as_bytes().to_vec());
-    dexmouse_net::clock::ask_json(session, &keys.mode_control(), payload, timeout, "robot agent")
+    dexmouse_net::clock::ask(session, &keys.mode_control(), payload, timeout, "robot agent")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn switches_report_the_previous_mode_and_teleop_needs_an_arm() {
+        let cell = ModeCell::new(Mode::Attached, false);
+        assert_eq!(cell.set(Mode::Teleop, "asked"), Err(ModeError::NoArm));
+        assert_eq!(cell.get(), (Mode::Attached, 0), "a refused switch changes nothing");
+        assert_eq!(cell.set(Mode::Hold, "asked"), Ok(Mode::Attached));
+        assert_eq!(cell.describe(), (Mode::Hold, "asked".to_owned(), 1));
+        let armed = ModeCell::new(Mode::Attached, true);
+        assert_eq!(armed.set(Mode::Teleop, "asked"), Ok(Mode::Attached));
+        assert!(ModeError::NoArm.to_string().contains("--arm"));
+        assert_eq!(
+            ModeError::Unknown("flying".into()).to_string(),
+            "unknown mode \"flying\": one of attached, teleop, hold"
+        );
+    }
 }

@@ -14,7 +14,10 @@ mod teleop;
 pub use driver::{ArmCommand, ArmDriver, ArmError, ArmReading, SimArm};
 pub use follower::Follower;
 pub use limits::{ArmLimits, JointLimits, LimitCounters};
-pub use teleop::{Frame, IkTick, PoseInput, Teleop, TeleopConfig, TeleopCounters, TeleopError};
+pub use teleop::{
+    Frame, IkTick, MAX_CATCH_UP_PERIODS, PoseInput, Teleop, TeleopConfig, TeleopConfigError, TeleopCounters,
+    TeleopError,
+};
 
 #[cfg(test)]
 mod tests;

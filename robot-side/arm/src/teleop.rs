@@ -87,20 +87,60 @@ impl Default for TeleopConfig {
     }
 }
 
+/// The first bad value of a [`TeleopConfig`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TeleopConfigError {
+    /// A value outside its range (or not finite).
+    #[error("{name} = {value} is not in {min}..={max}")]
+    OutOfRange {
+        /// The field.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// The smallest allowed.
+        min: f64,
+        /// The largest allowed.
+        max: f64,
+    },
+    /// IK would run faster than the commands it feeds.
+    #[error("ik_rate_hz {ik_rate_hz} is above control_rate_hz {control_rate_hz}")]
+    IkFasterThanControl {
+        /// IK solves per second.
+        ik_rate_hz: f64,
+        /// Arm commands per second.
+        control_rate_hz: f64,
+    },
+    /// `base_from_tracker_world` has a translation.
+    #[error("base_from_tracker_world is a rotation: its xyz must be 0 (only rpy is used)")]
+    BaseTranslation,
+    /// A workspace box that is empty (or not finite) along `axis`.
+    #[error("workspace_min_m[{axis}] must be below workspace_max_m[{axis}]")]
+    EmptyWorkspace {
+        /// 0, 1 or 2 (x, y, z).
+        axis: usize,
+    },
+    /// A frame with a non-finite number.
+    #[error("tracker_to_hand and base_from_tracker_world must be finite")]
+    NonFiniteFrame,
+}
+
 impl TeleopConfig {
     /// Checks the values, naming the first bad one.
-    pub fn validate(&self) -> Result<(), String> {
-        let in_range = |name: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && v >= lo && v <= hi {
+    pub fn validate(&self) -> Result<(), TeleopConfigError> {
+        let in_range = |name: &'static str, value: f64, min: f64, max: f64| {
+            if value.is_finite() && value >= min && value <= max {
                 Ok(())
             } else {
-                Err(format!("{name} = {v} is not in {lo}..={hi}"))
+                Err(TeleopConfigError::OutOfRange { name, value, min, max })
             }
         };
         in_range("ik_rate_hz", self.ik_rate_hz, 1.0, 1000.0)?;
         in_range("control_rate_hz", self.control_rate_hz, 10.0, 4000.0)?;
         if self.ik_rate_hz > self.control_rate_hz {
-            return Err(format!("ik_rate_hz {} is above control_rate_hz {}", self.ik_rate_hz, self.control_rate_hz));
+            return Err(TeleopConfigError::IkFasterThanControl {
+                ik_rate_hz: self.ik_rate_hz,
+                control_rate_hz: self.control_rate_hz,
+            });
         }
         in_range("motion_scale", self.motion_scale, 0.01, 10.0)?;
         in_range("speed_scale", self.speed_scale, 0.01, 1.0)?;
@@ -108,18 +148,18 @@ impl TeleopConfig {
         in_range("max_ik_jump_rad", self.max_ik_jump_rad, 0.01, 6.3)?;
         in_range("pose_stale_after_ms", self.pose_stale_after_ms as f64, 10.0, 1000.0)?;
         if self.base_from_tracker_world.xyz != [0.0; 3] {
-            return Err("base_from_tracker_world is a rotation: its xyz must be 0 (only rpy is used)".into());
+            return Err(TeleopConfigError::BaseTranslation);
         }
         for k in 0..3 {
             let (lo, hi) = (self.workspace_min_m[k], self.workspace_max_m[k]);
             if !lo.is_finite() || !hi.is_finite() || lo >= hi {
-                return Err(format!("workspace_min_m[{k}] must be below workspace_max_m[{k}]"));
+                return Err(TeleopConfigError::EmptyWorkspace { axis: k });
             }
         }
         let all =
             self.tracker_to_hand.xyz.iter().chain(&self.tracker_to_hand.rpy).chain(&self.base_from_tracker_world.rpy);
         if all.clone().any(|v| !v.is_finite()) {
-            return Err("tracker_to_hand and base_from_tracker_world must be finite".into());
+            return Err(TeleopConfigError::NonFiniteFrame);
         }
         Ok(())
     }
@@ -147,6 +187,11 @@ pub struct PoseInput {
     /// The tracker's sequence number: a new one is a new measurement. IK does not solve the same measurement twice.
     pub seq: u64,
 }
+
+/// The most periods one late cycle catches up: a cycle a few milliseconds late (a busy machine) keeps the arm on its
+/// reference, and one after a long stall still moves it by at most this many periods of velocity-limited motion
+/// (5 ms at 1 kHz: under 4 mrad on a Gen3 joint at half speed). Longer stalls make the arm lag, never jump.
+pub const MAX_CATCH_UP_PERIODS: f64 = 5.0;
 
 /// One IK solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -191,7 +236,7 @@ struct Clutch {
 pub enum TeleopError {
     /// The configuration is invalid.
     #[error("teleop config: {0}")]
-    Config(String),
+    Config(#[from] TeleopConfigError),
     /// The start configuration does not fit the arm.
     #[error(transparent)]
     Kinematics(#[from] dexmouse_kinematics::KinematicsError),
@@ -225,7 +270,7 @@ pub struct Teleop {
 impl Teleop {
     /// A controller for `model`, with the arm at rest at `start_rad`, not engaged.
     pub fn new(model: ArmModel, config: TeleopConfig, start_rad: &[f64]) -> Result<Self, TeleopError> {
-        config.validate().map_err(TeleopError::Config)?;
+        config.validate()?;
         model.check_joints(start_rad)?;
         let limits = JointLimits::of(&model, config.speed_scale);
         let ik_config = IkConfig {
@@ -320,9 +365,9 @@ impl Teleop {
     /// One control cycle at `now`: the command to send, and the IK solve if one ran.
     pub fn step(&mut self, now: Duration, measured: &ArmReading, pose: Option<&PoseInput>) -> Option<IkTick> {
         let period = self.config.control_period().as_secs_f64();
-        // However late a cycle comes, the command moves at most two periods' worth: never a jump.
+        // However late a cycle comes, the command moves at most MAX_CATCH_UP_PERIODS periods' worth: never a jump.
         let dt = match self.last_now.replace(now) {
-            Some(last) => now.saturating_sub(last).as_secs_f64().min(2.0 * period),
+            Some(last) => now.saturating_sub(last).as_secs_f64().min(MAX_CATCH_UP_PERIODS * period),
             None => period,
         };
         let stale_after = Duration::from_millis(self.config.pose_stale_after_ms);
@@ -477,5 +522,34 @@ impl Teleop {
             false => f64::NAN,
         };
         IkTick { target, solved, solve_ns, tracking_error_m }
+    }
+}
+
+#[cfg(test)]
+mod config_tests {
+    use super::*;
+
+    #[test]
+    fn validate_names_the_first_bad_value() {
+        assert_eq!(TeleopConfig::default().validate(), Ok(()));
+        let e = TeleopConfig { ik_rate_hz: 0.5, ..Default::default() }.validate().unwrap_err();
+        assert_eq!(e, TeleopConfigError::OutOfRange { name: "ik_rate_hz", value: 0.5, min: 1.0, max: 1000.0 });
+        assert_eq!(e.to_string(), "ik_rate_hz = 0.5 is not in 1..=1000");
+        let c = TeleopConfig { ik_rate_hz: 500.0, control_rate_hz: 100.0, ..Default::default() };
+        assert!(matches!(c.validate(), Err(TeleopConfigError::IkFasterThanControl { .. })));
+        let mut c = TeleopConfig::default();
+        c.workspace_min_m[1] = c.workspace_max_m[1];
+        assert_eq!(c.validate(), Err(TeleopConfigError::EmptyWorkspace { axis: 1 }));
+        let mut c = TeleopConfig::default();
+        c.base_from_tracker_world.xyz = [0.1, 0.0, 0.0];
+        assert_eq!(c.validate(), Err(TeleopConfigError::BaseTranslation));
+        let mut c = TeleopConfig::default();
+        c.tracker_to_hand.rpy[2] = f64::NAN;
+        assert_eq!(c.validate(), Err(TeleopConfigError::NonFiniteFrame));
+        let model = ArmModel::builtin("gen3").unwrap();
+        let start = vec![0.0; model.joints.len()];
+        let bad = TeleopConfig { motion_scale: 0.0, ..Default::default() };
+        let e = Teleop::new(model, bad, &start).err().unwrap();
+        assert_eq!(e.to_string(), "teleop config: motion_scale = 0 is not in 0.01..=10");
     }
 }

@@ -349,13 +349,14 @@ fn a_late_cycle_never_makes_the_command_jump() {
     run.teleop.engage();
     run.run(800, |t| Some(pose_at([0.0, 0.15 * t, 0.0], Vector3::zeros())));
     let before = run.teleop.command().clone();
-    // The next cycle comes 50 ms late: the command moves at most two periods' worth.
+    // The next cycle comes 50 ms late: the command moves at most MAX_CATCH_UP_PERIODS periods' worth.
     run.now += Duration::from_millis(50);
     run.run(1, |t| Some(pose_at([0.0, 0.15 * t, 0.0], Vector3::zeros())));
     let model = gen3();
+    let most_s = crate::teleop::MAX_CATCH_UP_PERIODS * 1e-3;
     for (i, j) in model.joints.iter().enumerate() {
         let step = (run.teleop.command().positions_rad[i] - before.positions_rad[i]).abs();
-        assert!(step <= j.max_velocity_rad_s * 0.5 * 2e-3 + 1e-12, "joint {i} stepped {step} rad");
+        assert!(step <= j.max_velocity_rad_s * 0.5 * most_s + 1e-12, "joint {i} stepped {step} rad");
     }
 }
 

@@ -15,7 +15,7 @@
 use std::fmt;
 use std::time::Duration;
 
-use dexmouse_dynamixel::bus::{Bus, BusTiming, Port, ReadStatus, describe_error};
+use dexmouse_dynamixel::bus::{Bus, BusError, BusTiming, Port, ReadStatus, describe_error};
 use dexmouse_dynamixel::control_table::{self, Item, Model, RAD_PER_PULSE, hardware_error, items, mode};
 use dexmouse_dynamixel::packet::MAX_ID;
 use serde::Deserialize;
@@ -168,14 +168,11 @@ impl DynamixelHandConfig {
 
     /// The servo model named by [`DynamixelHandConfig::model`].
     pub fn servo_model(&self) -> Result<&'static Model, HandError> {
-        self.model_or_message().map_err(HandError::Config)
+        self.known_model().map_err(|e| HandError::Config(e.to_string()))
     }
 
-    fn model_or_message(&self) -> Result<&'static Model, String> {
-        control_table::model_by_name(&self.model).ok_or_else(|| {
-            let known: Vec<&str> = control_table::MODELS.iter().map(|m| m.name).collect();
-            format!("model: unknown servo model {:?} (known: {})", self.model, known.join(", "))
-        })
+    fn known_model(&self) -> Result<&'static Model, UnknownModel> {
+        control_table::model_by_name(&self.model).ok_or_else(|| UnknownModel(self.model.clone()))
     }
 
     /// The Goal Position range, in ticks, of the configured operating mode (in mode 3 the servos' own position
@@ -193,9 +190,9 @@ impl DynamixelHandConfig {
         if self.name.trim().is_empty() {
             return fail("name: must not be empty".to_owned());
         }
-        let model = match self.model_or_message() {
+        let model = match self.known_model() {
             Ok(model) => model,
-            Err(message) => return fail(message),
+            Err(e) => return fail(e.to_string()),
         };
         if !BAUD_RATES_BPS.contains(&self.baud_bps) {
             return fail(format!(
@@ -299,9 +296,60 @@ fn io_error(e: impl fmt::Display) -> HandError {
     HandError::Io(e.to_string())
 }
 
+/// A servo model name that is not in the control tables.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("model: unknown servo model {0:?} (known: {known})", known = known_models())]
+struct UnknownModel(String);
+
+fn known_models() -> String {
+    control_table::MODELS.iter().map(|m| m.name).collect::<Vec<_>>().join(", ")
+}
+
+/// Why one servo could not be configured at start-up (reported with its joint and id).
+#[derive(Debug, thiserror::Error)]
+enum SetupError {
+    /// A write was not acknowledged.
+    #[error("writing {item} = {value} failed: {source}")]
+    Write {
+        /// The control-table item.
+        item: &'static str,
+        /// The value written.
+        value: i64,
+        /// The bus's error.
+        source: BusError,
+    },
+    /// A read failed.
+    #[error("reading {item} failed: {source}")]
+    Read {
+        /// The control-table item.
+        item: &'static str,
+        /// The bus's error.
+        source: BusError,
+    },
+    /// A value read does not fit the position range.
+    #[error("{item} {value} is out of range")]
+    OutOfRange {
+        /// The control-table item.
+        item: &'static str,
+        /// The value read.
+        value: i64,
+    },
+    /// The servo's own position limits are the wrong way round.
+    #[error("its position limits are inverted ({min} > {max})")]
+    InvertedLimits {
+        /// Min Position Limit, ticks.
+        min: i32,
+        /// Max Position Limit, ticks.
+        max: i32,
+    },
+    /// Torque on was refused.
+    #[error("{0} (a servo with a latched hardware error needs a reboot)")]
+    TorqueOn(Box<SetupError>),
+}
+
 /// Writes `value` to `item` of servo `id`, waiting for its status.
-fn write_item<P: Port>(bus: &mut Bus<P>, id: u8, item: &Item, value: i64) -> Result<(), String> {
-    bus.write_item(id, item, value).map_err(|e| format!("writing {} = {value} failed: {e}", item.name))
+fn write_item<P: Port>(bus: &mut Bus<P>, id: u8, item: &Item, value: i64) -> Result<(), SetupError> {
+    bus.write_item(id, item, value).map_err(|source| SetupError::Write { item: item.name, value, source })
 }
 
 /// Configures one servo; returns its present position (now its goal) and its Goal Position range, in ticks.
@@ -309,7 +357,7 @@ fn configure<P: Port>(
     bus: &mut Bus<P>,
     config: &DynamixelHandConfig,
     j: &ServoJoint,
-) -> Result<(i32, (i32, i32)), String> {
+) -> Result<(i32, (i32, i32)), SetupError> {
     let id = j.id;
     write_item(bus, id, &items::TORQUE_ENABLE, 0)?; // EEPROM (mode, RDT) is writable only with the torque off
     write_item(bus, id, &items::RETURN_DELAY_TIME, i64::from(config.return_delay_us / 2))?;
@@ -323,9 +371,9 @@ fn configure<P: Port>(
     }
     // An expired watchdog from an earlier session would refuse every Goal Position write.
     write_item(bus, id, &items::BUS_WATCHDOG, 0)?;
-    let read = |bus: &mut Bus<P>, item: &Item| -> Result<i32, String> {
-        let value = bus.read_item(id, item).map_err(|e| format!("reading {} failed: {e}", item.name))?;
-        i32::try_from(value).map_err(|_| format!("{} {value} is out of range", item.name))
+    let read = |bus: &mut Bus<P>, item: &Item| -> Result<i32, SetupError> {
+        let value = bus.read_item(id, item).map_err(|source| SetupError::Read { item: item.name, source })?;
+        i32::try_from(value).map_err(|_| SetupError::OutOfRange { item: item.name, value })
     };
     let (mut min, mut max) = config.goal_range_ticks();
     if config.operating_mode == mode::POSITION {
@@ -333,13 +381,12 @@ fn configure<P: Port>(
         min = min.max(read(bus, &items::MIN_POSITION_LIMIT)?);
         max = max.min(read(bus, &items::MAX_POSITION_LIMIT)?);
         if min > max {
-            return Err(format!("its position limits are inverted ({min} > {max})"));
+            return Err(SetupError::InvertedLimits { min, max });
         }
     }
     let hold = read(bus, &items::PRESENT_POSITION)?.clamp(min, max);
     write_item(bus, id, &items::GOAL_POSITION, i64::from(hold))?;
-    write_item(bus, id, &items::TORQUE_ENABLE, 1)
-        .map_err(|e| format!("{e} (a servo with a latched hardware error needs a reboot)"))?;
+    write_item(bus, id, &items::TORQUE_ENABLE, 1).map_err(|e| SetupError::TorqueOn(Box::new(e)))?;
     Ok((hold, (min, max)))
 }
 

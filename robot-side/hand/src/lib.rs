@@ -41,6 +41,12 @@ pub trait HandDriver: Send {
     fn read(&mut self, now: Duration) -> Result<HandReading, HandError>;
     /// Command joint targets (rad).
     fn command(&mut self, now: Duration, targets_rad: &[f32]) -> Result<(), HandError>;
+    /// True if `read` and `command` return within microseconds without waiting on any I/O (a simulator). The robot
+    /// agent then handles glove frames right in Zenoh's receive callback; a hand on a bus (a transaction takes about
+    /// a millisecond) is driven from the agent's own thread instead.
+    fn is_immediate(&self) -> bool {
+        false
+    }
 }
 
 impl<D: HandDriver + ?Sized> HandDriver for Box<D> {
@@ -54,6 +60,10 @@ impl<D: HandDriver + ?Sized> HandDriver for Box<D> {
 
     fn command(&mut self, now: Duration, targets_rad: &[f32]) -> Result<(), HandError> {
         (**self).command(now, targets_rad)
+    }
+
+    fn is_immediate(&self) -> bool {
+        (**self).is_immediate()
     }
 }
 

@@ -109,6 +109,10 @@ impl<D: HandDriver> HandDriver for SafetyLimits<D> {
         self.inner.joint_count()
     }
 
+    fn is_immediate(&self) -> bool {
+        self.inner.is_immediate()
+    }
+
     fn read(&mut self, now: Duration) -> Result<HandReading, HandError> {
         let reading = self.inner.read(now)?;
         self.remember(&reading);

@@ -270,6 +270,10 @@ impl HandDriver for SimHand {
         self.joints.len()
     }
 
+    fn is_immediate(&self) -> bool {
+        true
+    }
+
     fn read(&mut self, now: Duration) -> Result<HandReading, HandError> {
         self.advance(now);
         let faults = self

@@ -2,13 +2,14 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use super::*;
 
-struct Rng(u64);
+/// The seeded generator (fastrand), with the joint-space sampling the tests share.
+struct Rng(fastrand::Rng);
 impl Rng {
+    fn new(seed: u64) -> Self {
+        Self(fastrand::Rng::with_seed(seed))
+    }
     fn next(&mut self) -> f64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        self.0.f64()
     }
     fn config(&mut self, m: &ArmModel, fraction: f64) -> Vec<f64> {
         m.joints
@@ -51,7 +52,7 @@ fn fr5_is_six_revolute_joints() {
 
 #[test]
 fn the_jacobian_is_the_derivative_of_the_pose() {
-    let mut rng = Rng(7);
+    let mut rng = Rng::new(7);
     for name in ["gen3", "fr5"] {
         let m = ArmModel::builtin(name).unwrap();
         for _ in 0..50 {
@@ -152,7 +153,7 @@ fn fixed_joints_fold_into_the_chain() {
     assert_eq!(with_tool.tip_link, "tool");
     assert_eq!(with_tool.dof(), 7);
     let m = gen3();
-    let mut rng = Rng(3);
+    let mut rng = Rng::new(3);
     for _ in 0..20 {
         let q = rng.config(&m, 0.8);
         let expected = m.fk(&q).unwrap() * Translation3::new(0.0, 0.0, 0.1);
@@ -181,7 +182,7 @@ fn check_solution(ik: &IkSolver, target: &Isometry3<f64>, q: &[f64]) {
 fn ik_reaches_random_reachable_targets_from_random_seeds() {
     for name in ["gen3", "fr5"] {
         let mut ik = solver(name);
-        let mut rng = Rng(11);
+        let mut rng = Rng::new(11);
         let trials = 300;
         let mut ok = 0;
         for _ in 0..trials {
@@ -201,7 +202,7 @@ fn ik_reaches_random_reachable_targets_from_random_seeds() {
 #[test]
 fn ik_of_a_small_step_stays_near_the_seed() {
     let mut ik = solver("gen3");
-    let mut rng = Rng(5);
+    let mut rng = Rng::new(5);
     let mut jumps = Vec::new();
     for _ in 0..200 {
         let mut seed = rng.config(ik.model(), 0.6);
@@ -233,7 +234,7 @@ fn ik_of_a_small_step_stays_near_the_seed() {
 #[test]
 fn ik_respects_joint_limits_for_targets_at_the_limits() {
     let mut ik = solver("gen3");
-    let mut rng = Rng(9);
+    let mut rng = Rng::new(9);
     for _ in 0..100 {
         let mut goal = rng.config(ik.model(), 0.8);
         // Elbow and wrist exactly at their limits.

@@ -1,0 +1,231 @@
+//! The loop thread's scheduling: real-time where the process may, else the highest normal priority it may set.
+//!
+//! On a shared machine a normal thread that wakes for its deadline often waits for a core while other runnable
+//! threads hold them; that wait, not the sleep or the work, is what makes the simulated glove miss deadlines at
+//! 1 kHz. [`raise_loop_priority`] gives the calling thread `SCHED_FIFO` at [`FIFO_PRIORITY`] where the process is
+//! allowed (root, `CAP_SYS_NICE`, or an `RLIMIT_RTPRIO` of at least that), else the lowest nice value from
+//! [`TARGET_NICE`] up that the kernel accepts (`RLIMIT_NICE`), else leaves the thread as it was.
+//!
+//! # Why a real-time loop cannot starve the machine
+//! A `SCHED_FIFO` thread runs until it blocks, so it is safe only if it blocks often. [`crate::run`] sleeps on
+//! every cycle until the next deadline of the firmware's schedule, and that deadline is never before the end of the
+//! cycle's work ([`dexmouse_firmware_core::timing::LoopClock::finish`]): per period the thread runs for at most
+//! its work of one cycle (the state frames report it as the timing window's `busy_max_us`, tens of µs against a
+//! 1000 µs period at 1 kHz) and sleeps the rest. Only a cycle whose work alone took longer than the period would
+//! run back to back with the next, and even then the kernel's real-time throttling (`sched_rt_runtime_us`, 95 % of
+//! each second by default) keeps a share of that core for normal threads, and the thread holds one core of the
+//! machine, never more. Never add a busy wait (spinning until a deadline) to a loop running under this policy.
+
+use thread_priority::{
+    NormalThreadSchedulePolicy, RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue,
+    ThreadSchedulePolicy, set_thread_priority_and_policy, thread_native_id, thread_schedule_policy_param,
+};
+
+/// The `SCHED_FIFO` priority the loop asks for: modest (1 is the lowest, 99 the highest), below the kernel's own
+/// real-time threads (50 for threaded interrupts) and anything an administrator set higher.
+pub const FIFO_PRIORITY: u8 = 10;
+
+/// The nice value the loop aims for when it may not run real-time (−20 is the highest priority, 19 the lowest).
+pub const TARGET_NICE: i32 = -10;
+
+/// How the loop thread is scheduled after [`raise_loop_priority`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoopScheduling {
+    /// A real-time policy: `SCHED_FIFO` set here at [`FIFO_PRIORITY`], or the real-time policy the thread already
+    /// had (left as it was).
+    Realtime {
+        /// `SCHED_FIFO` (`false`: `SCHED_RR` or `SCHED_DEADLINE`, as the thread already had).
+        fifo: bool,
+        /// The real-time priority, 1..=99 (0 under `SCHED_DEADLINE`).
+        priority: i32,
+        /// Whether [`raise_loop_priority`] set it (`false`: the thread already ran real-time).
+        set_here: bool,
+    },
+    /// A normal (not real-time) policy: `SCHED_OTHER` after any attempt to set a nice value here.
+    Normal {
+        /// The thread's nice value now.
+        nice: i32,
+        /// Its nice value before: equal to `nice` when it was not raised.
+        from: i32,
+    },
+}
+
+impl LoopScheduling {
+    /// Whether the loop runs under `SCHED_FIFO`.
+    pub fn is_fifo(&self) -> bool {
+        matches!(self, Self::Realtime { fifo: true, .. })
+    }
+}
+
+/// Gives the calling thread the highest scheduling priority this module allows and the process may set, in this
+/// order: any real-time policy it already has (left as it is); `SCHED_FIFO` at [`FIFO_PRIORITY`]; the normal
+/// policy at the lowest nice value from [`TARGET_NICE`] up to (not including) its current one that the kernel
+/// accepts; else unchanged. Never lowers the thread's priority. Logs once what it obtained: at info, or at warn if
+/// nothing could be raised and the thread stays above [`TARGET_NICE`].
+///
+/// Affects only the calling thread (on Linux both the policy and the nice value are per thread), and only until it
+/// changes them again: call it at the start of a thread of its own that sleeps every cycle (see the module's
+/// documentation for why that cannot starve the machine).
+pub fn raise_loop_priority() -> LoopScheduling {
+    let me = thread_native_id();
+    if let Ok((ThreadSchedulePolicy::Realtime(policy), params)) = thread_schedule_policy_param(me) {
+        let priority = params.sched_priority;
+        tracing::info!(
+            "the glove's loop already runs the real-time policy {policy:?} at priority {priority}; left as it is"
+        );
+        return LoopScheduling::Realtime {
+            fifo: policy == RealtimeThreadSchedulePolicy::Fifo,
+            priority,
+            set_here: false,
+        };
+    }
+    let fifo_error = match ThreadPriorityValue::try_from(FIFO_PRIORITY) {
+        Ok(value) => match set_thread_priority_and_policy(
+            me,
+            ThreadPriority::Crossplatform(value),
+            ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+        ) {
+            Ok(()) => {
+                tracing::info!("the glove's loop runs SCHED_FIFO at priority {FIFO_PRIORITY}");
+                return LoopScheduling::Realtime { fifo: true, priority: i32::from(FIFO_PRIORITY), set_here: true };
+            }
+            Err(e) => describe(&e),
+        },
+        Err(e) => e,
+    };
+    let from = thread_nice();
+    let mut nice_error = None;
+    for nice in TARGET_NICE..from.unwrap_or(0) {
+        match set_nice(nice) {
+            Ok(()) => {
+                let now = thread_nice().unwrap_or(nice);
+                let from = from.unwrap_or(0);
+                tracing::info!(
+                    "the glove's loop may not run SCHED_FIFO ({fifo_error}); raised from nice {from} to nice {now}"
+                );
+                return LoopScheduling::Normal { nice: now, from };
+            }
+            Err(e) => {
+                nice_error.get_or_insert(describe(&e));
+            }
+        }
+    }
+    let from = from.unwrap_or(0);
+    match nice_error {
+        // No nice value was tried: the thread already runs at TARGET_NICE or below.
+        None => {
+            tracing::info!("the glove's loop may not run SCHED_FIFO ({fifo_error}); it already runs at nice {from}")
+        }
+        Some(nice_error) => tracing::warn!(
+            "cannot raise the glove's loop priority (SCHED_FIFO: {fifo_error}; nice {TARGET_NICE}: {nice_error}): it \
+             stays at nice {from} and will miss deadlines while other processes hold the cores"
+        ),
+    }
+    LoopScheduling::Normal { nice: from, from }
+}
+
+/// An error of `thread-priority`, with the OS's error named.
+fn describe(e: &thread_priority::Error) -> String {
+    match e {
+        thread_priority::Error::OS(code) => nix::errno::Errno::from_raw(*code).desc().to_string(),
+        other => other.to_string(),
+    }
+}
+
+/// The `thread-priority` value that sets `nice` under the normal policy: the crate maps its 0..=99 scale onto the
+/// nice values, so this picks the one its own mapping turns into `nice` (every nice value −20..=19 has one).
+fn priority_for_nice(nice: i32) -> Option<ThreadPriority> {
+    let normal = ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Other);
+    (u8::from(ThreadPriorityValue::MIN)..=u8::from(ThreadPriorityValue::MAX))
+        .filter_map(|p| ThreadPriorityValue::try_from(p).ok())
+        .map(ThreadPriority::Crossplatform)
+        .find(|prio| prio.to_posix(normal).ok() == Some(nice))
+}
+
+/// Puts the calling thread under `SCHED_OTHER` at `nice`.
+fn set_nice(nice: i32) -> Result<(), thread_priority::Error> {
+    let prio = priority_for_nice(nice).ok_or(thread_priority::Error::Priority("no such nice value"))?;
+    set_thread_priority_and_policy(
+        thread_native_id(),
+        prio,
+        ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Other),
+    )
+}
+
+/// The calling thread's nice value, from `/proc/thread-self/stat` (`None` where it cannot be read).
+fn thread_nice() -> Option<i32> {
+    nice_from_stat(&std::fs::read_to_string("/proc/thread-self/stat").ok()?)
+}
+
+/// The nice value (field 19) of a `/proc/<pid>/stat` line. The command name (field 2) is in parentheses and may
+/// itself hold spaces and parentheses, so the fields are counted from the last `)`.
+fn nice_from_stat(stat: &str) -> Option<i32> {
+    let (_, rest) = stat.rsplit_once(')')?;
+    // After the name: state (field 3) onwards, so field 19 is the 17th.
+    rest.split_ascii_whitespace().nth(16)?.parse().ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_nice_value_is_read_after_a_command_name_with_spaces_and_parentheses() {
+        let stat = "4242 (a) b (c)) S 1 4242 4242 0 -1 4194560 100 0 0 0 5 3 0 0 30 -10 1 0 123 4096 200 \
+                    18446744073709551615 1 1 0 0 0 0 0 0 0 0 0 17 1 0 0 0 0 0";
+        assert_eq!(nice_from_stat(stat), Some(-10));
+        assert_eq!(nice_from_stat("4242 (short) S 1"), None);
+        assert_eq!(nice_from_stat("no parenthesis"), None);
+    }
+
+    #[test]
+    fn every_nice_value_has_a_priority_that_maps_to_it() {
+        let normal = ThreadSchedulePolicy::Normal(NormalThreadSchedulePolicy::Other);
+        for nice in -20..=19 {
+            let prio = priority_for_nice(nice).unwrap_or_else(|| panic!("nice {nice} has no priority"));
+            assert_eq!(prio.to_posix(normal).ok(), Some(nice));
+        }
+        assert_eq!(priority_for_nice(20), None);
+        assert_eq!(priority_for_nice(-21), None);
+    }
+
+    #[test]
+    fn a_thread_can_always_lower_its_own_priority_to_an_exact_nice_value() {
+        // Raising the nice value needs no privilege; on a thread of its own, so no other test runs at nice 19.
+        std::thread::spawn(|| {
+            let start = thread_nice().expect("/proc/thread-self/stat");
+            for nice in [start.max(0) + 3, start.max(0) + 9, 19] {
+                set_nice(nice).unwrap();
+                assert_eq!(thread_nice(), Some(nice));
+            }
+        })
+        .join()
+        .unwrap();
+    }
+
+    #[test]
+    fn the_loop_thread_reports_the_scheduling_it_really_has() {
+        std::thread::spawn(|| {
+            let before = thread_nice().expect("/proc/thread-self/stat");
+            let got = raise_loop_priority();
+            let (policy, params) = thread_schedule_policy_param(thread_native_id()).unwrap();
+            match got {
+                LoopScheduling::Realtime { fifo, priority, set_here } => {
+                    let ThreadSchedulePolicy::Realtime(policy) = policy else { panic!("{policy:?} is not real-time") };
+                    assert_eq!(policy == RealtimeThreadSchedulePolicy::Fifo, fifo);
+                    assert_eq!(params.sched_priority, priority);
+                    if set_here {
+                        assert_eq!(priority, i32::from(FIFO_PRIORITY));
+                    }
+                }
+                LoopScheduling::Normal { nice, from } => {
+                    assert!(matches!(policy, ThreadSchedulePolicy::Normal(_)), "{policy:?}");
+                    assert_eq!((thread_nice(), from), (Some(nice), before));
+                    assert!(nice <= from, "never lowers the priority");
+                }
+            }
+        })
+        .join()
+        .unwrap();
+    }
+}

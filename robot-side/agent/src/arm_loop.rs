@@ -1,0 +1,257 @@
+//! The arm loop as a state machine: one [`ArmLoop::step`] per arm cycle with `now`, the newest wrist pose and
+//! the mode; the arm is commanded through its limits, and state reports and log-once notices come out through
+//! [`ArmOutputs`]. The runner in `arm.rs` paces the cycles, receives poses and publishes.
+
+use std::time::Duration;
+
+use dexmouse_arm::{ArmDriver, ArmLimits, ArmReading, JointLimits, LimitCounters, PoseInput, Teleop, TeleopCounters};
+use dexmouse_kinematics::{Isometry3, UnitQuaternion, Vector3, pose_parts};
+use dexmouse_protocol::net::{Mode, WristPose};
+
+use crate::RobotError;
+use crate::arm::{ArmSetup, Quantiles};
+
+/// A wrist pose further than this from the tracker's origin is taken as corrupt.
+pub const MAX_POSE_DISTANCE_M: f64 = 100.0;
+
+/// What the arm loop reports at the state rate (the runner stamps and publishes it as an `ArmState`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmReport {
+    /// Measured joint positions.
+    pub positions_rad: Vec<f64>,
+    /// Measured joint velocities.
+    pub velocities_rad_s: Vec<f64>,
+    /// What the limits last sent to the arm.
+    pub commanded_rad: Vec<f64>,
+    /// The tip's position in the base frame, from the measured joints.
+    pub tip_position_m: [f64; 3],
+    /// The tip's orientation, x y z w.
+    pub tip_orientation_xyzw: [f64; 4],
+    /// Whether the clutch is engaged.
+    pub engaged: bool,
+}
+
+/// Something worth a line in the log; each is reported once, later ones only counted.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Notice {
+    /// The first failed arm read or command.
+    ArmFailed {
+        /// "read" or "command".
+        during: &'static str,
+        /// Why.
+        error: String,
+    },
+    /// The first wrist pose that cannot be one (non-finite, absurdly far, a zero quaternion).
+    BadPose,
+}
+
+impl std::fmt::Display for Notice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Notice::ArmFailed { during: "read", error } => {
+                write!(f, "arm read failed: {error}; keeping the last reading (further failures are only counted)")
+            }
+            Notice::ArmFailed { during, error } => write!(
+                f,
+                "arm {during} failed: {error}; continuing from what was last sent (further failures are only counted)"
+            ),
+            Notice::BadPose => write!(
+                f,
+                "a wrist pose is not finite or over {MAX_POSE_DISTANCE_M} m away: ignored (further ones are only counted)"
+            ),
+        }
+    }
+}
+
+/// Where the arm loop's results go.
+pub trait ArmOutputs {
+    /// The arm's state, at the state rate.
+    fn arm_state(&mut self, report: ArmReport);
+    /// Something to log.
+    fn notice(&mut self, notice: Notice);
+}
+
+/// The arm loop's counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ArmCounters {
+    /// Cycles run.
+    pub cycles: u64,
+    /// Failed reads and commands.
+    pub arm_errors: u64,
+    /// Wrist poses rejected as corrupt (each measurement counted once).
+    pub wrist_poses_rejected: u64,
+}
+
+/// The arm loop.
+pub struct ArmLoop<D: ArmDriver> {
+    setup: ArmSetup,
+    arm: ArmLimits<D>,
+    teleop: Teleop,
+    reading: ArmReading,
+    state_every: u64,
+    counters: ArmCounters,
+    last_bad_pose: Option<u64>,
+    error_logged: bool,
+    /// IK solve times, µs.
+    pub(crate) ik_us: Quantiles,
+    /// Tracking error at each solve, mm.
+    pub(crate) tracking_mm: Quantiles,
+}
+
+impl<D: ArmDriver> ArmLoop<D> {
+    /// The loop for `setup` driving `driver`, in `mode`; reads the arm once (at `now`) to start from where it is.
+    pub fn new(setup: &ArmSetup, driver: D, mode: Mode, now: Duration) -> Result<Self, RobotError> {
+        let n = setup.model.dof();
+        if driver.joint_count() != n {
+            return Err(RobotError::Config(format!(
+                "the arm driver has {} joints, the model {n}",
+                driver.joint_count()
+            )));
+        }
+        let period = setup.teleop.control_period();
+        let mut arm = ArmLimits::new(driver, JointLimits::of(&setup.model, 1.0), period)
+            .map_err(|e| RobotError::Arm(e.to_string()))?;
+        let first = arm.read(now).map_err(|e| RobotError::Arm(format!("first reading: {e}")))?;
+        if first.positions_rad.len() != n {
+            return Err(RobotError::Arm(format!(
+                "the arm reported {} joints, the model has {n}",
+                first.positions_rad.len()
+            )));
+        }
+        let teleop = Teleop::new(setup.model.clone(), setup.teleop.clone(), &first.positions_rad)
+            .map_err(|e| RobotError::Config(e.to_string()))?;
+        let state_every = (setup.teleop.control_rate_hz / f64::from(setup.state_rate_hz)).round().max(1.0) as u64;
+        let mut arm_loop = Self {
+            setup: setup.clone(),
+            arm,
+            teleop,
+            reading: first,
+            state_every,
+            counters: ArmCounters::default(),
+            last_bad_pose: None,
+            error_logged: false,
+            ik_us: Quantiles::default(),
+            tracking_mm: Quantiles::default(),
+        };
+        arm_loop.on_mode(mode);
+        Ok(arm_loop)
+    }
+
+    /// The mode changed (or was re-entered): any switch releases the clutch; into teleop it re-engages (at rest)
+    /// at the pose held then.
+    pub fn on_mode(&mut self, mode: Mode) {
+        self.teleop.release();
+        if mode == Mode::Teleop {
+            self.teleop.engage();
+        }
+    }
+
+    /// One arm cycle at `now`, with the newest wrist pose and when it was received (same clock as `now`).
+    pub fn step(&mut self, now: Duration, pose: Option<(Duration, &WristPose)>, out: &mut impl ArmOutputs) {
+        let n = self.setup.model.dof();
+        self.counters.cycles += 1;
+        // A failed or non-finite reading keeps the last good one: the cycle still runs, so the command stays
+        // continuous.
+        match self.arm.read(now) {
+            Ok(r) if r.positions_rad.len() == n && r.positions_rad.iter().all(|v| v.is_finite()) => self.reading = r,
+            other => {
+                let why = other.err().map_or_else(|| "non-finite or wrong-length joints".into(), |e| e.to_string());
+                self.failed("read", why, out);
+            }
+        }
+        let pose = match pose.map(|(at, p)| pose_input(p, now.saturating_sub(at))) {
+            Some(Ok(p)) => Some(p),
+            Some(Err(seq)) => {
+                if self.last_bad_pose != Some(seq) {
+                    self.last_bad_pose = Some(seq);
+                    self.counters.wrist_poses_rejected += 1;
+                    if self.counters.wrist_poses_rejected == 1 {
+                        out.notice(Notice::BadPose);
+                    }
+                }
+                None
+            }
+            None => None,
+        };
+        if let Some(tick) = self.teleop.step(now, &self.reading, pose.as_ref()) {
+            self.ik_us.record(tick.solve_ns as f64 / 1000.0);
+            self.tracking_mm.record(tick.tracking_error_m * 1000.0);
+        }
+        if let Err(e) = self.arm.command(now, self.teleop.command()) {
+            self.failed("command", e.to_string(), out);
+            if let Some((q, v)) = self.arm.last_sent() {
+                let (q, v) = (q.to_vec(), v.to_vec());
+                self.teleop.resync(&q, &v);
+            }
+        }
+        if self.counters.cycles % self.state_every == 0 {
+            out.arm_state(self.report());
+        }
+    }
+
+    fn report(&self) -> ArmReport {
+        let r = &self.reading;
+        let tip = self.setup.model.fk(&r.positions_rad).unwrap_or_else(|_| Isometry3::identity());
+        let (p, [w, x, y, z]) = pose_parts(&tip);
+        ArmReport {
+            positions_rad: r.positions_rad.clone(),
+            velocities_rad_s: r.velocities_rad_s.clone(),
+            commanded_rad: self
+                .arm
+                .last_sent()
+                .map_or_else(|| self.teleop.command().positions_rad.clone(), |(q, _)| q.to_vec()),
+            tip_position_m: p,
+            tip_orientation_xyzw: [x, y, z, w],
+            engaged: self.teleop.is_engaged(),
+        }
+    }
+
+    fn failed(&mut self, during: &'static str, error: String, out: &mut impl ArmOutputs) {
+        self.counters.arm_errors += 1;
+        if !self.error_logged {
+            self.error_logged = true;
+            out.notice(Notice::ArmFailed { during, error });
+        }
+    }
+
+    /// The loop's counters.
+    pub fn counters(&self) -> ArmCounters {
+        self.counters
+    }
+
+    /// Teleoperation's counters.
+    pub fn teleop_counters(&self) -> TeleopCounters {
+        self.teleop.counters()
+    }
+
+    /// The limits' counters.
+    pub fn limit_counters(&self) -> LimitCounters {
+        self.arm.counters()
+    }
+
+    /// The arm behind its limits.
+    pub fn arm(&self) -> &D {
+        self.arm.inner()
+    }
+}
+
+/// The pose as teleoperation takes it; `Err(seq)` for a pose that cannot be one (non-finite, absurdly far, a zero
+/// quaternion): the caller counts it, and teleoperation sees no pose.
+fn pose_input(pose: &WristPose, age: Duration) -> Result<PoseInput, u64> {
+    let [x, y, z, w] = pose.orientation_xyzw;
+    let p = pose.position_m;
+    let far = p.iter().any(|v| !v.is_finite() || v.abs() > MAX_POSE_DISTANCE_M);
+    let Some(q) = unit_quat(w, x, y, z).filter(|_| !far) else { return Err(pose.header.seq) };
+    Ok(PoseInput {
+        tracker_in_world: Isometry3::from_parts(Vector3::new(p[0], p[1], p[2]).into(), q),
+        age,
+        tracked: pose.tracked,
+        seq: pose.header.seq,
+    })
+}
+
+fn unit_quat(w: f64, x: f64, y: f64, z: f64) -> Option<UnitQuaternion<f64>> {
+    let q = dexmouse_kinematics::nalgebra::Quaternion::new(w, x, y, z);
+    let n = q.norm();
+    (n.is_finite() && n > 1e-6).then(|| UnitQuaternion::from_quaternion(q))
+}

@@ -1,0 +1,200 @@
+//! The arm loop's decisions with simulated time: modes and the clutch, following, a stale or corrupt pose,
+//! driver failures, the state rate.
+
+use std::time::Duration;
+
+use dexmouse_arm::{ArmCommand, ArmDriver, ArmError, ArmReading, SimArm, TeleopConfig};
+use dexmouse_protocol::net::{Header, Mode, WristPose};
+
+use crate::arm::{ArmSection, ArmSetup};
+use crate::arm_loop::*;
+
+#[derive(Default)]
+struct Collected {
+    reports: Vec<ArmReport>,
+    notices: Vec<Notice>,
+}
+
+impl ArmOutputs for Collected {
+    fn arm_state(&mut self, report: ArmReport) {
+        self.reports.push(report);
+    }
+    fn notice(&mut self, notice: Notice) {
+        self.notices.push(notice);
+    }
+}
+
+fn setup() -> ArmSetup {
+    let section = ArmSection { model: "gen3".into(), start_rad: None, state_rate_hz: 100 };
+    ArmSetup::new(&section, TeleopConfig::default()).unwrap()
+}
+
+fn pose(seq: u64, x_m: f64) -> WristPose {
+    WristPose {
+        header: Header { seq, stamp_ns: 0 },
+        frame_id: "world".into(),
+        source_id: "test".into(),
+        position_m: [x_m, 0.0, 1.0],
+        orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+        tracked: true,
+    }
+}
+
+fn ms(v: u64) -> Duration {
+    Duration::from_millis(v)
+}
+
+/// Runs `cycles` 1 ms cycles from `from`, with a tracker at 100 Hz moving +x at `speed_m_s` from `x0` (none if
+/// `tracker` is false). Returns the time after the last cycle and the tracker's position.
+fn run<D: ArmDriver>(
+    l: &mut ArmLoop<D>,
+    out: &mut Collected,
+    from: Duration,
+    cycles: u64,
+    tracker: Option<(f64, f64)>,
+    latest: &mut Option<(Duration, WristPose)>,
+) -> Duration {
+    let mut now = from;
+    for _ in 0..cycles {
+        if let Some((x0, speed)) = tracker {
+            if now.as_millis() % 10 == 0 {
+                let seq = now.as_millis() as u64 / 10;
+                *latest = Some((now, pose(seq, x0 + speed * now.as_secs_f64())));
+            }
+        }
+        l.step(now, latest.as_ref().map(|(at, p)| (*at, p)), out);
+        now += ms(1);
+    }
+    now
+}
+
+fn max_step(reports: &[ArmReport]) -> f64 {
+    reports
+        .windows(2)
+        .flat_map(|w| w[0].commanded_rad.iter().zip(&w[1].commanded_rad).map(|(a, b)| (a - b).abs()))
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn attached_and_hold_keep_the_arm_still_whatever_the_tracker_does() {
+    let s = setup();
+    let mut l = ArmLoop::new(&s, s.sim_arm(), Mode::Attached, Duration::ZERO).unwrap();
+    let mut out = Collected::default();
+    let mut latest = None;
+    let now = run(&mut l, &mut out, Duration::ZERO, 500, Some((0.0, 0.2)), &mut latest);
+    l.on_mode(Mode::Hold);
+    run(&mut l, &mut out, now, 500, Some((0.0, 0.2)), &mut latest);
+    for r in &out.reports {
+        assert!(!r.engaged);
+        for (q, q0) in r.commanded_rad.iter().zip(&s.start_rad) {
+            assert!((q - q0).abs() < 1e-9, "the arm moved: {q} from {q0}");
+        }
+    }
+    assert_eq!(out.reports.len(), 100, "one report every 10 cycles at 100 Hz of 1 kHz");
+    assert_eq!(l.counters().cycles, 1000);
+}
+
+#[test]
+fn teleop_engages_where_the_arm_is_then_follows_the_wrist() {
+    let s = setup();
+    let mut l = ArmLoop::new(&s, s.sim_arm(), Mode::Attached, Duration::ZERO).unwrap();
+    let mut out = Collected::default();
+    let mut latest = None;
+    let now = run(&mut l, &mut out, Duration::ZERO, 100, Some((0.3, 0.05)), &mut latest);
+    let before = out.reports.len();
+    l.on_mode(Mode::Teleop);
+    run(&mut l, &mut out, now, 2000, Some((0.3, 0.05)), &mut latest);
+    let teleop = &out.reports[before..];
+    assert!(teleop[5..].iter().all(|r| r.engaged), "the clutch engaged");
+    for (q, q0) in teleop[0].commanded_rad.iter().zip(&s.start_rad) {
+        assert!((q - q0).abs() < 1e-3, "engaging does not move the arm");
+    }
+    // The wrist moved +5 cm/s in x for 2 s; the tip follows it (relative to the clutch).
+    let moved_x = teleop.last().unwrap().tip_position_m[0] - teleop[0].tip_position_m[0];
+    assert!((0.07..0.11).contains(&moved_x), "tip moved {moved_x} m in x");
+    // 10 ms between reports; the Gen3's joints at half speed: no step above ~0.01 rad.
+    assert!(max_step(teleop) < 0.02, "{}", max_step(teleop));
+    assert!(l.teleop_counters().ik_solves > 30, "{:?}", l.teleop_counters());
+    assert!(out.notices.is_empty(), "{:?}", out.notices);
+}
+
+#[test]
+fn a_stale_pose_stops_the_arm_within_its_limits() {
+    let s = setup();
+    let mut l = ArmLoop::new(&s, s.sim_arm(), Mode::Teleop, Duration::ZERO).unwrap();
+    let mut out = Collected::default();
+    let mut latest = None;
+    let now = run(&mut l, &mut out, Duration::ZERO, 1000, Some((0.3, 0.1)), &mut latest);
+    assert!(out.reports.last().unwrap().engaged);
+    // The tracker stops sending: the newest pose ages past 100 ms, the clutch releases, the arm comes to rest.
+    let before = out.reports.len();
+    run(&mut l, &mut out, now, 1000, None, &mut latest);
+    let after = &out.reports[before..];
+    assert!(!after.last().unwrap().engaged);
+    assert_eq!(l.teleop_counters().pose_losses, 1);
+    let last = &after[after.len() - 2..];
+    assert!(max_step(last) < 1e-9, "at rest: {}", max_step(last));
+    assert!(max_step(after) < 0.02);
+}
+
+#[test]
+fn corrupt_poses_are_counted_once_each_and_reported_once() {
+    let s = setup();
+    let mut l = ArmLoop::new(&s, s.sim_arm(), Mode::Teleop, Duration::ZERO).unwrap();
+    let mut out = Collected::default();
+    let mut bad = pose(7, f64::NAN);
+    for t in 0..50 {
+        l.step(ms(t), Some((ms(t), &bad)), &mut out);
+    }
+    bad.header.seq = 8;
+    bad.orientation_xyzw = [0.0; 4];
+    bad.position_m = [0.0; 3];
+    l.step(ms(50), Some((ms(50), &bad)), &mut out);
+    assert_eq!(l.counters().wrist_poses_rejected, 2);
+    assert_eq!(out.notices, vec![Notice::BadPose]);
+    assert!(out.reports.iter().all(|r| !r.engaged), "no pose, no clutch");
+}
+
+/// A simulated arm whose reads fail after `good` of them (the loop takes one when it starts).
+struct Flaky {
+    arm: SimArm,
+    good: u32,
+}
+
+impl ArmDriver for Flaky {
+    fn joint_count(&self) -> usize {
+        self.arm.joint_count()
+    }
+    fn read(&mut self, now: Duration) -> Result<ArmReading, ArmError> {
+        if self.good == 0 {
+            return Err(ArmError::Device("no reply".into()));
+        }
+        self.good -= 1;
+        self.arm.read(now)
+    }
+    fn command(&mut self, now: Duration, command: &ArmCommand) -> Result<(), ArmError> {
+        self.arm.command(now, command)
+    }
+}
+
+#[test]
+fn failed_reads_keep_the_last_reading_and_are_reported_once() {
+    let s = setup();
+    let mut l = ArmLoop::new(&s, Flaky { arm: s.sim_arm(), good: 21 }, Mode::Attached, Duration::ZERO).unwrap();
+    let mut out = Collected::default();
+    let mut latest = None;
+    run(&mut l, &mut out, Duration::ZERO, 200, None, &mut latest);
+    assert_eq!(l.counters().arm_errors, 180);
+    assert_eq!(out.notices.len(), 1, "{:?}", out.notices);
+    assert!(matches!(&out.notices[0], Notice::ArmFailed { during: "read", .. }));
+    assert_eq!(out.reports.len(), 20, "the cycle still runs and reports");
+    assert!(out.reports.iter().all(|r| r.positions_rad.iter().all(|q| q.is_finite())));
+}
+
+#[test]
+fn a_driver_of_the_wrong_size_is_refused() {
+    let s = setup();
+    let arm = SimArm::new(vec![0.0; 3], vec![1.0; 3], 60.0);
+    let e = ArmLoop::new(&s, arm, Mode::Attached, Duration::ZERO).err().unwrap();
+    assert!(e.to_string().contains("joints"), "{e}");
+}

@@ -1,0 +1,259 @@
+//! The hand loop's decisions with simulated time: stale glove, hold and blend, mode switches, failures logged once.
+
+use std::time::Duration;
+
+use dexmouse_hand::{HandDriver, HandError, HandReading, SimHand};
+use dexmouse_protocol::glove::ACTUATOR_COUNT;
+use dexmouse_protocol::link::GloveState;
+use dexmouse_protocol::net::{GloveSample, Header, LinkState, Mode};
+use dexmouse_retarget::Profile;
+
+use super::*;
+
+#[derive(Default)]
+struct Collected {
+    commands: Vec<(u32, Vec<f32>)>,
+    feedback: Vec<(u32, [Option<i32>; ACTUATOR_COUNT])>,
+    states: Vec<bool>,
+    notices: Vec<Notice>,
+}
+
+impl HandOutputs for Collected {
+    fn hand_command(&mut self, glove: &GloveSample, targets_rad: &[f32]) {
+        self.commands.push((glove.state.seq, targets_rad.to_vec()));
+    }
+    fn feedback(&mut self, glove: &GloveSample, robot_position_ticks: [Option<i32>; ACTUATOR_COUNT]) {
+        self.feedback.push((glove.state.seq, robot_position_ticks));
+    }
+    fn hand_state(&mut self, _reading: &HandReading, holding: bool) {
+        self.states.push(holding);
+    }
+    fn notice(&mut self, notice: Notice) {
+        self.notices.push(notice);
+    }
+}
+
+fn ms(v: u64) -> Duration {
+    Duration::from_millis(v)
+}
+
+fn profile() -> Profile {
+    Profile::builtin("blue-robin").unwrap()
+}
+
+fn config() -> HandLoopConfig {
+    HandLoopConfig { stale_after: ms(100), blend: ms(500), feedback: true, period: ms(5) }
+}
+
+fn looped(mode: Mode) -> HandLoop<SimHand> {
+    let p = profile();
+    let hand = crate::sim_hand_for(&p, 0.0);
+    HandLoop::new(config(), p, hand, 1000.0, mode, Duration::ZERO).unwrap()
+}
+
+/// A glove frame with every finger closed to `closed` of its travel (0 open, 1 closed).
+fn glove(seq: u32, closed: f32) -> GloveSample {
+    let mut state = GloveState { seq, ..Default::default() };
+    for (i, ch) in dexmouse_protocol::glove::GloveChannel::ALL.iter().enumerate().take(ACTUATOR_COUNT) {
+        state.position_ticks[i] = ch.range().ticks_at(closed).round() as i32;
+    }
+    GloveSample { header: Header { seq: u64::from(seq), stamp_ns: 0 }, device_id: 1, state }
+}
+
+fn targets_for(closed: f32) -> Vec<f32> {
+    let p = profile();
+    let mut t = vec![0.0; p.joint_count()];
+    p.retarget(&glove(0, closed).state, &mut t);
+    t
+}
+
+fn max_diff(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}
+
+/// Feeds frames every 10 ms from `from` for `count` frames, ticking every 5 ms; returns the time after the last.
+fn stream(
+    l: &mut HandLoop<SimHand>,
+    out: &mut Collected,
+    from: Duration,
+    seq0: u32,
+    count: u32,
+    closed: f32,
+) -> Duration {
+    let mut now = from;
+    for i in 0..count {
+        l.on_glove(now, &glove(seq0 + i, closed), out);
+        l.on_tick(now, out);
+        now += ms(5);
+        l.on_tick(now, out);
+        now += ms(5);
+    }
+    now
+}
+
+#[test]
+fn the_first_frames_blend_from_where_the_hand_is() {
+    let mut l = looped(Mode::Attached);
+    let mut out = Collected::default();
+    let open = l.hand().clone().read(Duration::ZERO).unwrap().positions_rad;
+    let closed = targets_for(1.0);
+    // Frames every 10 ms: the first is where the hand was, the 25th half way, the 50th and later the glove's.
+    for k in 0..60u32 {
+        l.on_glove(ms(10 * u64::from(k)), &glove(k, 1.0), &mut out);
+    }
+    assert!(max_diff(&out.commands[0].1, &open) < 1e-6, "{:?}", out.commands[0]);
+    let half: Vec<f32> = open.iter().zip(&closed).map(|(o, t)| o + 0.5 * (t - o)).collect();
+    assert!(max_diff(&out.commands[25].1, &half) < 1e-4);
+    assert!(max_diff(&out.commands[50].1, &closed) < 1e-6, "after the blend the glove's targets");
+    assert!(out.notices.is_empty(), "{:?}", out.notices);
+    assert_eq!(out.feedback.len(), 60);
+}
+
+#[test]
+fn a_pause_in_the_glove_stream_does_not_advance_the_blend() {
+    let mut l = looped(Mode::Attached);
+    let mut out = Collected::default();
+    let closed = targets_for(1.0);
+    for k in 0..10u32 {
+        l.on_glove(ms(10 * u64::from(k)), &glove(k, 1.0), &mut out);
+    }
+    // The glove's stream stops for 90 ms (shorter than the stale timeout), then resumes.
+    l.on_glove(ms(180), &glove(10, 1.0), &mut out);
+    let step = max_diff(&out.commands[10].1, &out.commands[9].1);
+    let one_frame = max_diff(&out.commands[9].1, &out.commands[8].1);
+    assert!(step <= one_frame * 1.0001, "a pause stepped the hand {step} rad, one frame is {one_frame} rad");
+    assert!(max_diff(&out.commands[10].1, &closed) > 0.1, "still blending");
+}
+
+#[test]
+fn a_stale_glove_holds_the_hand_once_and_its_return_blends() {
+    let mut l = looped(Mode::Attached);
+    let mut out = Collected::default();
+    let now = stream(&mut l, &mut out, Duration::ZERO, 0, 80, 0.2);
+    assert_eq!(l.link_state(), LinkState::Up);
+    let held = out.commands.last().unwrap().1.clone();
+    // 100 ms without frames is still fresh; past it, the hand holds, once.
+    let mut t = now;
+    while t < now + ms(95) {
+        l.on_tick(t, &mut out);
+        t += ms(5);
+    }
+    assert!(!l.is_holding());
+    let last_frame = now - ms(10);
+    l.on_tick(last_frame + ms(101), &mut out);
+    l.on_tick(last_frame + ms(200), &mut out);
+    assert!(l.is_holding());
+    assert_eq!(l.link_state(), LinkState::Stale);
+    assert_eq!(out.notices, vec![Notice::GloveStale { after: ms(100) }]);
+    assert_eq!(l.counters().holds, 1);
+    assert_eq!(out.states.last(), Some(&true), "hand states say holding");
+    // The glove comes back fully closed: the first command is the held one, then it blends.
+    let back = last_frame + ms(300);
+    let commands_before = out.commands.len();
+    stream(&mut l, &mut out, back, 80, 60, 1.0);
+    assert_eq!(out.notices[1], Notice::GloveBack);
+    assert!(max_diff(&out.commands[commands_before].1, &held) < 1e-6, "no jump when the glove returns");
+    for w in out.commands[commands_before..].windows(2) {
+        // 10 ms of a 500 ms blend over at most ~2 rad: no step above a few hundredths of a radian.
+        assert!(max_diff(&w[0].1, &w[1].1) < 0.06, "blend step {:?}", w);
+    }
+    assert!(max_diff(&out.commands.last().unwrap().1, &targets_for(1.0)) < 1e-6);
+    assert_eq!(l.counters().glove_seq_gaps, 0);
+}
+
+#[test]
+fn hold_takes_no_frames_and_leaving_it_blends_from_the_held_targets() {
+    let mut l = looped(Mode::Attached);
+    let mut out = Collected::default();
+    let now = stream(&mut l, &mut out, Duration::ZERO, 0, 80, 0.3);
+    let held = out.commands.last().unwrap().1.clone();
+    let (commands, feedback) = (out.commands.len(), out.feedback.len());
+    l.on_mode(now, Mode::Hold);
+    let now = stream(&mut l, &mut out, now, 80, 50, 0.9);
+    assert_eq!(out.commands.len(), commands, "no hand commands in hold");
+    assert_eq!(out.feedback.len(), feedback, "no feedback in hold");
+    assert!(l.is_holding());
+    assert_eq!(out.states.last(), Some(&true));
+    assert_eq!(l.counters().glove_samples, 130, "frames are still counted");
+    l.on_mode(now, Mode::Attached);
+    stream(&mut l, &mut out, now, 130, 60, 0.9);
+    assert!(max_diff(&out.commands[commands].1, &held) < 1e-6, "leaving hold starts where it held");
+    assert!(max_diff(&out.commands.last().unwrap().1, &targets_for(0.9)) < 1e-6);
+    assert!(out.notices.is_empty(), "{:?}", out.notices);
+}
+
+#[test]
+fn switching_between_following_modes_does_not_restart_the_blend() {
+    let mut l = looped(Mode::Attached);
+    let mut out = Collected::default();
+    let now = stream(&mut l, &mut out, Duration::ZERO, 0, 80, 0.4);
+    l.on_mode(now, Mode::Teleop);
+    l.on_glove(now, &glove(80, 0.8), &mut out);
+    assert!(max_diff(&out.commands.last().unwrap().1, &targets_for(0.8)) < 1e-6, "attached -> teleop keeps following");
+}
+
+#[test]
+fn no_feedback_when_it_is_off_and_gaps_are_counted() {
+    let p = profile();
+    let hand = crate::sim_hand_for(&p, 0.5);
+    let cfg = HandLoopConfig { feedback: false, ..config() };
+    let mut l = HandLoop::new(cfg, p, hand, 10.0, Mode::Attached, Duration::ZERO).unwrap();
+    let mut out = Collected::default();
+    l.on_glove(ms(0), &glove(0, 0.5), &mut out);
+    l.on_glove(ms(10), &glove(3, 0.5), &mut out);
+    assert!(out.feedback.is_empty());
+    assert_eq!(out.commands.len(), 2);
+    assert_eq!(l.counters().glove_seq_gaps, 2);
+}
+
+#[test]
+fn ticks_keep_their_rate_and_resume_without_a_burst() {
+    let mut l = looped(Mode::Attached);
+    let mut out = Collected::default();
+    assert_eq!(l.on_tick(Duration::ZERO, &mut out), ms(5));
+    assert_eq!(l.on_tick(ms(3), &mut out), ms(5), "nothing before the deadline");
+    assert_eq!(out.states.len(), 1);
+    // A stall of a second: one tick, then the period again from there.
+    let next = l.on_tick(ms(1000), &mut out);
+    assert_eq!(out.states.len(), 2);
+    assert_eq!(next, ms(1005));
+    assert_eq!(l.on_tick(ms(1001), &mut out), ms(1005));
+    assert_eq!(out.states.len(), 2);
+}
+
+/// A hand whose every call fails.
+struct Broken(usize);
+
+impl HandDriver for Broken {
+    fn joint_count(&self) -> usize {
+        self.0
+    }
+    fn read(&mut self, _now: Duration) -> Result<HandReading, HandError> {
+        Err(HandError::Io("bus unplugged".into()))
+    }
+    fn command(&mut self, _now: Duration, _targets_rad: &[f32]) -> Result<(), HandError> {
+        Err(HandError::Io("bus unplugged".into()))
+    }
+}
+
+#[test]
+fn driver_failures_are_counted_and_reported_once() {
+    let p = profile();
+    let n = p.joint_count();
+    let mut l = HandLoop::new(config(), p, Broken(n), 10.0, Mode::Attached, Duration::ZERO).unwrap();
+    let mut out = Collected::default();
+    for i in 0..100 {
+        l.on_glove(ms(u64::from(i) * 10), &glove(i, 0.5), &mut out);
+        l.on_tick(ms(u64::from(i) * 10), &mut out);
+    }
+    assert_eq!(out.notices.iter().filter(|n| matches!(n, Notice::HandFailed { .. })).count(), 1, "{:?}", out.notices);
+    assert!(l.counters().hand_errors >= 100);
+    assert!(out.commands.is_empty());
+    assert_eq!(l.link_state(), LinkState::Down);
+}
+
+#[test]
+fn a_hand_of_the_wrong_size_is_refused() {
+    let e = HandLoop::new(config(), profile(), Broken(3), 10.0, Mode::Attached, Duration::ZERO).err().unwrap();
+    assert!(e.to_string().contains("joints"), "{e}");
+}

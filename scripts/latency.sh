@@ -1,0 +1,61 @@
+#!/usr/bin/env bash
+# The latency promise, measured in one run: Zenoh's own floor on this machine (benches/zenoh_floor.rs: a 64-byte
+# ping-pong between two processes with the agents' own Zenoh settings), then the release demo at 100 Hz and 1 kHz,
+# and per hop the stack's figure against the floor, as a ratio, with pass/fail against the targets of issue 10:
+#   glove -> hand (one Zenoh hop)            against the one-way floor (half the round trip)
+#   feedback at the glove's port (two hops)  against the round trip
+#   within 1.1x at p50 and 1.5x at p99.
+# Usage: scripts/latency.sh [SECONDS]   (demo length per rate, default 20)
+# Exit status: 0 if every hop passes, 1 otherwise. The figures stay in target/latency/.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seconds=${1:-20}
+out=target/latency
+mkdir -p "$out"
+rm -f "$out"/floor.json "$out"/demo-*.json
+
+cargo build --release --quiet
+cargo bench --quiet --bench zenoh_floor -- --rates 100:2000,1000:5000 --json "$out/floor.json"
+for rate in 100 1000; do
+    echo "demo at $rate Hz for $seconds s ..."
+    ./target/release/dexmouse demo --seconds "$seconds" --glove-rate-hz "$rate" --out "$out/recordings" \
+        --summary "$out/demo-$rate.json" >"$out/demo-$rate.txt" 2>&1 || {
+        cat "$out/demo-$rate.txt"
+        exit 2
+    }
+done
+
+python3 - "$out" <<'PY'
+import json, sys
+out = sys.argv[1]
+floor = {r["rate_hz"]: r for r in json.load(open(f"{out}/floor.json"))["rates"]}
+TARGET = {"p50": 1.1, "p99": 1.5}
+ok = True
+print()
+print("per hop, µs (floor: Zenoh's own, same machine, same run; ratio = stack / floor; target 1.1x p50, 1.5x p99)")
+print(f"{'rate':>6}  {'hop':<32}{'pct':>4}{'stack':>8}{'floor':>8}{'ratio':>7}  verdict")
+for rate in (100, 1000):
+    demo = json.load(open(f"{out}/demo-{rate}.json"))
+    lat = demo["latency_us"]
+    f = floor[rate]
+    hops = [
+        ("glove->hand (1 hop) / one-way", "glove_to_hand", f["one_way_half_rtt_us"]),
+        ("feedback at port (2 hops) / RTT", "feedback_to_port", f["round_trip_us"]),
+    ]
+    for name, key, fl in hops:
+        for pct in ("p50", "p99"):
+            stack, base = lat[f"{key}_{pct}"], fl[pct]
+            ratio = stack / base if base > 0 else float("inf")
+            good = ratio <= TARGET[pct]
+            ok &= good
+            print(f"{rate:>4}Hz  {name:<32}{pct:>4}{stack:>8.0f}{base:>8.0f}{ratio:>6.2f}x  {'pass' if good else 'FAIL'}")
+    drops = {k: v for k, v in demo["drops"].items() if v}
+    print(f"{'':>8}glove frames sent {demo['glove_sent_frames']}, at edge {demo['glove_frames']}, "
+          f"hand commands {demo['hand_commands']}; drops {drops or 'none'}")
+print()
+print("one-way floor also as stamped (ping send -> pong receive), µs: " + ", ".join(
+    f"{r} Hz p50 {floor[r]['one_way_stamped_us']['p50']:.0f} / p99 {floor[r]['one_way_stamped_us']['p99']:.0f}"
+    for r in (100, 1000)))
+print("all hops pass" if ok else "some hops FAIL the target")
+sys.exit(0 if ok else 1)
+PY
