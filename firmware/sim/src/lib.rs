@@ -367,7 +367,7 @@ fn sleep_until(deadline_ns: u64) {
 /// after `run` returns, so call `run` on the thread that exists for the loop. A `SCHED_FIFO` loop cannot starve the
 /// machine because it sleeps every cycle until a deadline never before the end of the cycle's work: per period it
 /// runs for its busy time only (the state frames' `busy_max_us`), see [`sched`]. The returned
-/// [`SimStats::sched_fifo`] tells whether it ran real-time.
+/// [`SimStats::sched_fifo`] tells whether it ran under `SCHED_FIFO`.
 pub fn run<P: Read + Write + ?Sized>(glove: &mut SimGlove, port: &mut P, shutdown: &AtomicBool) -> SimStats {
     glove.stats.sched_fifo = u64::from(sched::raise_loop_priority().is_fifo());
     if let Err(e) = nix::sys::prctl::set_timerslack(1_000) {

@@ -3,18 +3,19 @@
 //! On a shared machine a normal thread that wakes for its deadline often waits for a core while other runnable
 //! threads hold them; that wait, not the sleep or the work, is what makes the simulated glove miss deadlines at
 //! 1 kHz. [`raise_loop_priority`] gives the calling thread `SCHED_FIFO` at [`FIFO_PRIORITY`] where the process is
-//! allowed (root, `CAP_SYS_NICE`, or an `RLIMIT_RTPRIO` of at least that), else the lowest nice value from
+//! allowed (`CAP_SYS_NICE`, which root has, or an `RLIMIT_RTPRIO` of at least that), else the lowest nice value from
 //! [`TARGET_NICE`] up that the kernel accepts (`RLIMIT_NICE`), else leaves the thread as it was.
 //!
 //! # Why a real-time loop cannot starve the machine
 //! A `SCHED_FIFO` thread runs until it blocks, so it is safe only if it blocks often. [`crate::run`] sleeps on
 //! every cycle until the next deadline of the firmware's schedule, and that deadline is never before the end of the
 //! cycle's work ([`dexmouse_firmware_core::timing::LoopClock::finish`]): per period the thread runs for at most
-//! its work of one cycle (the state frames report it as the timing window's `busy_max_us`, tens of µs against a
-//! 1000 µs period at 1 kHz) and sleeps the rest. Only a cycle whose work alone took longer than the period would
-//! run back to back with the next, and even then the kernel's real-time throttling (`sched_rt_runtime_us`, 95 % of
-//! each second by default) keeps a share of that core for normal threads, and the thread holds one core of the
-//! machine, never more. Never add a busy wait (spinning until a deadline) to a loop running under this policy.
+//! its work of one cycle (the state frames report the longest in each timing window as `busy_max_us`; the whole
+//! process used 0.42 s of CPU in 10 s at 1 kHz, BENCHMARKS.md) and sleeps the rest. Only a cycle whose work alone
+//! took longer than the period would run back to back with the next, and even then the kernel's real-time
+//! throttling (`sched_rt_runtime_us`, 95 % of each second by default) keeps a share of that core for normal
+//! threads, and the thread holds one core of the machine, never more. Never add a busy wait (spinning until a
+//! deadline) to a loop running under this policy.
 
 use thread_priority::{
     NormalThreadSchedulePolicy, RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue,
