@@ -119,10 +119,15 @@ pub struct Summary {
     pub feedback_engaged_frames: u64,
     /// Times the edge released the glove's force because feedback stopped.
     pub feedback_releases: u64,
+    /// Of those, the ones while the glove kept streaming: feedback that went missing (a release because the glove
+    /// itself paused is the safety behaviour, not a loss).
+    pub feedback_releases_while_streaming: u64,
+    /// Control cycles the glove's loop missed (it reports them in its frames): frames never sent, not lost.
+    pub glove_missed_deadlines: u64,
     /// Glove-link frames skipped as corrupt (at the edge).
     pub link_errors: u64,
     /// Drops: glove sequence gaps at the edge and the robot, the recorder's queue drops and its streams' sequence
-    /// gaps, feedback lost between robot and edge, port write errors, joint faults, the glove's missed deadlines.
+    /// gaps, feedback lost between robot and edge, port write errors, joint faults.
     pub drops: BTreeMap<String, u64>,
     /// Latency percentiles in µs: `glove_to_hand` (edge receive → hand command written), `feedback_to_port`
     /// (edge receive → feedback written to the glove's port), `force_loop` (edge receive → the glove reports the
@@ -341,6 +346,11 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     if let Some(n) = args.garbage_every {
         glove_args.extend(["--garbage-every".into(), n.to_string()]);
     }
+    // A 1 kHz loop needs real-time priority to keep its deadlines on a shared machine; at the paper's 100 Hz a normal
+    // thread keeps them, and the simulator does not take a real-time priority it does not need.
+    if args.glove_rate_hz >= REALTIME_GLOVE_FROM_HZ {
+        glove_args.push("--realtime".into());
+    }
     let glove = spawn("sim-glove", &glove_args, &work)?;
     let deadline = Instant::now() + startup;
     while !link.exists() {
@@ -420,6 +430,9 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The glove rate from which the demo runs the simulated glove at real-time priority (`sim-glove --realtime`).
+const REALTIME_GLOVE_FROM_HZ: u16 = 500;
+
 fn summarise(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> anyhow::Result<Summary> {
     let mut summary = summary_from_stats(args, stats)?;
     summary.recorded_messages = dexmouse_recorder::read::message_counts(Path::new(&summary.recording))?;
@@ -465,7 +478,6 @@ fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> an
         ("recorder_queue".to_owned(), recorder_c.dropped),
         ("edge_feedback_write_errors".to_owned(), edge_c.write_errors),
         ("robot_hand_joint_faults".to_owned(), robot_c.joint_faults),
-        ("glove_missed_deadlines".to_owned(), glove_c.loop_overruns),
         // Feedback the robot published that never reached the edge (the last few may still be in flight when the
         // edge stops first).
         ("feedback_lost".to_owned(), robot_c.feedback_published.saturating_sub(edge_c.feedback_received)),
@@ -482,6 +494,8 @@ fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> an
         feedback_written: edge_c.feedback_written,
         feedback_engaged_frames: glove_c.engaged_frames,
         feedback_releases: edge_c.releases,
+        feedback_releases_while_streaming: edge_c.releases_while_streaming,
+        glove_missed_deadlines: glove_c.loop_overruns,
         link_errors: edge_c.frame_errors + edge_c.decode_errors,
         drops,
         latency_us,
@@ -511,12 +525,17 @@ fn print_summary(s: &Summary) {
         if s.feedback { "on" } else { "off" }
     );
     println!(
-        "  glove frames   sent {} -> received at edge {} -> hand commands {}",
-        s.glove_sent_frames, s.glove_frames, s.hand_commands
+        "  glove frames   sent {} -> received at edge {} -> hand commands {}; the glove missed {} deadlines",
+        s.glove_sent_frames, s.glove_frames, s.hand_commands, s.glove_missed_deadlines
     );
     println!(
-        "  feedback       published {} -> written to glove {}; engaged in {} glove frames; releases {}",
-        s.feedback_frames, s.feedback_written, s.feedback_engaged_frames, s.feedback_releases
+        "  feedback       published {} -> written to glove {}; engaged in {} glove frames; releases {} ({} while the \
+         glove streamed)",
+        s.feedback_frames,
+        s.feedback_written,
+        s.feedback_engaged_frames,
+        s.feedback_releases,
+        s.feedback_releases_while_streaming
     );
     println!("  link errors    {} corrupt frames skipped", s.link_errors);
     println!("  drops          {}", s.drops.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", "));

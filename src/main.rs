@@ -72,6 +72,10 @@ struct SimGloveArgs {
     /// Inject garbage on the link after every N state frames (to exercise resynchronisation).
     #[arg(long, value_name = "N")]
     garbage_every: Option<u32>,
+    /// Run the loop at real-time priority (SCHED_FIFO where allowed, else a raised nice value): what a 1 kHz loop
+    /// needs to keep its deadlines on a busy machine.
+    #[arg(long)]
+    realtime: bool,
     /// Write the simulator's stats as JSON here when it stops.
     #[arg(long, value_name = "FILE")]
     stats: Option<PathBuf>,
@@ -338,8 +342,12 @@ fn write_stats(stats: AgentStats, path: Option<&PathBuf>) -> anyhow::Result<()> 
 
 fn sim_glove(args: SimGloveArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     use dexmouse_glove_sim::{SimGlove, SimGloveConfig};
-    let mut cfg =
-        SimGloveConfig { device_id: args.device_id, garbage_every_frames: args.garbage_every, ..Default::default() };
+    let mut cfg = SimGloveConfig {
+        device_id: args.device_id,
+        garbage_every_frames: args.garbage_every,
+        realtime: args.realtime,
+        ..Default::default()
+    };
     cfg.control.loop_rate_hz = args.rate_hz;
     cfg.control.feedback_timeout_us = args.feedback_timeout_ms * 1000;
     let mut glove = SimGlove::new(cfg).context("configuring the simulated glove")?;

@@ -23,9 +23,10 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     let s = run_demo(dir.path(), "on", &["--seconds", "4"]);
     let n = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} missing in {s}"));
 
-    // Every stage saw (nearly) every frame of a 100 Hz glove over 4 s.
+    // Every stage saw every frame of a 100 Hz glove over 4 s: each cycle of the glove's is a frame received or a
+    // deadline the glove reports it missed (a busy machine delays the simulator itself).
     let glove = n("glove_frames");
-    assert!(glove >= 360, "{s}");
+    assert!(glove + n("glove_missed_deadlines") >= 360 && glove >= 200, "{s}");
     assert!(n("glove_sent_frames") >= glove);
     // Exact, also on a busy machine: a glove frame lost between the edge and the robot is a bug (the drops below
     // say where it went), not load.
@@ -34,7 +35,9 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     // The edge stops first, so feedback still in flight then may go unwritten.
     assert!(n("feedback_written") + 2 >= n("feedback_frames"), "the edge wrote every feedback to the glove: {s}");
     assert!(n("feedback_engaged_frames") > 20, "contact rendered force: {s}");
-    assert_eq!(n("feedback_releases"), 0, "{s}");
+    // A release while the glove streams would mean lost feedback; one while the glove itself paused is the safety
+    // behaviour.
+    assert_eq!(n("feedback_releases_while_streaming"), 0, "{s}");
     assert!(s["drops"].as_object().unwrap().values().all(|v| v == 0), "{s}");
     for k in ["glove_to_hand_p50", "glove_to_hand_p99", "force_loop_p50", "force_loop_p99"] {
         let us = s["latency_us"][k].as_u64().unwrap();
@@ -146,7 +149,7 @@ fn garbage_on_the_serial_link_is_skipped_without_losing_the_stream() {
     let glove = s["glove_frames"].as_u64().unwrap();
     assert!(s["link_errors"].as_u64().unwrap() >= 20, "garbage was seen and counted: {s}");
     assert_eq!(s["drops"]["edge_glove_seq_gaps"], 0, "no good frame was lost: {s}");
-    assert!(glove >= 270, "{s}");
+    assert!(glove + s["glove_missed_deadlines"].as_u64().unwrap() >= 270 && glove >= 150, "{s}");
     assert_eq!(s["hand_commands"].as_u64().unwrap(), glove, "{s}");
 }
 
@@ -156,7 +159,7 @@ fn the_loop_runs_through_a_virtual_dynamixel_leap_hand() {
     // The LEAP Hand's profile and Dynamixel driver on 16 virtual XC330s holding the object.
     let on = run_demo(dir.path(), "leap", &["--seconds", "4.5", "--hand", "leap", "--dynamixel-hand"]);
     let glove = on["glove_frames"].as_u64().unwrap();
-    assert!(glove >= 400, "{on}");
+    assert!(glove + on["glove_missed_deadlines"].as_u64().unwrap() >= 400 && glove >= 200, "{on}");
     assert_eq!(on["hand_commands"].as_u64().unwrap(), glove, "{on}");
     assert!(on["feedback_engaged_frames"].as_u64().unwrap() > 20, "the servos' walls produce feedback: {on}");
     let p = on["max_penetration_ticks"].as_f64().unwrap();

@@ -173,20 +173,25 @@ impl Rig {
         })
     }
 
-    /// Waits until the arm states received since `t` end in `n` states that hold still (disengaged, one commanded
-    /// position); returns those states since `t`.
+    /// Waits until the arm states received since `t` contain `n` consecutive states that hold still (disengaged,
+    /// one commanded position: a later re-engagement does not hide a hold that happened); returns those states.
     fn wait_arm_held(&self, t: Instant, n: usize, what: &str) -> Vec<ArmState> {
         wait_for(WAIT, what, || {
             let states = self.arm_since(t);
-            (held_still(&states) >= n).then_some(states)
+            (longest_hold(&states) >= n).then_some(states)
         })
     }
 }
 
-/// How many of the last `states` hold still: disengaged, all commanding the last one's position.
-fn held_still(states: &[ArmState]) -> usize {
-    let Some(last) = states.last() else { return 0 };
-    states.iter().rev().take_while(|s| !s.engaged && s.commanded_rad == last.commanded_rad).count()
+/// The longest run of consecutive `states` that hold still: disengaged, each commanding the previous one's position.
+fn longest_hold(states: &[ArmState]) -> usize {
+    let (mut best, mut run) = (0, 0);
+    for (k, st) in states.iter().enumerate() {
+        let still = !st.engaged && k > 0 && st.commanded_rad == states[k - 1].commanded_rad;
+        run = if still { run + 1 } else { usize::from(!st.engaged) };
+        best = best.max(run);
+    }
+    best
 }
 
 /// No two consecutive commanded arm positions (100 Hz state samples) are further apart than the joints' velocity

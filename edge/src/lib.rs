@@ -276,6 +276,7 @@ fn stat_counters(c: &EdgeCounters, published: u64, feedback_decode_errors: u64) 
         feedback_written: c.feedback_written,
         write_errors: c.write_errors,
         releases: c.releases,
+        releases_while_streaming: c.releases_while_streaming,
         feedback_decode_errors,
     }
 }

@@ -134,6 +134,9 @@ pub struct EdgeCounters {
     pub write_errors: u64,
     /// Times the glove was told to release its force.
     pub releases: u64,
+    /// Of those, the ones while the glove kept streaming (feedback went missing; a release because the glove itself
+    /// fell silent is expected and not counted here).
+    pub releases_while_streaming: u64,
 }
 
 /// Whether the glove's link is open, and what is known of it.
@@ -347,6 +350,9 @@ impl EdgeCore {
             }
         }
         if !self.released && self.last_feedback.is_some_and(|t| now.saturating_sub(t) > self.timings.feedback_timeout) {
+            let streaming = matches!(self.port, Port::Open { last_frame, .. }
+                if now.saturating_sub(last_frame) < self.timings.feedback_timeout / 2);
+            self.counters.releases_while_streaming += u64::from(streaming);
             self.release(out);
             out.notice(Notice::Released { after: self.timings.feedback_timeout });
         }

@@ -176,11 +176,25 @@ fn feedback_is_written_at_once_and_released_once_when_it_stops() {
     e.on_tick(ms(300), &mut io);
     assert_eq!(&io.written[10..], &[HostMessage::Release]);
     assert_eq!(e.counters().releases, 1);
+    assert_eq!(e.counters().releases_while_streaming, 0, "the glove sent nothing after its handshake either");
     assert_eq!(io.notices.last(), Some(&Notice::Released { after: ms(100) }));
     // Feedback comes back: written, and said once.
     e.on_feedback(ms(400), &feedback(40, 0), &mut io);
     assert_eq!(io.notices.last(), Some(&Notice::FeedbackResumed));
     assert!(!e.is_released());
+}
+
+#[test]
+fn a_release_while_the_glove_streams_is_told_apart_from_a_silent_glove() {
+    let mut io = Io::default();
+    let mut e = connected(&mut io);
+    e.on_feedback(ms(10), &feedback(0, 0), &mut io);
+    // The glove keeps sending frames every 10 ms; the robot's feedback stops.
+    for t in (20..=200).step_by(10) {
+        e.on_bytes(ms(t), 0, &state(t as u32, 1), &mut io).unwrap();
+        e.on_tick(ms(t), &mut io);
+    }
+    assert_eq!((e.counters().releases, e.counters().releases_while_streaming), (1, 1));
 }
 
 #[test]

@@ -345,6 +345,8 @@ stat_names! { counters, counter, u64,
         write_errors,
         /// Times the glove's force was released because feedback stopped.
         releases,
+        /// Of those, the ones while the glove kept streaming (the feedback went missing, not the glove).
+        releases_while_streaming,
         /// Feedback samples that did not decode.
         feedback_decode_errors,
     }
@@ -676,7 +678,7 @@ mod tests {
         // The counter names of edge/src/lib.rs's counters_list, robot-side/agent/src/{lib,arm}.rs, src/main.rs's
         // simulated glove, recorder/src/lib.rs and edge/src/tracker.rs, as they are written now.
         assert_eq!(EdgeCounters::NAMES[..3], ["glove_frames", "glove_published", "frame_errors"]);
-        assert_eq!(EdgeCounters::NAMES.len(), 16);
+        assert_eq!(EdgeCounters::NAMES.len(), 17);
         assert_eq!(RobotCounters::NAMES[..9].last(), Some(&"joint_faults"));
         assert_eq!(ArmCounters::NAMES.len(), 14);
         assert_eq!(ArmValues::NAMES[4], "arm_tracking_error_mm_p99");

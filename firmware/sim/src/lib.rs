@@ -62,6 +62,10 @@ pub struct SimGloveConfig {
     pub seed: u64,
     /// Peak-to-peak noise of the AS5600 reading, ticks.
     pub encoder_noise_ticks: u16,
+    /// Raise the loop thread's priority in [`run`] (`SCHED_FIFO` where allowed, see [`sched`]). Off by default: a
+    /// simulator does not take real-time priority on a shared machine unless asked (at 1 kHz on a busy machine a
+    /// normal thread misses deadlines; at 100 Hz it keeps them).
+    pub realtime: bool,
 }
 
 impl Default for SimGloveConfig {
@@ -73,6 +77,7 @@ impl Default for SimGloveConfig {
             garbage_every_frames: None,
             seed: 1,
             encoder_noise_ticks: 4,
+            realtime: false,
         }
     }
 }
@@ -361,15 +366,17 @@ fn sleep_until(deadline_ns: u64) {
 /// state frames report this process's real loop timing. The sleep is absolute on `CLOCK_MONOTONIC`, and this
 /// thread's timer slack is set to 1 µs (Linux's default lets every sleep end up to 50 µs late).
 ///
-/// On a busy machine a normal thread that wakes at its deadline waits for a core, so first the calling thread's
-/// priority is raised with [`sched::raise_loop_priority`] (`SCHED_FIFO` at priority [`sched::FIFO_PRIORITY`] where
+/// On a busy machine a normal thread that wakes at its deadline waits for a core, so with
+/// [`SimGloveConfig::realtime`] the calling thread's priority is first raised with [`sched::raise_loop_priority`] (`SCHED_FIFO` at priority [`sched::FIFO_PRIORITY`] where
 /// the process may, else the lowest nice value from [`sched::TARGET_NICE`] up that it may set); the thread keeps it
 /// after `run` returns, so call `run` on the thread that exists for the loop. A `SCHED_FIFO` loop cannot starve the
 /// machine because it sleeps every cycle until a deadline never before the end of the cycle's work: per period it
 /// runs for its busy time only (the state frames' `busy_max_us`), see [`sched`]. The returned
 /// [`SimStats::sched_fifo`] tells whether it ran under `SCHED_FIFO`.
 pub fn run<P: Read + Write + ?Sized>(glove: &mut SimGlove, port: &mut P, shutdown: &AtomicBool) -> SimStats {
-    glove.stats.sched_fifo = u64::from(sched::raise_loop_priority().is_fifo());
+    if glove.cfg.realtime {
+        glove.stats.sched_fifo = u64::from(sched::raise_loop_priority().is_fifo());
+    }
     if let Err(e) = nix::sys::prctl::set_timerslack(1_000) {
         tracing::warn!("cannot set the loop's timer slack to 1 us ({e}): its deadlines may be late by up to 50 us");
     }
