@@ -332,7 +332,9 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
             std::thread::sleep(Duration::from_millis(10));
         }
         // A pseudo-terminal on a shared machine is no USB adapter: allow it a few milliseconds.
-        robot_args.extend(["--port".into(), hand_link.display().to_string(), "--bus-latency-ms".into(), "5".into()]);
+        // The virtual servos answer through a pseudo-terminal from a process that a busy machine deschedules for
+        // milliseconds at a time: allow a reply that long before it counts as a joint fault.
+        robot_args.extend(["--port".into(), hand_link.display().to_string(), "--bus-latency-ms".into(), "20".into()]);
     }
     let mut robot = spawn("robot", &[&robot_args[..], &common(p_robot, &[p_rec])].concat(), &work)?;
     wait_healthy(&mut robot, &seen, startup, shutdown)?;
@@ -346,11 +348,10 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     if let Some(n) = args.garbage_every {
         glove_args.extend(["--garbage-every".into(), n.to_string()]);
     }
-    // A 1 kHz loop needs real-time priority to keep its deadlines on a shared machine; at the paper's 100 Hz a normal
-    // thread keeps them, and the simulator does not take a real-time priority it does not need.
-    if args.glove_rate_hz >= REALTIME_GLOVE_FROM_HZ {
-        glove_args.push("--realtime".into());
-    }
+    // The simulated glove stands in for the glove's microcontroller, whose loop no other program delays: it runs at
+    // real-time priority (its operator and actuators are simulated in its cycle, so a descheduled cycle would be a
+    // glove that stalls, not a slow network).
+    glove_args.push("--realtime".into());
     let glove = spawn("sim-glove", &glove_args, &work)?;
     let deadline = Instant::now() + startup;
     while !link.exists() {
@@ -429,9 +430,6 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let _ = std::fs::remove_dir_all(&work);
     Ok(())
 }
-
-/// The glove rate from which the demo runs the simulated glove at real-time priority (`sim-glove --realtime`).
-const REALTIME_GLOVE_FROM_HZ: u16 = 500;
 
 fn summarise(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> anyhow::Result<Summary> {
     let mut summary = summary_from_stats(args, stats)?;

@@ -121,10 +121,15 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     let joint = &profile.joints[index];
     assert!((lo - joint.open_rad).abs() < 0.05, "the index opened: {lo}");
     assert!(hi > joint.open_rad + 0.4 * (joint.closed_rad - joint.open_rad), "the index closed: {hi}");
-    // Publish times are the sources' stamps on the recorder's clock: they precede their arrival by the delivery.
+    // Publish times are the sources' stamps on the recorder's clock: they precede their arrival by the delivery, to
+    // within the error of the recorder's estimate of the edge's clock, at most half its probe's round trip (the
+    // recorded estimates say; on an idle machine well under a millisecond).
+    let clocks = py["decoded"]["/dexmouse/demo/recorder/clock"].as_array().unwrap();
+    let edge_rtt_ns = clocks.iter().filter(|c| c["agent"] == "edge").map(|c| c["rtt_ns"].as_i64().unwrap()).max();
+    let error_ns = edge_rtt_ns.expect("the recorder recorded the edge's clock") / 2 + 100_000;
     for m in gloves {
         let lead_ns = m["log_time"].as_i64().unwrap() - m["publish_time"].as_i64().unwrap();
-        assert!((-1_000_000..50_000_000).contains(&lead_ns), "publish time {lead_ns} ns before arrival");
+        assert!((-error_ns..50_000_000).contains(&lead_ns), "publish time {lead_ns} ns before arrival (±{error_ns})");
     }
 }
 
