@@ -73,7 +73,19 @@ fn killing_the_robot_releases_the_glove_within_200_ms() {
     });
     let delay_ms = (released.header.stamp_ns - killed_ns) as f64 / 1e6;
     assert!(delay_ms < 200.0, "force released {delay_ms:.1} ms after the robot died");
-    assert!(delay_ms >= 90.0, "released before the 100 ms timeout could have expired: {delay_ms:.1} ms");
+    // Not before the glove's 100 ms timeout: measured from the last feedback the glove applied (the first frame that
+    // reports it), which on a busy machine can precede the kill by more than the test's own delay in stamping it.
+    let last_applied_ns = {
+        let seen = seen.lock().unwrap();
+        let before: Vec<_> = seen.iter().filter(|g| g.header.stamp_ns < released.header.stamp_ns).collect();
+        let last_seq = before.last().map(|g| g.state.feedback_seq).unwrap();
+        before.iter().find(|g| g.state.feedback_seq == last_seq).map(|g| g.header.stamp_ns).unwrap()
+    };
+    let after_feedback_ms = (released.header.stamp_ns - last_applied_ns) as f64 / 1e6;
+    assert!(
+        after_feedback_ms >= 90.0,
+        "released {after_feedback_ms:.1} ms after the last feedback the glove applied, before its 100 ms timeout"
+    );
     // It stays released, and the edge keeps running and said so exactly once: over the next 30 glove frames
     // (300 ms at 100 Hz).
     let later = wait_for(Duration::from_secs(10), "the glove stream to continue", || {
