@@ -15,7 +15,7 @@ use dexmouse_protocol::net::{ArmState, WristPose};
 use serde::Deserialize;
 
 use crate::RobotError;
-use crate::arm_loop::{ArmLoop, ArmOutputs, ArmReport, Notice};
+use crate::arm_loop::{ArmLoop, ArmOutputs, Notice};
 use crate::mode::ModeCell;
 
 /// The `[arm]` table of a rig config.
@@ -135,23 +135,11 @@ impl Quantiles {
 /// The arm loop's I/O: the state publisher and the log.
 struct ArmIo {
     state_pub: TypedPublisher<ArmState>,
-    arm: String,
-    joint_names: Vec<String>,
 }
 
 impl ArmOutputs for ArmIo {
-    fn arm_state(&mut self, r: ArmReport) {
-        let state = ArmState {
-            header: self.state_pub.next_header(unix_now_ns()),
-            arm: self.arm.clone(),
-            joint_names: self.joint_names.clone(),
-            positions_rad: r.positions_rad,
-            velocities_rad_s: r.velocities_rad_s,
-            commanded_rad: r.commanded_rad,
-            tip_position_m: r.tip_position_m,
-            tip_orientation_xyzw: r.tip_orientation_xyzw,
-            engaged: r.engaged,
-        };
+    fn arm_state(&mut self, mut state: ArmState) {
+        state.header = self.state_pub.next_header(unix_now_ns());
         let _ = self.state_pub.put(&state);
     }
 
@@ -179,11 +167,7 @@ pub(crate) fn run(
     let (_pose_sub, pose_decode_errors) = subscribe::<WristPose, _>(session, &keys.wrist_pose(), move |rx| {
         *sink.lock().unwrap_or_else(|p| p.into_inner()) = Some((start.elapsed(), rx.msg));
     })?;
-    let mut io = ArmIo {
-        state_pub: TypedPublisher::declare(session, &keys.arm_state(), Qos::State)?,
-        arm: setup.model.name.clone(),
-        joint_names: setup.model.joints.iter().map(|j| j.name.clone()).collect(),
-    };
+    let mut io = ArmIo { state_pub: TypedPublisher::declare(session, &keys.arm_state(), Qos::State)? };
     tracing::info!(
         "arm {:?} ({} joints): commands at {} Hz, IK at {} Hz",
         setup.model.name,

@@ -6,30 +6,13 @@ use std::time::Duration;
 
 use dexmouse_arm::{ArmDriver, ArmLimits, ArmReading, JointLimits, LimitCounters, PoseInput, Teleop, TeleopCounters};
 use dexmouse_kinematics::{Isometry3, UnitQuaternion, Vector3, pose_parts};
-use dexmouse_protocol::net::{Mode, WristPose};
+use dexmouse_protocol::net::{ArmState, Header, Mode, WristPose};
 
 use crate::RobotError;
 use crate::arm::{ArmSetup, Quantiles};
 
 /// A wrist pose further than this from the tracker's origin is taken as corrupt.
 pub const MAX_POSE_DISTANCE_M: f64 = 100.0;
-
-/// What the arm loop reports at the state rate (the runner stamps and publishes it as an `ArmState`).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ArmReport {
-    /// Measured joint positions.
-    pub positions_rad: Vec<f64>,
-    /// Measured joint velocities.
-    pub velocities_rad_s: Vec<f64>,
-    /// What the limits last sent to the arm.
-    pub commanded_rad: Vec<f64>,
-    /// The tip's position in the base frame, from the measured joints.
-    pub tip_position_m: [f64; 3],
-    /// The tip's orientation, x y z w.
-    pub tip_orientation_xyzw: [f64; 4],
-    /// Whether the clutch is engaged.
-    pub engaged: bool,
-}
 
 /// Something worth a line in the log; each is reported once, later ones only counted.
 #[derive(Debug, Clone, PartialEq)]
@@ -65,8 +48,8 @@ impl std::fmt::Display for Notice {
 
 /// Where the arm loop's results go.
 pub trait ArmOutputs {
-    /// The arm's state, at the state rate.
-    fn arm_state(&mut self, report: ArmReport);
+    /// The arm's state, at the state rate; the runner numbers and stamps its header when it publishes it.
+    fn arm_state(&mut self, state: ArmState);
     /// Something to log.
     fn notice(&mut self, notice: Notice);
 }
@@ -89,6 +72,7 @@ pub struct ArmLoop<D: ArmDriver> {
     teleop: Teleop,
     reading: ArmReading,
     state_every: u64,
+    joint_names: Vec<String>,
     counters: ArmCounters,
     last_bad_pose: Option<u64>,
     error_logged: bool,
@@ -127,6 +111,7 @@ impl<D: ArmDriver> ArmLoop<D> {
             teleop,
             reading: first,
             state_every,
+            joint_names: setup.model.joints.iter().map(|j| j.name.clone()).collect(),
             counters: ArmCounters::default(),
             last_bad_pose: None,
             error_logged: false,
@@ -189,11 +174,14 @@ impl<D: ArmDriver> ArmLoop<D> {
         }
     }
 
-    fn report(&self) -> ArmReport {
+    fn report(&self) -> ArmState {
         let r = &self.reading;
         let tip = self.setup.model.fk(&r.positions_rad).unwrap_or_else(|_| Isometry3::identity());
         let (p, [w, x, y, z]) = pose_parts(&tip);
-        ArmReport {
+        ArmState {
+            header: Header::default(),
+            arm: self.setup.model.name.clone(),
+            joint_names: self.joint_names.clone(),
             positions_rad: r.positions_rad.clone(),
             velocities_rad_s: r.velocities_rad_s.clone(),
             commanded_rad: self

@@ -4,19 +4,19 @@
 use std::time::Duration;
 
 use dexmouse_arm::{ArmCommand, ArmDriver, ArmError, ArmReading, SimArm, TeleopConfig};
-use dexmouse_protocol::net::{Header, Mode, WristPose};
+use dexmouse_protocol::net::{ArmState, Header, Mode, WristPose};
 
 use crate::arm::{ArmSection, ArmSetup};
 use crate::arm_loop::*;
 
 #[derive(Default)]
 struct Collected {
-    reports: Vec<ArmReport>,
+    reports: Vec<ArmState>,
     notices: Vec<Notice>,
 }
 
 impl ArmOutputs for Collected {
-    fn arm_state(&mut self, report: ArmReport) {
+    fn arm_state(&mut self, report: ArmState) {
         self.reports.push(report);
     }
     fn notice(&mut self, notice: Notice) {
@@ -68,7 +68,7 @@ fn run<D: ArmDriver>(
     now
 }
 
-fn max_step(reports: &[ArmReport]) -> f64 {
+fn max_step(reports: &[ArmState]) -> f64 {
     reports
         .windows(2)
         .flat_map(|w| w[0].commanded_rad.iter().zip(&w[1].commanded_rad).map(|(a, b)| (a - b).abs()))
