@@ -5,19 +5,18 @@
 //!
 //! Run: `cargo bench --bench dynamixel_cycle` (needs the SDK: `./scripts/test.sh` installs it into target/pyenv).
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use dexmouse_dynamixel::bus::{Bus, BusTiming, ReadStatus};
 use dexmouse_dynamixel::control_table::{XC330_M288, XL330_M077, baud_rate_code, items};
 use dexmouse_dynamixel::virtual_bus::{VirtualBus, serve};
 use dexmouse_dynamixel::virtual_servo::VirtualServo;
+use dexmouse_net::Shutdown;
 use dexmouse_pty::Pty;
 
 const BAUD: u32 = 4_000_000;
 
-fn start_bus(n: usize, paced: bool, link: &std::path::Path) -> (Arc<AtomicBool>, std::thread::JoinHandle<()>) {
+fn start_bus(n: usize, paced: bool, link: &std::path::Path) -> (Shutdown, std::thread::JoinHandle<()>) {
     let model = if n == 5 { &XL330_M077 } else { &XC330_M288 };
     let first = if n == 5 { 1 } else { 0 };
     let servos = (0..n)
@@ -31,7 +30,7 @@ fn start_bus(n: usize, paced: bool, link: &std::path::Path) -> (Arc<AtomicBool>,
     let mut bus = VirtualBus::new(servos, BAUD);
     let mut pty = Pty::open(Some(link)).expect("a pseudo-terminal");
     pty.set_timeout(Duration::from_millis(1)).expect("timeout");
-    let stop = Arc::new(AtomicBool::new(false));
+    let stop = Shutdown::new();
     let flag = stop.clone();
     let handle = std::thread::spawn(move || serve(&mut bus, &mut pty.master, paced, &flag));
     (stop, handle)
@@ -105,7 +104,7 @@ fn main() {
             std::thread::sleep(Duration::from_millis(50));
             let o = ours(&link, n, cycles);
             let s = sdk(&link, n, cycles);
-            stop.store(true, Ordering::Relaxed);
+            stop.trigger();
             let _ = handle.join();
             let sdk_text = s.map_or("n/a".to_owned(), |s| format!("{s:.0}"));
             let ratio = s.map_or("n/a".to_owned(), |s| format!("{:.1}x", s / o));

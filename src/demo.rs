@@ -3,8 +3,8 @@
 //! The demo is only a launcher: it starts the recorder, the robot agent (with a simulated hand holding an
 //! object), the simulated glove and the edge agent as separate processes of this same binary, wired over
 //! loopback with multicast scouting off, exactly as they would run on separate machines. It watches their health
-//! reports over Zenoh to know when each is up, runs the scripted grasp, stops them in order (edge, robot, glove,
-//! then the recorder, so the recorder sees everything), and reads their stats files and the recording.
+//! reports over Zenoh to know when each is up, runs the scripted grasp, stops them in order (the glove, then, once
+//! the pipeline has drained, the edge and the robot, then the recorder, so the recorder sees everything), and reads their stats files and the recording.
 
 use std::collections::BTreeMap;
 use std::net::TcpListener;
@@ -279,6 +279,7 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         "demo".into(),
         "--collection-mode".into(),
         collection_mode.into(),
+        "--realtime".into(),
     ];
     let mut recorder = spawn("recorder", &[&record_args[..], &common(p_rec, &[])].concat(), &work)?;
 
@@ -291,13 +292,13 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     }
     .open()?;
     let seen = Arc::new(Mutex::new(Vec::<String>::new()));
-    // Every agent's latest health report: (reports so far, its counters).
-    let latest = Arc::new(Mutex::new(BTreeMap::<String, (u64, Vec<(String, u64)>)>::new()));
+    // Every agent's latest health report: (reports so far, its counters, when it was taken in ns since the epoch).
+    let latest = Arc::new(Mutex::new(BTreeMap::<String, (u64, Vec<(String, u64)>, u64)>::new()));
     let (seen_cb, latest_cb) = (seen.clone(), latest.clone());
     let (_health_sub, _) = subscribe::<Health, _>(&session, &format!("dexmouse/{}/health/*", keys.rig()), move |rx| {
         if let Ok(mut l) = latest_cb.lock() {
             let entry = l.entry(rx.msg.agent.clone()).or_default();
-            *entry = (entry.0 + 1, rx.msg.counters.clone());
+            *entry = (entry.0 + 1, rx.msg.counters.clone(), rx.msg.header.stamp_ns);
         }
         if let Ok(mut s) = seen_cb.lock() {
             if !s.contains(&rx.msg.agent) {
@@ -309,12 +310,14 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         latest
             .lock()
             .ok()
-            .and_then(|l| l.get(agent).and_then(|(_, c)| c.iter().find(|(k, _)| k == name).map(|(_, v)| *v)))
+            .and_then(|l| l.get(agent).and_then(|(_, c, _)| c.iter().find(|(k, _)| k == name).map(|(_, v)| *v)))
     };
-    let reports = |agent: &str| latest.lock().ok().and_then(|l| l.get(agent).map(|(n, _)| *n)).unwrap_or(0);
+    let reports = |agent: &str| latest.lock().ok().and_then(|l| l.get(agent).map(|(n, _, _)| *n)).unwrap_or(0);
+    let reported_at_ns = |agent: &str| latest.lock().ok().and_then(|l| l.get(agent).map(|(_, _, t)| *t)).unwrap_or(0);
 
     wait_healthy(&mut recorder, &seen, startup, shutdown)?;
-    let mut robot_args = vec!["robot".into(), "--rig".into(), rig.clone(), "--hand".into(), args.hand.clone()];
+    let mut robot_args =
+        vec!["robot".into(), "--rig".into(), rig.clone(), "--hand".into(), args.hand.clone(), "--realtime".into()];
     if args.no_feedback {
         robot_args.push("--no-feedback".into());
     }
@@ -360,7 +363,8 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
-    let edge_args = ["edge".into(), "--rig".into(), rig.clone(), "--port".into(), link.display().to_string()];
+    let edge_args =
+        ["edge".into(), "--rig".into(), rig.clone(), "--port".into(), link.display().to_string(), "--realtime".into()];
     let mut edge = spawn("edge", &[&edge_args[..], &common(p_edge, &[p_rec, p_robot])].concat(), &work)?;
     wait_healthy(&mut edge, &seen, startup, shutdown)?;
     let tracker = if teleop {
@@ -386,23 +390,30 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         interrupt(&mut tracker, stop)?;
         agents.push(tracker);
     }
-    interrupt(&mut edge, stop)?;
-    // Before the robot stops, it has taken every glove frame the edge published (its health report says so, once a
-    // second); one that never arrives shows in the summary after this bounded wait.
-    let published = AgentStats::read(&edge.stats)
-        .ok()
-        .and_then(|s| s.counters.get("glove_published").copied())
-        .context("reading the edge's stats")?;
-    agents.push(edge);
-    let until = Instant::now() + Duration::from_secs(3);
-    while counter("robot", "glove_samples").is_none_or(|n| n < published) && Instant::now() < until {
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    interrupt(&mut robot, stop)?;
-    agents.push(robot);
+    // The glove first: the source of the loop. Then the pipeline drains before any agent stops: the robot has taken
+    // every glove frame the edge published and the edge every feedback message the robot published, as their
+    // health reports (once a second) say; what never arrives shows in the summary after this bounded wait.
     let mut glove = glove;
     interrupt(&mut glove, stop)?;
     agents.push(glove);
+    // Agents on this machine stamp their reports on this clock: a report stamped after this was taken after.
+    let glove_stopped_ns = dexmouse_net::unix_now_ns();
+    let drained = || {
+        let after_stop = |agent| reported_at_ns(agent) > glove_stopped_ns;
+        let at_least = |(a, x), (b, y)| matches!((counter(a, x), counter(b, y)), (Some(m), Some(n)) if m >= n);
+        after_stop("edge")
+            && after_stop("robot")
+            && at_least(("robot", "glove_samples"), ("edge", "glove_published"))
+            && at_least(("edge", "feedback_received"), ("robot", "feedback_published"))
+    };
+    let until = Instant::now() + Duration::from_secs(5);
+    while !drained() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    interrupt(&mut edge, stop)?;
+    agents.push(edge);
+    interrupt(&mut robot, stop)?;
+    agents.push(robot);
     if let Some(mut servos) = servos {
         interrupt(&mut servos, stop)?;
         agents.push(servos);

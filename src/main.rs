@@ -122,6 +122,10 @@ struct EdgeArgs {
     /// Release the glove's force when feedback is older than this.
     #[arg(long, default_value_t = 100)]
     feedback_timeout_ms: u64,
+    /// Raise the agent's priority (nice −10, inherited by every thread it starts, Zenoh's too) so that its loops
+    /// keep their rates while other processes hold the cores; needs CAP_SYS_NICE (root) or an RLIMIT_NICE.
+    #[arg(long)]
+    realtime: bool,
     /// Write the agent's stats as JSON here when it stops.
     #[arg(long, value_name = "FILE")]
     stats: Option<PathBuf>,
@@ -183,6 +187,10 @@ struct RecordArgs {
     /// The collection mode recorded with each episode (the robot's live mode replaces it once it reports one).
     #[arg(long, value_enum, default_value_t = CollectionModeArg::Attached)]
     collection_mode: CollectionModeArg,
+    /// Raise the agent's priority (nice −10, inherited by every thread it starts, Zenoh's too) so that its loops
+    /// keep their rates while other processes hold the cores; needs CAP_SYS_NICE (root) or an RLIMIT_NICE.
+    #[arg(long)]
+    realtime: bool,
     /// Write the recorder's stats as JSON here when it stops.
     #[arg(long, value_name = "FILE")]
     stats: Option<PathBuf>,
@@ -234,6 +242,10 @@ struct RobotArgs {
     /// IK solves per second in teleoperation (overrides the rig config; 20 as in the paper, up to 1000).
     #[arg(long)]
     ik_rate_hz: Option<f64>,
+    /// Raise the agent's priority (nice −10, inherited by every thread it starts, Zenoh's too) so that its loops
+    /// keep their rates while other processes hold the cores; needs CAP_SYS_NICE (root) or an RLIMIT_NICE.
+    #[arg(long)]
+    realtime: bool,
     /// Write the agent's stats as JSON here when it stops.
     #[arg(long, value_name = "FILE")]
     stats: Option<PathBuf>,
@@ -333,6 +345,14 @@ fn main() -> ExitCode {
     }
 }
 
+/// With `--realtime`, raises the whole process's priority before anything starts a thread (see
+/// [`dexmouse_rt::sched::raise_process_priority`]): call it before opening the Zenoh session.
+fn raise_priority(realtime: bool, what: &str) {
+    if realtime {
+        dexmouse_rt::sched::raise_process_priority(what);
+    }
+}
+
 fn write_stats(stats: AgentStats, path: Option<&PathBuf>) -> anyhow::Result<()> {
     if let Some(path) = path {
         stats.write(path).context("writing the stats file")?;
@@ -354,7 +374,7 @@ fn sim_glove(args: SimGloveArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let mut pty = Pty::open(args.link.as_deref()).context("exposing the glove's link")?;
     println!("glove link: {}", pty.host_path().display());
     tracing::info!("simulated glove at {} Hz on {}", args.rate_hz, pty.slave_path().display());
-    let s = dexmouse_glove_sim::run(&mut glove, &mut pty.master, shutdown.flag());
+    let s = dexmouse_glove_sim::run(&mut glove, &mut pty.master, shutdown);
     let mut stats = AgentStats::new("sim-glove");
     for (k, v) in [
         ("state_frames", s.state_frames),
@@ -432,7 +452,7 @@ fn sim_servos(args: SimServosArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         args.baud,
         pty.slave_path().display()
     );
-    serve(&mut bus, &mut pty.master, !args.unpaced, shutdown.flag());
+    serve(&mut bus, &mut pty.master, !args.unpaced, shutdown);
     let c = bus.counters();
     let mut stats = AgentStats::new("sim-servos");
     stats.counters.insert("instructions".into(), c.instructions);
@@ -445,6 +465,7 @@ fn edge(args: EdgeArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let mut config = dexmouse_edge::EdgeConfig::new(RigKeys::new(&args.rig)?, args.port);
     config.baud = args.baud;
     config.feedback_timeout = Duration::from_millis(args.feedback_timeout_ms);
+    raise_priority(args.realtime, "the edge agent");
     let session = args.zenoh.open()?;
     let stats = dexmouse_edge::run(config, &session, &mut dexmouse_edge::port::SerialOpener, shutdown)?;
     let _ = session.close().wait();
@@ -467,6 +488,7 @@ fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         rig_config: args.rig_config,
         ik_rate_hz: args.ik_rate_hz,
     };
+    raise_priority(args.realtime, "the robot agent");
     let (config, devices) = dexmouse_robot::devices::assemble(&options)?;
     let session = args.zenoh.open()?;
     let stats = dexmouse_robot::run(config, &session, devices, shutdown)?;
@@ -525,6 +547,7 @@ fn record(args: RecordArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         CollectionModeArg::Teleoperation => "teleoperation",
     }
     .into();
+    raise_priority(args.realtime, "the recorder");
     let session = args.zenoh.open()?;
     let (path, mut stats) = dexmouse_recorder::run(config, &session, shutdown)?;
     let _ = session.close().wait();

@@ -53,7 +53,11 @@ fn episode(port: u16, args: &[&str]) -> (bool, String, String) {
 fn episodes_are_started_stopped_marked_and_discarded_from_another_process() {
     let dir = TempDir::new("episodes");
     let (p_robot, p_rec) = (free_port(), free_port());
-    let _robot = Proc::spawn("robot", dir.path(), &[s(&["robot", "--rig", "ep"]), net_args(p_robot, &[])].concat());
+    // The robot holds: a holding robot says nothing about how data is collected, so the recorder's own
+    // --collection-mode is what each episode records (a following robot's live mode would replace it, whenever its
+    // once-a-second report arrives; tests/teleop.rs checks that).
+    let robot_args = s(&["robot", "--rig", "ep", "--start-mode", "hold"]);
+    let _robot = Proc::spawn("robot", dir.path(), &[robot_args, net_args(p_robot, &[])].concat());
     let data = dir.path().join("data");
     let data_s = data.display().to_string();
     let mut recorder = Proc::spawn(

@@ -298,14 +298,14 @@ pub fn serve<P: std::io::Read + std::io::Write + ?Sized>(
     bus: &mut VirtualBus,
     port: &mut P,
     paced: bool,
-    stop: &std::sync::atomic::AtomicBool,
+    stop: &dexmouse_rt::Shutdown,
 ) {
     let start = std::time::Instant::now();
     let mut buf = [0u8; 4096];
     let mut replies = Vec::new();
     // On a real bus the next instruction cannot start before the previous exchange has left the wire.
     let mut busy_until = start;
-    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+    while !stop.is_triggered() {
         match port.read(&mut buf) {
             Ok(n) if n > 0 => {
                 let received =

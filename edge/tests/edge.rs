@@ -5,7 +5,7 @@ use std::io::{Read, Write};
 use std::os::unix::net::UnixStream;
 use std::path::Path;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use dexmouse_edge::port::{GloveLink, PortOpener};
@@ -70,7 +70,7 @@ fn a_glove_of_another_protocol_version_is_refused_naming_both() {
 fn corrupt_bytes_are_counted_and_the_stream_survives() {
     let (ours, mut theirs) = UnixStream::pair().unwrap();
     theirs.set_read_timeout(Some(Duration::from_millis(1))).unwrap();
-    let stop = Arc::new(AtomicBool::new(false));
+    let stop = Shutdown::new();
     let glove_stop = stop.clone();
     let glove = std::thread::spawn(move || {
         let cfg = SimGloveConfig { garbage_every_frames: Some(3), ..Default::default() };
@@ -101,7 +101,7 @@ fn corrupt_bytes_are_counted_and_the_stream_survives() {
     };
     let stats = run(config("garbage"), &session, &mut SocketOpener(Some(ours)), &shutdown).unwrap();
     let received = stopper.join().unwrap();
-    stop.store(true, Ordering::Relaxed);
+    stop.trigger();
     let sim = glove.join().unwrap();
     let c = |k: &str| stats.counters[k];
     assert!(received >= 150, "only {received} glove samples within 30 s: {stats:?}");

@@ -8,7 +8,7 @@
 //!   and logged once, never fatal.
 //! - [`telemetry`]: counters, latency histograms, the once-a-second health report, and the stats file an agent
 //!   writes when it stops.
-//! - [`shutdown`]: the shutdown signal every `run` function takes.
+//! - [`Shutdown`]: the shutdown signal every `run` function takes (from `dexmouse-rt`, re-exported).
 //! - [`agent`]: the scaffold every agent declares: health, clock and configuration under its name.
 //! - [`clock`]: clock probes: every agent answers on its own key; a peer estimates offset and round trip. Also
 //!   static replies and [`clock::ask`], one typed JSON query.
@@ -20,14 +20,13 @@ pub mod clock;
 pub mod contracts;
 pub mod keys;
 pub mod session;
-pub mod shutdown;
 pub mod telemetry;
 pub mod typed;
 
 pub use agent::AgentScaffold;
+pub use dexmouse_rt::Shutdown;
 pub use keys::RigKeys;
 pub use session::ZenohArgs;
-pub use shutdown::Shutdown;
 pub use typed::{Qos, TypedPublisher, subscribe};
 pub use zenoh;
 pub use zenoh::Session;

@@ -6,14 +6,12 @@
 //! - [`operator`]: the scripted operator: fingers as loads on the virtual actuators, the passive thumb abduction.
 //! - [`SimGlove`]: one cycle at a time, sans-io: bytes from the host in, bytes to the host out.
 //! - [`run`]: the loop at the firmware's rate.
-//! - [`sched`]: the loop thread's scheduling priority.
+//! - [`dexmouse_rt::sched`]: the loop thread's scheduling priority.
 
 pub mod operator;
-pub mod sched;
 
 use std::future::Future;
 use std::io::{Read, Write};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::task::{Context, Poll, Waker};
 use std::time::Duration;
 
@@ -29,6 +27,7 @@ use dexmouse_protocol::codec::decode;
 use dexmouse_protocol::frame::{FrameDecoder, MAX_FRAME, encode_message};
 use dexmouse_protocol::glove::GloveChannel;
 use dexmouse_protocol::link::{GloveMessage, HostMessage};
+use dexmouse_rt::Shutdown;
 pub use operator::Script;
 use operator::{OperatorFinger, ThumbAbduction};
 
@@ -62,7 +61,7 @@ pub struct SimGloveConfig {
     pub seed: u64,
     /// Peak-to-peak noise of the AS5600 reading, ticks.
     pub encoder_noise_ticks: u16,
-    /// Raise the loop thread's priority in [`run`] (`SCHED_FIFO` where allowed, see [`sched`]). Off by default: a
+    /// Raise the loop thread's priority in [`run`] (`SCHED_FIFO` where allowed, see [`dexmouse_rt::sched`]). Off by default: a
     /// simulator does not take real-time priority on a shared machine unless asked (at 1 kHz on a busy machine a
     /// normal thread misses deadlines; at 100 Hz it keeps them).
     pub realtime: bool,
@@ -103,7 +102,7 @@ pub struct SimStats {
     pub actuator_errors: u64,
     /// Deadlines the loop missed (its cycle ran past the next cycle's start), as the state frames report them.
     pub loop_overruns: u64,
-    /// 1 if [`run`]'s loop ran under `SCHED_FIFO` ([`sched::raise_loop_priority`]), else 0.
+    /// 1 if [`run`]'s loop ran under `SCHED_FIFO` ([`dexmouse_rt::sched::raise_loop_priority`]), else 0.
     pub sched_fifo: u64,
 }
 
@@ -367,15 +366,15 @@ fn sleep_until(deadline_ns: u64) {
 /// thread's timer slack is set to 1 µs (Linux's default lets every sleep end up to 50 µs late).
 ///
 /// On a busy machine a normal thread that wakes at its deadline waits for a core, so with
-/// [`SimGloveConfig::realtime`] the calling thread's priority is first raised with [`sched::raise_loop_priority`] (`SCHED_FIFO` at priority [`sched::FIFO_PRIORITY`] where
-/// the process may, else the lowest nice value from [`sched::TARGET_NICE`] up that it may set); the thread keeps it
+/// [`SimGloveConfig::realtime`] the calling thread's priority is first raised with [`dexmouse_rt::sched::raise_loop_priority`] (`SCHED_FIFO` at priority [`dexmouse_rt::sched::FIFO_PRIORITY`] where
+/// the process may, else the lowest nice value from [`dexmouse_rt::sched::TARGET_NICE`] up that it may set); the thread keeps it
 /// after `run` returns, so call `run` on the thread that exists for the loop. A `SCHED_FIFO` loop cannot starve the
 /// machine because it sleeps every cycle until a deadline never before the end of the cycle's work: per period it
-/// runs for its busy time only (the state frames' `busy_max_us`), see [`sched`]. The returned
+/// runs for its busy time only (the state frames' `busy_max_us`), see [`dexmouse_rt::sched`]. The returned
 /// [`SimStats::sched_fifo`] tells whether it ran under `SCHED_FIFO`.
-pub fn run<P: Read + Write + ?Sized>(glove: &mut SimGlove, port: &mut P, shutdown: &AtomicBool) -> SimStats {
+pub fn run<P: Read + Write + ?Sized>(glove: &mut SimGlove, port: &mut P, shutdown: &Shutdown) -> SimStats {
     if glove.cfg.realtime {
-        glove.stats.sched_fifo = u64::from(sched::raise_loop_priority().is_fifo());
+        glove.stats.sched_fifo = u64::from(dexmouse_rt::sched::raise_loop_priority("the glove's loop").is_fifo());
     }
     if let Err(e) = nix::sys::prctl::set_timerslack(1_000) {
         tracing::warn!("cannot set the loop's timer slack to 1 us ({e}): its deadlines may be late by up to 50 us");
@@ -384,7 +383,7 @@ pub fn run<P: Read + Write + ?Sized>(glove: &mut SimGlove, port: &mut P, shutdow
     let elapsed_us = || monotonic_ns().saturating_sub(start_ns) / 1000;
     let mut inbuf = [0u8; 1024];
     let mut out = Vec::with_capacity(4 * MAX_FRAME);
-    while !shutdown.load(Ordering::Relaxed) {
+    while !shutdown.is_triggered() {
         let now_us = elapsed_us();
         // Drain whatever the host sent, bounded so a flooding host cannot stall the loop.
         for _ in 0..16 {

@@ -257,8 +257,10 @@ impl<H: HandDriver> HandLoop<H> {
             return;
         }
         self.counters.hand_commands += 1;
-        out.hand_command(sample, &self.targets);
+        // What the safety limits let through is what the hand was told, what `hand/command` carries, and where a
+        // later blend starts.
         let sent = self.hand.last_command_rad().unwrap_or(&self.targets);
+        out.hand_command(sample, sent);
         match &mut self.commanded {
             Some(c) if c.len() == sent.len() => c.copy_from_slice(sent),
             c => *c = Some(sent.to_vec()),

@@ -257,3 +257,28 @@ fn a_hand_of_the_wrong_size_is_refused() {
     let e = HandLoop::new(config(), profile(), Broken(3), 10.0, Mode::Attached, Duration::ZERO).err().unwrap();
     assert!(e.to_string().contains("joints"), "{e}");
 }
+
+#[test]
+fn the_published_command_is_what_the_safety_limits_let_through() {
+    // 1 rad/s: a glove that closes at once is followed at 10 mrad per 10 ms frame.
+    let p = profile();
+    let hand = crate::sim_hand_for(&p, 0.0);
+    let mut l = HandLoop::new(config(), p, hand, 1.0, Mode::Attached, Duration::ZERO).unwrap();
+    let mut out = Collected::default();
+    let now = stream(&mut l, &mut out, Duration::ZERO, 0, 60, 0.0);
+    stream(&mut l, &mut out, now, 60, 20, 1.0);
+    let closed = targets_for(1.0);
+    for pair in out.commands[59..].windows(2) {
+        let step = max_diff(&pair[1].1, &pair[0].1);
+        assert!(step <= 0.01 + 1e-5, "frame {}: the published command stepped {step} rad", pair[1].0);
+    }
+    let last = &out.commands.last().unwrap().1;
+    assert_eq!(last, &l.hand().targets_rad(), "the published command is the hand's target");
+    assert!(max_diff(last, &closed) > 0.5, "the limits held the hand back from the glove's targets");
+    // Hold, then attached again: the first command is exactly the last one published.
+    l.on_mode(ms(2000), Mode::Hold);
+    l.on_mode(ms(2001), Mode::Attached);
+    let before = last.clone();
+    l.on_glove(ms(2010), &glove(200, 1.0), &mut out);
+    assert!(max_diff(&out.commands.last().unwrap().1, &before) < 1e-6);
+}

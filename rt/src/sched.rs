@@ -1,21 +1,29 @@
-//! The loop thread's scheduling: real-time where the process may, else the highest normal priority it may set.
+//! Scheduling of the loops that keep deadlines: real-time where the process may, else the highest normal priority
+//! it may set.
 //!
 //! On a shared machine a normal thread that wakes for its deadline often waits for a core while other runnable
-//! threads hold them; that wait, not the sleep or the work, is what makes the simulated glove miss deadlines at
-//! 1 kHz. [`raise_loop_priority`] gives the calling thread `SCHED_FIFO` at [`FIFO_PRIORITY`] where the process is
-//! allowed (`CAP_SYS_NICE`, which root has, or an `RLIMIT_RTPRIO` of at least that), else the lowest nice value from
-//! [`TARGET_NICE`] up that the kernel accepts (`RLIMIT_NICE`), else leaves the thread as it was.
+//! threads hold them; that wait, not the sleep or the work, is what makes a 1 kHz loop miss deadlines and what makes
+//! force feedback late while a build runs beside the rig. Two calls, for two kinds of thread:
+//!
+//! - [`raise_loop_priority`] gives the calling thread `SCHED_FIFO` at [`FIFO_PRIORITY`] where the process is allowed
+//!   (`CAP_SYS_NICE`, which root has, or an `RLIMIT_RTPRIO` of at least that), else the lowest nice value from
+//!   [`TARGET_NICE`] up that the kernel accepts (`RLIMIT_NICE`), else leaves the thread as it was. For a thread of
+//!   its own that sleeps or blocks on every cycle (the simulated glove's loop, the edge's serial reader, the robot's
+//!   hand and arm loops).
+//! - [`raise_process_priority`] only lowers the nice value (never real-time), of the calling thread; on Linux a new
+//!   thread inherits its creator's, so called first thing in `main`, before any session or runtime starts its
+//!   threads, it covers every thread of the process, also those a library starts (Zenoh's receive and transmit
+//!   threads, where the agents decide in callbacks). A niced thread still shares the cores fairly by weight (nice
+//!   −10 has about nine times nice 0's share), so nothing a process does at this priority can starve the machine.
 //!
 //! # Why a real-time loop cannot starve the machine
-//! A `SCHED_FIFO` thread runs until it blocks, so it is safe only if it blocks often. [`crate::run`] sleeps on
-//! every cycle until the next deadline of the firmware's schedule, and that deadline is never before the end of the
-//! cycle's work ([`dexmouse_firmware_core::timing::LoopClock::finish`]): per period the thread runs for at most
-//! its work of one cycle (the state frames report the longest in each timing window as `busy_max_us`; the whole
-//! process used 0.42 s of CPU in 10 s at 1 kHz, BENCHMARKS.md) and sleeps the rest. Only a cycle whose work alone
-//! took longer than the period would run back to back with the next, and even then the kernel's real-time
-//! throttling (`sched_rt_runtime_us`, 95 % of each second by default) keeps a share of that core for normal
-//! threads, and the thread holds one core of the machine, never more. Never add a busy wait (spinning until a
-//! deadline) to a loop running under this policy.
+//! A `SCHED_FIFO` thread runs until it blocks, so it is safe only if it blocks often. Every loop given this policy
+//! sleeps on every cycle until its next deadline, or blocks reading a port, and its cycle's work is far shorter than
+//! its period (the simulated glove's process used 0.42 s of CPU in 10 s at 1 kHz, BENCHMARKS.md). Only a cycle whose
+//! work alone took longer than the period would run back to back with the next, and even then the kernel's
+//! real-time throttling (`sched_rt_runtime_us`, 95 % of each second by default) keeps a share of that core for
+//! normal threads, and the thread holds one core of the machine, never more. Never add a busy wait (spinning until
+//! a deadline) to a loop running under this policy.
 
 use thread_priority::{
     NormalThreadSchedulePolicy, RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue,
@@ -29,7 +37,7 @@ pub const FIFO_PRIORITY: u8 = 10;
 /// The nice value the loop aims for when it may not run real-time (−20 is the highest priority, 19 the lowest).
 pub const TARGET_NICE: i32 = -10;
 
-/// How the loop thread is scheduled after [`raise_loop_priority`].
+/// How a thread is scheduled after [`raise_loop_priority`] or [`raise_process_priority`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LoopScheduling {
     /// A real-time policy: `SCHED_FIFO` set here at [`FIFO_PRIORITY`], or the real-time policy the thread already
@@ -52,7 +60,7 @@ pub enum LoopScheduling {
 }
 
 impl LoopScheduling {
-    /// Whether the loop runs under `SCHED_FIFO`.
+    /// Whether the thread runs under `SCHED_FIFO`.
     pub fn is_fifo(&self) -> bool {
         matches!(self, Self::Realtime { fifo: true, .. })
     }
@@ -66,14 +74,13 @@ impl LoopScheduling {
 ///
 /// Affects only the calling thread (on Linux both the policy and the nice value are per thread), and only until it
 /// changes them again: call it at the start of a thread of its own that sleeps every cycle (see the module's
-/// documentation for why that cannot starve the machine).
-pub fn raise_loop_priority() -> LoopScheduling {
+/// documentation for why that cannot starve the machine). `what` names the loop in the log line ("the glove's
+/// loop").
+pub fn raise_loop_priority(what: &str) -> LoopScheduling {
     let me = thread_native_id();
     if let Ok((ThreadSchedulePolicy::Realtime(policy), params)) = thread_schedule_policy_param(me) {
         let priority = params.sched_priority;
-        tracing::info!(
-            "the glove's loop already runs the real-time policy {policy:?} at priority {priority}; left as it is"
-        );
+        tracing::info!("{what} already runs the real-time policy {policy:?} at priority {priority}; left as it is");
         return LoopScheduling::Realtime {
             fifo: policy == RealtimeThreadSchedulePolicy::Fifo,
             priority,
@@ -87,13 +94,35 @@ pub fn raise_loop_priority() -> LoopScheduling {
             ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
         ) {
             Ok(()) => {
-                tracing::info!("the glove's loop runs SCHED_FIFO at priority {FIFO_PRIORITY}");
+                tracing::info!("{what} runs SCHED_FIFO at priority {FIFO_PRIORITY}");
                 return LoopScheduling::Realtime { fifo: true, priority: i32::from(FIFO_PRIORITY), set_here: true };
             }
             Err(e) => describe(&e),
         },
         Err(e) => e,
     };
+    raise_nice(what, &format!("may not run SCHED_FIFO ({fifo_error})"))
+}
+
+/// Lowers the calling thread's nice value to the lowest from [`TARGET_NICE`] up that the kernel accepts, never
+/// real-time and never raising it; left alone if it already runs a real-time policy. Called first thing in a
+/// process's `main`, before any library starts a thread, every thread of the process inherits it (see the module's
+/// documentation). `what` names the process in the log line ("the edge agent").
+pub fn raise_process_priority(what: &str) -> LoopScheduling {
+    if let Ok((ThreadSchedulePolicy::Realtime(policy), params)) = thread_schedule_policy_param(thread_native_id()) {
+        let priority = params.sched_priority;
+        tracing::info!("{what} already runs the real-time policy {policy:?} at priority {priority}; left as it is");
+        return LoopScheduling::Realtime {
+            fifo: policy == RealtimeThreadSchedulePolicy::Fifo,
+            priority,
+            set_here: false,
+        };
+    }
+    raise_nice(what, "runs the normal policy")
+}
+
+/// The nice part of both: `why` says why the thread stays under the normal policy.
+fn raise_nice(what: &str, why: &str) -> LoopScheduling {
     let from = thread_nice();
     let mut nice_error = None;
     for nice in TARGET_NICE..from.unwrap_or(0) {
@@ -101,9 +130,7 @@ pub fn raise_loop_priority() -> LoopScheduling {
             Ok(()) => {
                 let now = thread_nice().unwrap_or(nice);
                 let from = from.unwrap_or(0);
-                tracing::info!(
-                    "the glove's loop may not run SCHED_FIFO ({fifo_error}); raised from nice {from} to nice {now}"
-                );
+                tracing::info!("{what} {why}; raised from nice {from} to nice {now}");
                 return LoopScheduling::Normal { nice: now, from };
             }
             Err(e) => {
@@ -114,12 +141,10 @@ pub fn raise_loop_priority() -> LoopScheduling {
     let from = from.unwrap_or(0);
     match nice_error {
         // No nice value was tried: the thread already runs at TARGET_NICE or below.
-        None => {
-            tracing::info!("the glove's loop may not run SCHED_FIFO ({fifo_error}); it already runs at nice {from}")
-        }
+        None => tracing::info!("{what} {why}; it already runs at nice {from}"),
         Some(nice_error) => tracing::warn!(
-            "cannot raise the glove's loop priority (SCHED_FIFO: {fifo_error}; nice {TARGET_NICE}: {nice_error}): it \
-             stays at nice {from} and will miss deadlines while other processes hold the cores"
+            "cannot raise the priority of {what} ({why}; nice {TARGET_NICE}: {nice_error}): it stays at nice {from} \
+             and will be late while other processes hold the cores"
         ),
     }
     LoopScheduling::Normal { nice: from, from }
@@ -208,7 +233,7 @@ mod tests {
     fn the_loop_thread_reports_the_scheduling_it_really_has() {
         std::thread::spawn(|| {
             let before = thread_nice().expect("/proc/thread-self/stat");
-            let got = raise_loop_priority();
+            let got = raise_loop_priority("the test's loop");
             let (policy, params) = thread_schedule_policy_param(thread_native_id()).unwrap();
             match got {
                 LoopScheduling::Realtime { fifo, priority, set_here } => {
@@ -225,6 +250,27 @@ mod tests {
                     assert!(nice <= from, "never lowers the priority");
                 }
             }
+        })
+        .join()
+        .unwrap();
+    }
+
+    #[test]
+    fn a_raised_process_priority_is_inherited_by_threads_started_after_it() {
+        std::thread::spawn(|| {
+            let before = thread_nice().expect("/proc/thread-self/stat");
+            let got = raise_process_priority("the test's process");
+            let (policy, _) = thread_schedule_policy_param(thread_native_id()).unwrap();
+            let LoopScheduling::Normal { nice, from } = got else {
+                // Only a thread that already ran real-time stays so; the test runner's threads do not.
+                panic!("{got:?} under {policy:?}: raise_process_priority never sets a real-time policy");
+            };
+            assert!(matches!(policy, ThreadSchedulePolicy::Normal(_)), "{policy:?}");
+            assert_eq!((from, thread_nice()), (before, Some(nice)));
+            assert!(nice <= from && nice >= TARGET_NICE.min(from), "{nice} from {from}");
+            // What a library's thread started later (Zenoh's) gets: the same nice value.
+            let child = std::thread::spawn(thread_nice).join().unwrap();
+            assert_eq!(child, Some(nice));
         })
         .join()
         .unwrap();

@@ -5,8 +5,8 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 /// A cloneable shutdown signal. Loops poll [`Shutdown::is_triggered`] (one atomic load) or wait in
-/// [`Shutdown::sleep`], which returns as soon as it is triggered. Simulators whose crates do not depend on this one
-/// take its flag ([`Shutdown::flag`]), so one signal stops every loop of a process without adapter threads.
+/// [`Shutdown::sleep`], which returns as soon as it is triggered. Agents and simulators take the same type, so one
+/// signal stops every loop of a process without adapter threads.
 #[derive(Debug, Clone, Default)]
 pub struct Shutdown(Arc<Inner>);
 
@@ -33,11 +33,6 @@ impl Shutdown {
     /// True once [`Shutdown::trigger`] was called.
     pub fn is_triggered(&self) -> bool {
         self.0.flag.load(Ordering::SeqCst)
-    }
-
-    /// The flag itself, for loops in crates that take a plain `&AtomicBool` (the device simulators).
-    pub fn flag(&self) -> &AtomicBool {
-        &self.0.flag
     }
 
     /// Sleeps for `d`, returning at once when shutdown is triggered; returns true if it was.
@@ -78,7 +73,7 @@ mod tests {
         let (triggered, slept) = t.join().unwrap();
         assert!(triggered);
         assert!(slept < Duration::from_secs(60), "{slept:?}");
-        assert!(s.flag().load(Ordering::SeqCst));
+        assert!(s.is_triggered());
         assert!(s.sleep(Duration::from_secs(600)), "already triggered: no sleep");
     }
 
