@@ -6,7 +6,7 @@
 #   scripts/stress-tests.sh [-n N] [ARGS...]    N runs (default 5); ARGS go to ./scripts/test.sh (and so to
 #                                               `cargo test`), e.g. `-- --test clock` or `--test clock`.
 #
-# Each run's output is in target/stress-run-K.log.
+# The tests are built first, before the load starts; each run's output is in target/stress-run-K.log.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -19,6 +19,14 @@ fi
 case "$runs" in
     '' | *[!0-9]* | 0) echo "$0: -n takes a positive integer, not '$runs'" >&2; exit 2 ;;
 esac
+
+# Build the tests (and install the Python tools) first, on a quiet machine: the runs time the tests, not a build.
+mkdir -p target
+echo "stress-tests: building the tests first (log: target/stress-build.log)"
+./scripts/test.sh --no-run > target/stress-build.log 2>&1 || {
+    echo "stress-tests: the build failed; see target/stress-build.log" >&2
+    exit 1
+}
 
 load_pids=()
 stop_load() {
