@@ -40,12 +40,34 @@ pub struct IkArgs {
     json: bool,
 }
 
+/// The robot agent's modes on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ModeArg {
+    /// The hand follows the glove; an arm holds.
+    Attached,
+    /// The hand follows the glove and the arm the wrist.
+    #[value(alias = "teleoperation")]
+    Teleop,
+    /// Nothing follows.
+    Hold,
+}
+
+impl From<ModeArg> for dexmouse_protocol::net::Mode {
+    fn from(m: ModeArg) -> Self {
+        match m {
+            ModeArg::Attached => Self::Attached,
+            ModeArg::Teleop => Self::Teleop,
+            ModeArg::Hold => Self::Hold,
+        }
+    }
+}
+
 /// Flags of `mode`.
 #[derive(Args)]
 pub struct ModeArgs {
-    /// attached, teleop or hold; without it, print the current mode.
-    #[arg(value_name = "MODE")]
-    switch_to: Option<String>,
+    /// The mode to switch to; without it, print the current mode.
+    #[arg(value_name = "MODE", value_enum)]
+    switch_to: Option<ModeArg>,
     /// The rig whose robot agent to switch.
     #[arg(long)]
     rig: String,
@@ -157,13 +179,7 @@ pub fn ik(args: IkArgs) -> anyhow::Result<()> {
 /// `dexmouse mode`.
 pub fn mode(args: ModeArgs) -> anyhow::Result<()> {
     let keys = RigKeys::new(&args.rig)?;
-    let want = match &args.switch_to {
-        Some(name) => Some(
-            Mode::from_name(name)
-                .with_context(|| format!("unknown mode {name:?}: use {}", Mode::ALL.map(Mode::name).join(", ")))?,
-        ),
-        None => None,
-    };
+    let want = args.switch_to.map(Mode::from);
     let session = args.zenoh.open()?;
     let reply = dexmouse_robot::mode::request(&session, &keys, want, Duration::from_secs(5));
     let _ = session.close().wait();

@@ -57,14 +57,34 @@ pub struct DemoArgs {
     dynamixel_hand: bool,
     /// attached: the hand on the operator's forearm; teleop: the hand on a simulated arm following the simulated
     /// wrist tracker (the robot agent starts attached and is switched to teleop through its mode queryable).
-    #[arg(long, default_value = "attached", value_parser = ["attached", "teleop"])]
-    mode: String,
+    #[arg(long, value_enum, default_value_t = DemoMode::Attached)]
+    mode: DemoMode,
     /// The arm in teleop mode: gen3, fr5 or a URDF file.
     #[arg(long, default_value = "gen3")]
     arm: String,
     /// IK solves per second in teleop mode (20 as in the paper, up to 1000).
     #[arg(long, default_value_t = 20.0)]
     ik_rate_hz: f64,
+}
+
+/// The demo's two configurations (the paper's two).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DemoMode {
+    /// The hand on the operator's forearm.
+    Attached,
+    /// The hand on a simulated arm that follows the simulated wrist tracker.
+    #[value(alias = "teleoperation")]
+    Teleop,
+}
+
+impl DemoMode {
+    /// The name in the summary: `attached` or `teleop`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Attached => "attached",
+            Self::Teleop => "teleop",
+        }
+    }
 }
 
 /// The `sim-servos` arguments of a virtual Dynamixel hand for `hand`, with the object as walls.
@@ -253,7 +273,7 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let link = work.join("glove");
     let (p_rec, p_robot, p_edge, p_demo) = (free_port()?, free_port()?, free_port()?, free_port()?);
     let p_tracker = free_port()?;
-    let teleop = args.mode == "teleop";
+    let teleop = args.mode == DemoMode::Teleop;
     let common = |listen: u16, connect: &[u16]| {
         ZenohArgs {
             listen: vec![endpoint(listen)],
@@ -460,9 +480,9 @@ fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> an
     let recorder_c = RecorderCounters::from_stats(recorder)?;
     let recording = recorder.note(RECORDING_NOTE)?.to_owned();
     // The arm's entries exist only in teleop mode (the robot agent drives an arm), and must then.
-    let arm = match args.mode.as_str() {
-        "teleop" => Some((ArmCounters::from_stats(robot)?, ArmValues::from_stats(robot)?)),
-        _ => None,
+    let arm = match args.mode {
+        DemoMode::Teleop => Some((ArmCounters::from_stats(robot)?, ArmValues::from_stats(robot)?)),
+        DemoMode::Attached => None,
     };
     let mut published_messages = BTreeMap::new();
     for s in stats.values() {
@@ -513,7 +533,7 @@ fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> an
         recorded_messages: BTreeMap::new(),
         published_messages,
         peak_rss_mb: stats.iter().map(|(k, s)| ((*k).to_owned(), s.peak_rss_mb)).collect(),
-        mode: args.mode.clone(),
+        mode: args.mode.name().to_owned(),
         arm_tracking_error_mm_p99: arm.map(|(_, v)| v.arm_tracking_error_mm_p99),
         arm_tracking_error_mm_p50: arm.map(|(_, v)| v.arm_tracking_error_mm_p50),
         ik_solve_us_p50: arm.map(|(_, v)| v.ik_solve_us_p50),

@@ -17,6 +17,8 @@ use dexmouse_net::zenoh::Wait;
 use dexmouse_net::{RigKeys, Shutdown, ZenohArgs};
 use dexmouse_pty::Pty;
 
+use crate::arm_cli::ModeArg;
+
 #[derive(Parser)]
 #[command(name = "dexmouse", version, about = "DEX-Mouse teleoperation: glove, edge, robot, recorder and demo")]
 struct Cli {
@@ -285,28 +287,6 @@ enum CollectionModeArg {
     /// The robot hand on a remote arm.
     #[value(alias = "teleop")]
     Teleoperation,
-}
-
-/// The robot agent's modes on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum ModeArg {
-    /// The hand follows the glove; an arm holds.
-    Attached,
-    /// The hand follows the glove and the arm the wrist.
-    #[value(alias = "teleoperation")]
-    Teleop,
-    /// Nothing follows.
-    Hold,
-}
-
-impl From<ModeArg> for dexmouse_protocol::net::Mode {
-    fn from(m: ModeArg) -> Self {
-        match m {
-            ModeArg::Attached => Self::Attached,
-            ModeArg::Teleop => Self::Teleop,
-            ModeArg::Hold => Self::Hold,
-        }
-    }
 }
 
 fn main() -> ExitCode {

@@ -113,7 +113,8 @@ fn ik_and_fk_refuse_bad_input_clearly() {
     fails_with(&["fk", "--arm", "gen3", "--joints", "0,0,0"], "expected 7 joint values");
     fails_with(&["fk", "--arm", "gen3", "--joints", "0,x,0,0,0,0,0"], "\"x\" is not a number");
     fails_with(&["fk", "--arm", "ur10", "--joints", "0"], "built in: gen3, fr5");
-    fails_with(&["mode", "--rig", "r", "flying"], "unknown mode");
+    refused_by_the_parser(&["mode", "--rig", "r", "flying"], "possible values: attached, teleop, hold");
+    refused_by_the_parser(&["demo", "--mode", "hold"], "possible values: attached, teleop");
     refused_by_the_parser(
         &["robot", "--rig", "r", "--start-mode", "flying"],
         "possible values: attached, teleop, hold",

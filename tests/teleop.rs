@@ -90,13 +90,15 @@ struct Rig {
 fn rig(name: &str, tracker_extra: &[&str]) -> Rig {
     let dir = TempDir::new(name);
     let (p_robot, p_edge, p_tracker, p_test) = (free_port(), free_port(), free_port(), free_port());
-    let mut args = s(&["robot", "--rig", name, "--hand", "blue-robin", "--arm", "gen3"]);
+    // As on a busy laptop (the suite runs beside other work): the agents with --realtime (README), the glove with
+    // the real-time loop of the microcontroller it stands in for.
+    let mut args = s(&["robot", "--rig", name, "--hand", "blue-robin", "--arm", "gen3", "--realtime"]);
     args.extend(net_args(p_robot, &[]));
     let robot = Proc::spawn("robot", dir.path(), &args);
     let link = dir.path().join("glove").display().to_string();
-    let glove = Proc::spawn("sim-glove", dir.path(), &s(&["sim-glove", "--link", &link]));
+    let glove = Proc::spawn("sim-glove", dir.path(), &s(&["sim-glove", "--link", &link, "--realtime"]));
     wait_for(START, "the glove's link", || std::fs::read_link(dir.path().join("glove")).ok());
-    let mut args = s(&["edge", "--rig", name, "--port", &link]);
+    let mut args = s(&["edge", "--rig", name, "--port", &link, "--realtime"]);
     args.extend(net_args(p_edge, &[p_robot]));
     let edge = Proc::spawn("edge", dir.path(), &args);
     let mut args = s(&["sim-tracker", "--rig", name]);
@@ -281,12 +283,25 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
         t
     };
     let per_frame = dexmouse_robot::hand_loop::MAX_BLEND_STEP.as_secs_f32() / 0.5;
+    let v_max = dexmouse_robot::DEFAULT_MAX_VELOCITY_RAD_S;
+    let dt_robot_s = |a: &HandCommand, b: &HandCommand| (b.header.stamp_ns as f32 - a.header.stamp_ns as f32) / 1e9;
+    let step = |a: &HandCommand, b: &HandCommand| {
+        b.targets_rad.iter().zip(&a.targets_rad).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max)
+    };
     for (k, w) in resumed.windows(2).enumerate() {
-        let d = w[1].targets_rad.iter().zip(&w[0].targets_rad).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        let d = step(&w[0], &w[1]);
         let (t0, t1) = (glove_targets(w[0].glove_seq), glove_targets(w[1].glove_seq));
         let glove_step = t1.iter().zip(&t0).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
         let from_held = t0.iter().zip(&last_held_cmd).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
-        let bound = glove_step + per_frame * from_held + 1e-4;
+        let mut bound = glove_step + per_frame * from_held + 1e-4;
+        // The commands are what the safety limits let through: frames the robot handled close together (the edge
+        // read them in one go, or the robot was descheduled) are held back to the velocity limit, and the next
+        // command catches up, at that limit. So a larger step is allowed only right after a command that itself
+        // ran at the limit, and only up to the limit (with 1 ms of slack on the stamps).
+        let at_limit = |a, b| step(a, b) >= 0.95 * v_max * (dt_robot_s(a, b) - 1e-3).max(0.0);
+        if k > 0 && at_limit(&resumed[k - 1], &w[0]) {
+            bound = bound.max(v_max * (dt_robot_s(&w[0], &w[1]) + 1e-3));
+        }
         // What separated the two commands says why a step is large: lost glove frames, a pause of the glove's
         // stream (far apart at the edge), or the robot lagging (far apart at the robot only).
         let dt_s = (w[1].header.stamp_ns as f64 - w[0].header.stamp_ns as f64) / 1e9;
@@ -318,7 +333,7 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
         assert!(modes.contains(&m), "{m:?} published: {modes:?}");
     }
     // Bad requests are refused with the reason, and change nothing.
-    assert!(r.mode(Some("flying")).unwrap_err().contains("unknown mode"));
+    assert!(r.mode(Some("flying")).unwrap_err().contains("possible values: attached, teleop, hold"));
     assert_eq!(r.mode(None).unwrap()["mode"], "teleop");
 }
 
@@ -334,10 +349,17 @@ fn a_stale_or_lost_pose_stops_the_arm_and_it_resumes_without_a_jump() {
         let engaged = states.iter().position(|s| s.engaged)?;
         states[engaged..].iter().any(|s| !s.engaged).then_some(())
     });
-    let lost = Instant::now();
-    // While tracking is lost (1.5 s) the arm comes to a stop and holds there for 20 states (200 ms at 100 Hz).
-    r.wait_arm_held(lost, 20, "the arm to stop and hold while tracking is lost");
-    wait_for(Duration::from_secs(5), "tracking back", || r.arm_since(lost).iter().any(|s| s.engaged).then_some(()));
+    // While tracking is lost (1.5 s) the arm comes to a stop and holds there for at least 20 states (200 ms at
+    // 100 Hz), however late this test saw the loss: judged on the states from the loss until tracking came back.
+    let lost_run = wait_for(Duration::from_secs(15), "tracking back", || {
+        let states = r.arm_since(t0);
+        let engaged = states.iter().position(|s| s.engaged)?;
+        let lost = engaged + states[engaged..].iter().position(|s| !s.engaged)?;
+        let back = lost + states[lost..].iter().position(|s| s.engaged)?;
+        Some(states[lost..back].to_vec())
+    });
+    let held = longest_hold(&lost_run);
+    assert!(held >= 20, "the arm held still for only {held} of the {} states while tracking was lost", lost_run.len());
     let back = Instant::now();
     wait_for(WAIT, "100 arm states after tracking came back", || (r.arm_since(back).len() >= 100).then_some(()));
     assert_arm_never_jumps(&r.arm_since(t0));

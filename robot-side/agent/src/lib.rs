@@ -63,6 +63,9 @@ use hand_loop::{HandLoop, HandLoopConfig, HandOutputs, Notice};
 /// The agent's name in health reports.
 pub const AGENT: &str = "robot";
 
+/// The hand's joint velocity limit unless configured otherwise: the safety limits never step a joint faster.
+pub const DEFAULT_MAX_VELOCITY_RAD_S: f32 = 10.0;
+
 /// How the robot agent runs.
 #[derive(Debug, Clone)]
 pub struct RobotConfig {
@@ -97,7 +100,7 @@ impl RobotConfig {
             rate_hz: 200,
             stale_after: Duration::from_millis(100),
             feedback: true,
-            max_velocity_rad_s: 10.0,
+            max_velocity_rad_s: DEFAULT_MAX_VELOCITY_RAD_S,
             start_mode: Mode::Attached,
             blend: Duration::from_millis(500),
             arm: None,
