@@ -7,7 +7,7 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use common::{TempDir, python, run_demo};
+use common::{TempDir, python, rig_alone, run_demo};
 use dexmouse_protocol::glove::GloveChannel;
 use dexmouse_protocol::link::GloveState;
 use dexmouse_retarget::Profile;
@@ -19,6 +19,7 @@ fn counts(v: &Value) -> BTreeMap<String, u64> {
 
 #[test]
 fn the_loop_runs_and_the_recording_holds_every_channel() {
+    let _alone = rig_alone();
     let dir = TempDir::new("demo");
     let s = run_demo(dir.path(), "on", &["--seconds", "4"]);
     let n = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} missing in {s}"));
@@ -135,6 +136,7 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
 
 #[test]
 fn force_feedback_limits_penetration() {
+    let _alone = rig_alone();
     let dir = TempDir::new("penetration");
     // 4.5 s covers a whole grasp (rest, close, hold) of the script.
     let on = run_demo(dir.path(), "on", &["--seconds", "4.5"]);
@@ -149,6 +151,7 @@ fn force_feedback_limits_penetration() {
 
 #[test]
 fn garbage_on_the_serial_link_is_skipped_without_losing_the_stream() {
+    let _alone = rig_alone();
     let dir = TempDir::new("garbage");
     let s = run_demo(dir.path(), "garbage", &["--seconds", "3", "--garbage-every", "7"]);
     let glove = s["glove_frames"].as_u64().unwrap();
@@ -160,6 +163,7 @@ fn garbage_on_the_serial_link_is_skipped_without_losing_the_stream() {
 
 #[test]
 fn the_loop_runs_through_a_virtual_dynamixel_leap_hand() {
+    let _alone = rig_alone();
     let dir = TempDir::new("demo-dxl");
     // The LEAP Hand's profile and Dynamixel driver on 16 virtual XC330s holding the object.
     let on = run_demo(dir.path(), "leap", &["--seconds", "4.5", "--hand", "leap", "--dynamixel-hand"]);

@@ -183,6 +183,16 @@ pub fn now_ns() -> u64 {
 }
 
 /// Runs `dexmouse demo` with `extra` flags and returns its JSON summary.
+/// Held by a test that asserts a whole rig's real-time behaviour (the force loop's penetration, an object's wall
+/// through the virtual servos, every glove frame commanded): within one test binary no other such rig runs beside
+/// it. Each demo is five processes with real-time priorities (the glove SCHED_FIFO, the agents at nice −10), which
+/// keep it on time beside other programs, but not beside three more rigs of the same priority on two cores, which
+/// no user runs. Tests of other kinds still run in parallel with it.
+pub fn rig_alone() -> MutexGuard<'static, ()> {
+    static RIG: Mutex<()> = Mutex::new(());
+    RIG.lock().unwrap_or_else(|p| p.into_inner())
+}
+
 pub fn run_demo(dir: &Path, name: &str, extra: &[&str]) -> serde_json::Value {
     let summary = dir.join(format!("{name}.json"));
     let out = dir.join(name);
