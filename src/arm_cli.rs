@@ -99,6 +99,10 @@ pub struct SimTrackerArgs {
     /// Write the agent's stats as JSON here when it stops.
     #[arg(long, value_name = "FILE")]
     stats: Option<std::path::PathBuf>,
+    /// Raise its priority (nice −10 for every thread), as the edge's and robot's --realtime: a simulated tracker
+    /// stands in for hardware that a busy machine does not delay.
+    #[arg(long)]
+    realtime: bool,
     #[command(flatten)]
     zenoh: ZenohArgs,
 }
@@ -195,6 +199,9 @@ pub fn sim_tracker(args: SimTrackerArgs, shutdown: &Shutdown) -> anyhow::Result<
     config.amplitude_m = args.amplitude_m;
     config.period_s = args.period_s;
     config.lose_tracking = args.lose_tracking_at.map(|at| (at, args.lose_tracking_for));
+    if args.realtime {
+        dexmouse_rt::sched::raise_process_priority("the simulated tracker");
+    }
     let session = args.zenoh.open()?;
     let stats = run(config, &session, shutdown)?;
     let _ = session.close().wait();

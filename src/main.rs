@@ -5,6 +5,7 @@
 
 mod arm_cli;
 mod demo;
+mod rig_cli;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -48,6 +49,12 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Switch the robot agent between attached, teleop and hold (or print its mode).
     Mode(arm_cli::ModeArgs),
+    /// List the agents of a rig that are up, with version, health, rates and clock offset, from any machine.
+    Status(rig_cli::StatusArgs),
+    /// Emergency stop: the robot holds (arm stopped, hand held, glove force released) until a mode is asked again.
+    Stop(rig_cli::StopArgs),
+    /// Run a Zenoh router, for rigs (or labs of several rigs) that route through one instead of meshing.
+    Router(rig_cli::RouterArgs),
     /// Run the simulated wrist tracker (the rig's `tracker` agent without a VIVE tracker).
     SimTracker(arm_cli::SimTrackerArgs),
     /// Print an arm's end-effector pose for given joints.
@@ -308,6 +315,9 @@ fn main() -> ExitCode {
         Command::Recover(args) => recover(args),
         Command::Episode(args) => episode(args),
         Command::Mode(args) => arm_cli::mode(args),
+        Command::Status(args) => rig_cli::status(args),
+        Command::Stop(args) => rig_cli::stop(args),
+        Command::Router(args) => rig_cli::router(args, &shutdown),
         Command::SimTracker(args) => arm_cli::sim_tracker(args, &shutdown),
         Command::Fk(args) => arm_cli::fk(args),
         Command::Ik(args) => arm_cli::ik(args),

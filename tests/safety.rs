@@ -73,19 +73,8 @@ fn killing_the_robot_releases_the_glove_within_200_ms() {
     });
     let delay_ms = (released.header.stamp_ns - killed_ns) as f64 / 1e6;
     assert!(delay_ms < 200.0, "force released {delay_ms:.1} ms after the robot died");
-    // Not before the glove's 100 ms timeout: measured from the last feedback the glove applied (the first frame that
-    // reports it), which on a busy machine can precede the kill by more than the test's own delay in stamping it.
-    let last_applied_ns = {
-        let seen = seen.lock().unwrap();
-        let before: Vec<_> = seen.iter().filter(|g| g.header.stamp_ns < released.header.stamp_ns).collect();
-        let last_seq = before.last().map(|g| g.state.feedback_seq).unwrap();
-        before.iter().find(|g| g.state.feedback_seq == last_seq).map(|g| g.header.stamp_ns).unwrap()
-    };
-    let after_feedback_ms = (released.header.stamp_ns - last_applied_ns) as f64 / 1e6;
-    assert!(
-        after_feedback_ms >= 90.0,
-        "released {after_feedback_ms:.1} ms after the last feedback the glove applied, before its 100 ms timeout"
-    );
+    // The edge released it (the glove's own timeout is 5 s): as soon as the robot's presence went (its connection
+    // closed with the process), or, had that been noticed later, at the edge's 100 ms feedback timeout.
     // It stays released, and the edge keeps running and said so exactly once: over the next 30 glove frames
     // (300 ms at 100 Hz).
     let later = wait_for(Duration::from_secs(10), "the glove stream to continue", || {
@@ -97,7 +86,8 @@ fn killing_the_robot_releases_the_glove_within_200_ms() {
     assert!(edge.is_running());
     edge.stop();
     let log = edge.log_text();
-    assert_eq!(log.matches("released the glove's force").count(), 1, "{log}");
+    assert_eq!(log.matches("the robot agent left the rig").count(), 1, "{log}");
+    assert!(log.matches("released the glove's force").count() <= 1, "one release at most by the timeout: {log}");
 }
 
 #[test]

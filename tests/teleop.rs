@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use common::{Proc, TempDir, Watch, dexmouse, free_port, net_args, python, run_demo, s, wait_for, zenoh_args};
 use dexmouse_kinematics::ArmModel;
 use dexmouse_net::{RigKeys, subscribe};
-use dexmouse_protocol::net::{ArmState, GloveSample, HandCommand, Mode, RobotMode};
+use dexmouse_protocol::net::{ArmState, GloveSample, HandCommand, Mode, RobotMode, WristPose};
 use nix::sys::signal::Signal;
 use serde_json::Value;
 
@@ -82,6 +82,8 @@ struct Rig {
     arm: Arc<Mutex<Vec<(Instant, ArmState)>>>,
     hand: Arc<Mutex<Vec<(Instant, HandCommand)>>>,
     modes: Arc<Mutex<Vec<RobotMode>>>,
+    /// The wrist poses as they arrive here: whether each was tracked.
+    poses: Arc<Mutex<Vec<(Instant, bool)>>>,
     /// The edge's glove samples as this test receives them: the glove's clock for the waits.
     gloves: Watch<GloveSample>,
     _subs: Vec<Box<dyn std::any::Any>>,
@@ -101,7 +103,7 @@ fn rig(name: &str, tracker_extra: &[&str]) -> Rig {
     let mut args = s(&["edge", "--rig", name, "--port", &link, "--realtime"]);
     args.extend(net_args(p_edge, &[p_robot]));
     let edge = Proc::spawn("edge", dir.path(), &args);
-    let mut args = s(&["sim-tracker", "--rig", name]);
+    let mut args = s(&["sim-tracker", "--rig", name, "--realtime"]);
     args.extend(s(tracker_extra));
     args.extend(net_args(p_tracker, &[p_robot]));
     let tracker = Proc::spawn("tracker", dir.path(), &args);
@@ -121,6 +123,12 @@ fn rig(name: &str, tracker_extra: &[&str]) -> Rig {
     .unwrap();
     let s3 = subscribe::<RobotMode, _>(&session, &keys.robot_mode(), move |rx| m.lock().unwrap().push(rx.msg)).unwrap();
     let gloves = Watch::new(&session, &keys.glove_state());
+    let poses = Arc::new(Mutex::new(Vec::new()));
+    let p = poses.clone();
+    let s4 = subscribe::<WristPose, _>(&session, &keys.wrist_pose(), move |rx| {
+        p.lock().unwrap().push((Instant::now(), rx.msg.tracked))
+    })
+    .unwrap();
     let r = Rig {
         _dir: dir,
         robot,
@@ -133,8 +141,9 @@ fn rig(name: &str, tracker_extra: &[&str]) -> Rig {
         arm,
         hand,
         modes,
+        poses,
         gloves,
-        _subs: vec![Box::new(s1), Box::new(s2), Box::new(s3)],
+        _subs: vec![Box::new(s1), Box::new(s2), Box::new(s3), Box::new(s4)],
     };
     wait_for(START, "arm states and hand commands", || {
         (r.arm.lock().unwrap().len() > 10 && r.hand.lock().unwrap().len() > 10).then_some(())
@@ -344,20 +353,18 @@ fn a_stale_or_lost_pose_stops_the_arm_and_it_resumes_without_a_jump() {
     r.mode(Some("teleop")).unwrap();
     let t0 = Instant::now();
     wait_for(WAIT, "the clutch to engage", || r.arm_since(t0).iter().any(|s| s.engaged).then_some(()));
-    wait_for(Duration::from_secs(15), "tracking lost", || {
-        let states = r.arm_since(t0);
-        let engaged = states.iter().position(|s| s.engaged)?;
-        states[engaged..].iter().any(|s| !s.engaged).then_some(())
+    // The tracker's own poses say when tracking was lost and when it came back (a pose late on a busy machine is
+    // a stale pose, which also stops the arm, but briefly: the arm re-engages as soon as it stands still).
+    let (lost, back) = wait_for(Duration::from_secs(20), "tracking to be lost and come back", || {
+        let poses = r.poses.lock().unwrap();
+        let lost = poses.iter().position(|(_, tracked)| !tracked)?;
+        let back = lost + poses[lost..].iter().position(|(_, tracked)| *tracked)?;
+        Some((poses[lost].0, poses[back].0))
     });
     // While tracking is lost (1.5 s) the arm comes to a stop and holds there for at least 20 states (200 ms at
-    // 100 Hz), however late this test saw the loss: judged on the states from the loss until tracking came back.
-    let lost_run = wait_for(Duration::from_secs(15), "tracking back", || {
-        let states = r.arm_since(t0);
-        let engaged = states.iter().position(|s| s.engaged)?;
-        let lost = engaged + states[engaged..].iter().position(|s| !s.engaged)?;
-        let back = lost + states[lost..].iter().position(|s| s.engaged)?;
-        Some(states[lost..back].to_vec())
-    });
+    // 100 Hz): judged on the states that arrived while the untracked poses did, however late this test looked.
+    let lost_run: Vec<ArmState> =
+        r.arm.lock().unwrap().iter().filter(|(at, _)| *at >= lost && *at <= back).map(|(_, s)| s.clone()).collect();
     let held = longest_hold(&lost_run);
     assert!(held >= 20, "the arm held still for only {held} of the {} states while tracking was lost", lost_run.len());
     let back = Instant::now();

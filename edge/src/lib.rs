@@ -27,6 +27,8 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use dexmouse_net::contracts::{self, EdgeDescription};
+use dexmouse_net::keys::agents;
+use dexmouse_net::presence::PresenceEvent;
 use dexmouse_net::telemetry::AgentStats;
 use dexmouse_net::{AgentScaffold, NetError, Qos, RigKeys, Shutdown, TypedPublisher, subscribe, unix_now_ns};
 use dexmouse_protocol::PROTOCOL_VERSION;
@@ -38,7 +40,7 @@ use port::{GloveLink, PortOpener, is_timeout};
 pub use crate::machine::{EdgeCore, EdgeCounters, EdgeOutputs, EdgeTimings, Notice, ProtocolMismatch, Written};
 
 /// The agent's name in health reports.
-pub const AGENT: &str = "edge";
+pub const AGENT: &str = dexmouse_net::keys::agents::EDGE;
 
 /// How the edge agent runs.
 #[derive(Debug, Clone)]
@@ -174,6 +176,22 @@ pub fn run(
         })?
     };
 
+    // The robot leaving (stopped, crashed, its connection closed) releases the glove at once, before the feedback
+    // timeout would.
+    let _robot_presence = {
+        let (shared, port) = (shared.clone(), port_path.clone());
+        dexmouse_net::presence::watch(session, keys, Some(agents::ROBOT), move |event| {
+            let mut s = lock(&shared);
+            let Shared { core, writer } = &mut *s;
+            let mut io = EdgeIo { writer, to_publish: None, port: &port };
+            match event {
+                PresenceEvent::Up(_) => core.on_robot_back(start.elapsed(), &mut io),
+                PresenceEvent::Down(_) => core.on_robot_gone(start.elapsed(), &mut io),
+            }
+        })?
+    };
+    agent.announce(session)?;
+
     let mut link: Option<Box<dyn std::io::Read + Send>> = None;
     let mut buf = [0u8; 4096];
     let mut to_publish = Vec::with_capacity(16);
@@ -277,6 +295,7 @@ fn stat_counters(c: &EdgeCounters, published: u64, feedback_decode_errors: u64) 
         write_errors: c.write_errors,
         releases: c.releases,
         releases_while_streaming: c.releases_while_streaming,
+        robot_departures: c.robot_departures,
         feedback_decode_errors,
     }
 }

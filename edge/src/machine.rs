@@ -70,6 +70,10 @@ pub enum Notice {
     },
     /// Feedback arrives again after a release.
     FeedbackResumed,
+    /// The robot agent's presence went: the glove's force was released at once.
+    RobotGone,
+    /// The robot agent is present again after it left.
+    RobotBack,
     /// The glove's own health changed (thumb encoder, missed deadlines).
     GloveHealth(monitor::Notice),
 }
@@ -98,6 +102,8 @@ impl std::fmt::Display for Notice {
                 write!(f, "no force feedback for {} ms: released the glove's force", after.as_millis())
             }
             Notice::FeedbackResumed => f.write_str("force feedback resumed"),
+            Notice::RobotGone => f.write_str("the robot agent left the rig: the glove is without force"),
+            Notice::RobotBack => f.write_str("the robot agent is back on the rig"),
             Notice::GloveHealth(n) => n.fmt(f),
         }
     }
@@ -137,6 +143,8 @@ pub struct EdgeCounters {
     /// Of those, the ones while the glove kept streaming (feedback went missing; a release because the glove itself
     /// fell silent is expected and not counted here).
     pub releases_while_streaming: u64,
+    /// Times the robot agent left the rig (its presence went).
+    pub robot_departures: u64,
 }
 
 /// Whether the glove's link is open, and what is known of it.
@@ -355,6 +363,23 @@ impl EdgeCore {
             self.counters.releases_while_streaming += u64::from(streaming);
             self.release(out);
             out.notice(Notice::Released { after: self.timings.feedback_timeout });
+        }
+    }
+
+    /// The robot agent left the rig (its presence token went) at `now`: release the glove's force at once,
+    /// without waiting for the feedback timeout. Feedback from a robot that came back engages it again.
+    pub fn on_robot_gone(&mut self, _now: Duration, out: &mut impl EdgeOutputs) {
+        self.counters.robot_departures += 1;
+        if !self.released {
+            self.release(out);
+        }
+        out.notice(Notice::RobotGone);
+    }
+
+    /// The robot agent is present (again).
+    pub fn on_robot_back(&mut self, _now: Duration, out: &mut impl EdgeOutputs) {
+        if self.counters.robot_departures > 0 {
+            out.notice(Notice::RobotBack);
         }
     }
 

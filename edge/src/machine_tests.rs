@@ -253,3 +253,31 @@ fn shutdown_leaves_the_glove_without_force() {
     e.on_shutdown(&mut io);
     assert_eq!(io.written.last(), Some(&HostMessage::Release));
 }
+
+#[test]
+fn the_robot_leaving_releases_the_glove_at_once_and_its_return_engages_it_again() {
+    let mut io = Io::default();
+    let mut e = connected(&mut io);
+    e.on_robot_back(ms(2), &mut io);
+    assert!(!io.notices.contains(&Notice::RobotBack), "the robot's first appearance is no return");
+    for i in 0..5u32 {
+        e.on_feedback(ms(10 * u64::from(i)), &feedback(i, 0), &mut io);
+    }
+    io.written.clear();
+    // 1 ms after the last feedback, far inside the 100 ms timeout: its presence went.
+    e.on_robot_gone(ms(41), &mut io);
+    assert_eq!(io.written, vec![HostMessage::Release]);
+    assert!(e.is_released());
+    assert_eq!(io.notices.last(), Some(&Notice::RobotGone));
+    // The timeout then finds the glove released: no second release.
+    e.on_tick(ms(200), &mut io);
+    assert_eq!(io.written, vec![HostMessage::Release]);
+    let c = e.counters();
+    assert_eq!((c.releases, c.releases_while_streaming, c.robot_departures), (1, 0, 1));
+    // A robot that comes back is said, and its feedback engages the glove again.
+    e.on_robot_back(ms(300), &mut io);
+    assert_eq!(io.notices.last(), Some(&Notice::RobotBack));
+    e.on_feedback(ms(310), &feedback(31, 0), &mut io);
+    assert!(!e.is_released());
+    assert!(matches!(io.written.last(), Some(HostMessage::Feedback(_))));
+}

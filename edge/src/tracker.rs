@@ -16,7 +16,7 @@ use dexmouse_net::{NetError, Qos, RigKeys, Shutdown, TypedPublisher, unix_now_ns
 use dexmouse_protocol::net::{LinkState, WristPose};
 
 /// The tracker agent's name (its clock, config and health keys).
-pub const AGENT: &str = "tracker";
+pub const AGENT: &str = dexmouse_net::keys::agents::TRACKER;
 
 /// How the simulated tracker runs.
 #[derive(Debug, Clone)]
@@ -107,6 +107,7 @@ pub fn run(
         version: env!("CARGO_PKG_VERSION").into(),
     };
     let mut agent = AgentScaffold::start(session, keys, AGENT, &description)?;
+    agent.announce(session)?;
     tracing::info!("simulated tracker for rig {:?} at {} Hz", keys.rig(), config.rate_hz);
     let period = Duration::from_secs_f64(1.0 / config.rate_hz);
     let start = Instant::now();

@@ -10,16 +10,20 @@ use dexmouse_protocol::net::LinkState;
 use serde::Serialize;
 
 use crate::clock::{ClockResponder, StaticReply, serve_clock, serve_static};
+use crate::presence::{self, Presence};
 use crate::telemetry::{AgentStats, HealthReporter};
 use crate::{NetError, RigKeys};
 
 /// An agent's presence on the rig: `health/<agent>` once a second, `clock/<agent>` and `config/<agent>` answered
-/// while it lives.
+/// while it lives, and once it has declared everything it answers, its presence token `presence/<agent>`
+/// ([`AgentScaffold::announce`]).
 pub struct AgentScaffold {
     name: &'static str,
+    keys: RigKeys,
     health: HealthReporter,
     _clock: ClockResponder,
     _config: StaticReply,
+    presence: Option<Presence>,
 }
 
 impl AgentScaffold {
@@ -35,10 +39,21 @@ impl AgentScaffold {
             .map_err(|e| NetError::Config(format!("describing the {name} agent's configuration: {e}")))?;
         Ok(Self {
             name,
+            keys: keys.clone(),
             health: HealthReporter::new(session, keys, name)?,
             _clock: serve_clock(session, keys, name)?,
             _config: serve_static(session, &keys.config(name), described)?,
+            presence: None,
         })
+    }
+
+    /// Declares the agent's presence token: call it once the agent has declared every queryable it answers, since
+    /// clients ask as soon as they see the token ([`crate::presence::ask_agent`]). A second call does nothing.
+    pub fn announce(&mut self, session: &zenoh::Session) -> Result<(), NetError> {
+        if self.presence.is_none() {
+            self.presence = Some(presence::declare(session, &self.keys, self.name)?);
+        }
+        Ok(())
     }
 
     /// The agent's name.

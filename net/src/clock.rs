@@ -193,6 +193,21 @@ pub enum AskError {
         /// How long it waited.
         timeout: Duration,
     },
+    /// The agent to ask is not up: its presence token did not appear within the timeout.
+    #[error(
+        "no {agent} is up on rig {rig:?} (waited {timeout:?}: {why}); is it running, and is this machine connected to \
+         the rig (--connect, --rig-dir)?"
+    )]
+    Absent {
+        /// The agent (`recorder`, `robot`).
+        agent: String,
+        /// The rig.
+        rig: String,
+        /// How long it waited.
+        timeout: Duration,
+        /// What was seen instead.
+        why: String,
+    },
     /// The answerer refused, with this reason (its error reply, as text).
     #[error("{0}")]
     Refused(String),

@@ -347,6 +347,8 @@ stat_names! { counters, counter, u64,
         releases,
         /// Of those, the ones while the glove kept streaming (the feedback went missing, not the glove).
         releases_while_streaming,
+        /// Times the robot agent left the rig (its presence went; the glove was released at once).
+        robot_departures,
         /// Feedback samples that did not decode.
         feedback_decode_errors,
     }

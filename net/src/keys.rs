@@ -12,12 +12,25 @@
 //! | `dexmouse/<rig>/robot/set-mode` | queryable: `?to=attached\|teleop\|hold` → JSON | robot |
 //! | `dexmouse/<rig>/camera/<name>` | `CameraFrame` | a `camera` agent (none ships yet; the recorder records the key) |
 //! | `dexmouse/<rig>/health/<agent>` | `Health` | every agent, once a second |
+//! | `dexmouse/<rig>/presence/<agent>` | liveliness token, held while the agent is up | every agent |
 //! | `dexmouse/<rig>/clock/<agent>` | queryable: `ClockRequest` → `ClockReply` | every agent |
 //! | `dexmouse/<rig>/config/<agent>` | queryable: the agent's configuration as JSON | every agent |
 //! | `dexmouse/<rig>/hand/info` | queryable: the hand's profile and joint names as JSON | robot |
 //! | `dexmouse/<rig>/recorder/episode` | queryable: episode control (`?action=start;task=…`) | recorder |
 
 use crate::NetError;
+
+/// The agents' names: in their keys (`health/<agent>`, `presence/<agent>`, ...), reports and stats files.
+pub mod agents {
+    /// The edge agent (the glove's serial port).
+    pub const EDGE: &str = "edge";
+    /// The robot agent (hand, arm, modes).
+    pub const ROBOT: &str = "robot";
+    /// The recorder.
+    pub const RECORDER: &str = "recorder";
+    /// The wrist tracker (simulated, or the VIVE bridge).
+    pub const TRACKER: &str = "tracker";
+}
 
 /// The root of every DEX-Mouse key.
 pub const ROOT: &str = "dexmouse";
@@ -67,6 +80,11 @@ impl RigKeys {
     /// The health report of `agent`.
     pub fn health(&self, agent: &str) -> String {
         self.key(&format!("health/{agent}"))
+    }
+
+    /// The liveliness token of `agent`, held while it is up (see [`crate::presence`]).
+    pub fn presence(&self, agent: &str) -> String {
+        self.key(&format!("presence/{agent}"))
     }
 
     /// The clock probe queryable of `agent`.

@@ -12,6 +12,8 @@
 //! - [`agent`]: the scaffold every agent declares: health, clock and configuration under its name.
 //! - [`clock`]: clock probes: every agent answers on its own key; a peer estimates offset and round trip. Also
 //!   static replies and [`clock::ask`], one typed JSON query.
+//! - [`presence`]: liveliness tokens: which agents are up; clients wait for an agent before asking it.
+//! - [`status`]: the rig as one machine sees it (presence, health, rates, clocks), a pure model.
 //! - [`contracts`]: the JSON replies of queryables (`hand/info`, `config/<agent>`, modes, episodes) and the names
 //!   in every agent's stats, as serde types shared by producer and reader.
 
@@ -19,7 +21,9 @@ pub mod agent;
 pub mod clock;
 pub mod contracts;
 pub mod keys;
+pub mod presence;
 pub mod session;
+pub mod status;
 pub mod telemetry;
 pub mod typed;
 

@@ -162,7 +162,8 @@ pub fn send(
 ) -> Result<EpisodeReply, AskError> {
     // A Command always serializes (a tag and strings).
     let payload = serde_json::to_vec(command).unwrap_or_default();
-    dexmouse_net::clock::ask(session, &keys.episode_control(), Some(payload), timeout, "recorder")
+    let (agent, selector) = (dexmouse_net::keys::agents::RECORDER, keys.episode_control());
+    dexmouse_net::presence::ask_agent(session, keys, agent, &selector, Some(payload), timeout, "recorder")
 }
 
 /// Single-key control in the recorder's terminal (raw mode while it lives, restored on drop).

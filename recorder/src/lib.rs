@@ -48,7 +48,7 @@ use translate::{Record, SchemaRef, Translator};
 use writer::{McapSink, Sample};
 
 /// The agent's name in health reports.
-pub const AGENT: &str = "recorder";
+pub const AGENT: &str = dexmouse_net::keys::agents::RECORDER;
 
 /// How the recorder runs.
 #[derive(Debug, Clone)]
@@ -453,6 +453,7 @@ pub fn run(
     let mut agent = AgentScaffold::start(session, &config.keys, AGENT, &description)?;
     let (control_tx, control_rx) = channel::<control::Request>();
     let _control = control::serve(session, &config.keys, control_tx.clone())?;
+    agent.announce(session)?;
     let _keyboard = if std::io::IsTerminal::is_terminal(&std::io::stdin()) {
         let k = control::keyboard::start(control_tx.clone());
         if k.is_some() {

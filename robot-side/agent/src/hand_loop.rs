@@ -47,6 +47,9 @@ pub enum Notice {
         /// The stale threshold.
         after: Duration,
     },
+    /// The edge agent left the rig (its presence token went): the hand holds where it is without waiting for the
+    /// stale timeout.
+    EdgeGone,
     /// Glove frames arrive again after a stale period: the hand blends back to following.
     GloveBack,
     /// The first failure of the hand driver (later ones are only counted).
@@ -66,6 +69,7 @@ impl std::fmt::Display for Notice {
             Notice::GloveStale { after } => {
                 write!(f, "no glove state for {} ms: holding the hand where it is", after.as_millis())
             }
+            Notice::EdgeGone => f.write_str("the edge agent left the rig: holding the hand where it is"),
             Notice::GloveBack => f.write_str("glove state is back: following the glove again"),
             Notice::HandFailed { during, error } => {
                 write!(f, "hand {during} failed: {error} (further failures are only counted)")
@@ -285,6 +289,17 @@ impl<H: HandDriver> HandLoop<H> {
             out.feedback(sample, robot_ticks);
         }
         self.fresh = Some((now, reading));
+    }
+
+    /// The edge agent left the rig (its presence went) at `now`: hold at once, as for a stale glove (one hold,
+    /// whichever noticed first); the next glove frame (from an edge that came back) blends back to following.
+    /// Reported every time: an edge leaving is rare and worth its line.
+    pub fn on_edge_gone(&mut self, _now: Duration, out: &mut impl HandOutputs) {
+        if !self.stale {
+            self.stale = true;
+            self.counters.holds += 1;
+        }
+        out.notice(Notice::EdgeGone);
     }
 
     /// The periodic tick: holds the hand if the glove went stale, reads and reports the hand. Does nothing before

@@ -282,3 +282,38 @@ fn the_published_command_is_what_the_safety_limits_let_through() {
     l.on_glove(ms(2010), &glove(200, 1.0), &mut out);
     assert!(max_diff(&out.commands.last().unwrap().1, &before) < 1e-6);
 }
+
+#[test]
+fn the_edge_leaving_holds_at_once_and_its_return_blends() {
+    let mut l = looped(Mode::Attached);
+    let mut out = Collected::default();
+    let now = stream(&mut l, &mut out, Duration::ZERO, 0, 60, 0.5);
+    let held = out.commands.last().unwrap().1.clone();
+    // 10 ms after the last frame, well inside the 100 ms stale timeout: the edge's presence goes.
+    l.on_edge_gone(now, &mut out);
+    assert!(l.is_holding());
+    assert_eq!(l.link_state(), LinkState::Stale);
+    assert_eq!(out.notices, vec![Notice::EdgeGone]);
+    l.on_tick(now + ms(5), &mut out);
+    assert_eq!(out.states.last(), Some(&true), "the hand state says holding");
+    // Gone and then stale: one hold, and the stale timeout says nothing more.
+    l.on_tick(now + ms(200), &mut out);
+    assert_eq!((l.counters().holds, out.notices.len()), (1, 1), "{:?}", out.notices);
+    // A new edge's first frame is commanded exactly where the hand was held, then the blend goes on.
+    let n = out.commands.len();
+    stream(&mut l, &mut out, now + ms(300), 1000, 3, 1.0);
+    assert!(max_diff(&out.commands[n].1, &held) < 1e-6);
+    assert!(max_diff(&out.commands[n + 2].1, &held) > 0.0);
+    assert_eq!(out.notices.last(), Some(&Notice::GloveBack));
+}
+
+#[test]
+fn the_edge_leaving_after_the_stale_timeout_is_one_hold_with_both_reasons_said() {
+    let mut l = looped(Mode::Attached);
+    let mut out = Collected::default();
+    let now = stream(&mut l, &mut out, Duration::ZERO, 0, 60, 0.5);
+    l.on_tick(now + ms(150), &mut out);
+    l.on_edge_gone(now + ms(160), &mut out);
+    assert_eq!(l.counters().holds, 1);
+    assert_eq!(out.notices, vec![Notice::GloveStale { after: ms(100) }, Notice::EdgeGone]);
+}

@@ -61,7 +61,7 @@ use dexmouse_retarget::Profile;
 use hand_loop::{HandLoop, HandLoopConfig, HandOutputs, Notice};
 
 /// The agent's name in health reports.
-pub const AGENT: &str = "robot";
+pub const AGENT: &str = dexmouse_net::keys::agents::ROBOT;
 
 /// The hand's joint velocity limit unless configured otherwise: the safety limits never step a joint faster.
 pub const DEFAULT_MAX_VELOCITY_RAD_S: f32 = 10.0;
@@ -398,6 +398,18 @@ fn run_hand<H: HandDriver + 'static>(
             }
         })?
     };
+    // The edge leaving (stopped, crashed, its connection closed) holds the hand at once, before the stale timeout.
+    let _edge_presence = {
+        let shared = shared.clone();
+        dexmouse_net::presence::watch(session, keys, Some(dexmouse_net::keys::agents::EDGE), move |event| {
+            if let dexmouse_net::presence::PresenceEvent::Down(_) = event {
+                let mut s = lock(&shared);
+                let HandShared { hand_loop, io, .. } = &mut *s;
+                hand_loop.on_edge_gone(start.elapsed(), io);
+            }
+        })?
+    };
+    agent.announce(session)?;
     tracing::info!(
         "robot agent for rig {:?} driving a {:?} hand ({n} joints; glove frames handled {})",
         keys.rig(),

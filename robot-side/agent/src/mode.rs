@@ -73,6 +73,17 @@ impl ModeCell {
     }
 }
 
+/// Why a switch asked with `?why=stop` happened: the emergency stop of `dexmouse stop`.
+pub const STOP_REASON: &str = "emergency stop";
+
+/// The reason a request gives for its switch: `?why=stop` is the emergency stop, anything else a request.
+fn reason(query: &dexmouse_net::zenoh::query::Query) -> &'static str {
+    match query.parameters().get("why") {
+        Some("stop") => STOP_REASON,
+        _ => "requested",
+    }
+}
+
 fn parse(query: &dexmouse_net::zenoh::query::Query) -> Result<Option<Mode>, ModeError> {
     let from_payload = query.payload().map(|p| String::from_utf8_lossy(&p.to_bytes()).trim().to_owned());
     let name = match from_payload.filter(|s| !s.is_empty()) {
@@ -86,7 +97,7 @@ fn parse(query: &dexmouse_net::zenoh::query::Query) -> Result<Option<Mode>, Mode
 }
 
 /// Declares the mode switch queryable: `?to=<mode>` (or the mode's name as the payload) switches, no parameter
-/// asks; the answer is a [`ModeReply`] as JSON (`{"mode": ..., "previous": ...}`), or an error reply naming the
+/// asks, `why=stop` marks the switch as the emergency stop (its reason in `robot/mode`); the answer is a [`ModeReply`] as JSON (`{"mode": ..., "previous": ...}`), or an error reply naming the
 /// problem.
 pub fn serve(
     session: &dexmouse_net::Session,
@@ -101,7 +112,7 @@ pub fn serve(
             let answer = parse(&query).and_then(|want| {
                 let (current, _) = cell.get();
                 let previous = match want {
-                    Some(m) => cell.set(m, "requested")?,
+                    Some(m) => cell.set(m, reason(&query))?,
                     None => current,
                 };
                 let (mode, _) = cell.get();
@@ -118,6 +129,7 @@ pub fn serve(
 }
 
 /// Asks the robot agent of `keys`' rig to switch to `mode` (or, with `None`, for its mode); returns its answer.
+/// Waits for the robot's presence first (at most `timeout`), so it works from any machine of the rig.
 pub fn request(
     session: &dexmouse_net::Session,
     keys: &RigKeys,
@@ -125,7 +137,16 @@ pub fn request(
     timeout: Duration,
 ) -> Result<ModeReply, AskError> {
     let payload = mode.map(|m| m.name().as_bytes().to_vec());
-    dexmouse_net::clock::ask(session, &keys.mode_control(), payload, timeout, "robot agent")
+    let (agent, selector) = (dexmouse_net::keys::agents::ROBOT, keys.mode_control());
+    dexmouse_net::presence::ask_agent(session, keys, agent, &selector, payload, timeout, "robot agent")
+}
+
+/// The emergency stop: asks the robot agent of `keys`' rig to hold (arm stopped, hand held, no force feedback,
+/// so the edge releases the glove), with [`STOP_REASON`] as the reason. It stays in hold until a mode is asked
+/// again ([`request`]).
+pub fn stop(session: &dexmouse_net::Session, keys: &RigKeys, timeout: Duration) -> Result<ModeReply, AskError> {
+    let (agent, selector) = (dexmouse_net::keys::agents::ROBOT, format!("{}?to=hold;why=stop", keys.mode_control()));
+    dexmouse_net::presence::ask_agent(session, keys, agent, &selector, None, timeout, "robot agent")
 }
 
 #[cfg(test)]
