@@ -6,7 +6,7 @@ use anyhow::Context;
 use clap::Args;
 use dexmouse_kinematics::{ArmModel, IkConfig, IkError, IkSolver, pose_from_parts, pose_parts};
 use dexmouse_net::zenoh::Wait;
-use dexmouse_net::{RigKeys, Shutdown, ZenohArgs};
+use dexmouse_net::{Shutdown, ZenohArgs};
 use dexmouse_protocol::net::Mode;
 
 /// Flags of `fk`.
@@ -68,9 +68,9 @@ pub struct ModeArgs {
     /// The mode to switch to; without it, print the current mode.
     #[arg(value_name = "MODE", value_enum)]
     switch_to: Option<ModeArg>,
-    /// The rig whose robot agent to switch.
+    /// The rig whose robot agent to switch (default: the bundle's, with --rig-dir).
     #[arg(long)]
-    rig: String,
+    rig: Option<String>,
     #[command(flatten)]
     zenoh: ZenohArgs,
 }
@@ -78,9 +78,9 @@ pub struct ModeArgs {
 /// Flags of `sim-tracker`.
 #[derive(Args)]
 pub struct SimTrackerArgs {
-    /// The rig's name.
+    /// The rig's name (default: the bundle's, with --rig-dir).
     #[arg(long)]
-    rig: String,
+    rig: Option<String>,
     /// Poses per second.
     #[arg(long, default_value_t = 100.0)]
     rate_hz: f64,
@@ -182,7 +182,7 @@ pub fn ik(args: IkArgs) -> anyhow::Result<()> {
 
 /// `dexmouse mode`.
 pub fn mode(args: ModeArgs) -> anyhow::Result<()> {
-    let keys = RigKeys::new(&args.rig)?;
+    let keys = args.zenoh.rig_keys(args.rig.as_deref())?;
     let want = args.switch_to.map(Mode::from);
     let session = args.zenoh.open()?;
     let reply = dexmouse_robot::mode::request(&session, &keys, want, Duration::from_secs(5));
@@ -194,7 +194,7 @@ pub fn mode(args: ModeArgs) -> anyhow::Result<()> {
 /// `dexmouse sim-tracker`.
 pub fn sim_tracker(args: SimTrackerArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     use dexmouse_edge::tracker::{SimTrackerConfig, run};
-    let mut config = SimTrackerConfig::new(RigKeys::new(&args.rig)?);
+    let mut config = SimTrackerConfig::new(args.zenoh.rig_keys(args.rig.as_deref())?);
     config.rate_hz = args.rate_hz;
     config.amplitude_m = args.amplitude_m;
     config.period_s = args.period_s;

@@ -5,6 +5,7 @@
 
 mod arm_cli;
 mod demo;
+mod pair_cli;
 mod rig_cli;
 
 use std::path::PathBuf;
@@ -15,7 +16,7 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use dexmouse_net::telemetry::AgentStats;
 use dexmouse_net::zenoh::Wait;
-use dexmouse_net::{RigKeys, Shutdown, ZenohArgs};
+use dexmouse_net::{Shutdown, ZenohArgs};
 use dexmouse_pty::Pty;
 
 use crate::arm_cli::ModeArg;
@@ -53,6 +54,8 @@ enum Command {
     Status(rig_cli::StatusArgs),
     /// Emergency stop: the robot holds (arm stopped, hand held, glove force released) until a mode is asked again.
     Stop(rig_cli::StopArgs),
+    /// A rig of our own: create its authority, issue a machine's bundle, list or revoke machines.
+    Pair(pair_cli::PairArgs),
     /// Run a Zenoh router, for rigs (or labs of several rigs) that route through one instead of meshing.
     Router(rig_cli::RouterArgs),
     /// Run the simulated wrist tracker (the rig's `tracker` agent without a VIVE tracker).
@@ -122,9 +125,9 @@ struct EdgeArgs {
     /// The glove's serial port (or the simulator's link).
     #[arg(long, value_name = "PATH")]
     port: PathBuf,
-    /// The rig's name: all keys live under dexmouse/<rig>/.
+    /// The rig's name: all keys live under dexmouse/<rig>/ (default: the bundle's, with --rig-dir).
     #[arg(long)]
-    rig: String,
+    rig: Option<String>,
     /// The serial baud rate.
     #[arg(long, default_value_t = 1_000_000)]
     baud: u32,
@@ -155,9 +158,9 @@ struct EpisodeArgs {
     /// What to do.
     #[arg(value_enum)]
     action: EpisodeAction,
-    /// The rig whose recorder to talk to.
+    /// The rig whose recorder to talk to (default: the bundle's, with --rig-dir).
     #[arg(long)]
-    rig: String,
+    rig: Option<String>,
     /// The task label (start).
     #[arg(long)]
     task: Option<String>,
@@ -181,9 +184,9 @@ struct RecoverArgs {
 /// Flags of the recorder.
 #[derive(Args)]
 struct RecordArgs {
-    /// The rig to record.
+    /// The rig to record (default: the bundle's, with --rig-dir).
     #[arg(long)]
-    rig: String,
+    rig: Option<String>,
     /// The dataset folder: one MCAP file per episode and index.jsonl (numbering continues after what is there).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
@@ -210,9 +213,9 @@ struct RecordArgs {
 /// Flags of the robot-side agent.
 #[derive(Args)]
 struct RobotArgs {
-    /// The rig's name: all keys live under dexmouse/<rig>/.
+    /// The rig's name: all keys live under dexmouse/<rig>/ (default: the bundle's, with --rig-dir).
     #[arg(long)]
-    rig: String,
+    rig: Option<String>,
     /// The hand's retargeting profile: blue-robin, leap, adroit, or the path of a profile file.
     #[arg(long, default_value = "blue-robin")]
     hand: String,
@@ -297,8 +300,9 @@ enum CollectionModeArg {
 }
 
 fn main() -> ExitCode {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn"));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn,zenoh_link_tls::utils=error")
+    });
     tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
     let cli = Cli::parse();
     let shutdown = Shutdown::new();
@@ -318,6 +322,7 @@ fn main() -> ExitCode {
         Command::Status(args) => rig_cli::status(args),
         Command::Stop(args) => rig_cli::stop(args),
         Command::Router(args) => rig_cli::router(args, &shutdown),
+        Command::Pair(args) => pair_cli::pair(args),
         Command::SimTracker(args) => arm_cli::sim_tracker(args, &shutdown),
         Command::Fk(args) => arm_cli::fk(args),
         Command::Ik(args) => arm_cli::ik(args),
@@ -452,7 +457,7 @@ fn sim_servos(args: SimServosArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
 }
 
 fn edge(args: EdgeArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
-    let mut config = dexmouse_edge::EdgeConfig::new(RigKeys::new(&args.rig)?, args.port);
+    let mut config = dexmouse_edge::EdgeConfig::new(args.zenoh.rig_keys(args.rig.as_deref())?, args.port);
     config.baud = args.baud;
     config.feedback_timeout = Duration::from_millis(args.feedback_timeout_ms);
     raise_priority(args.realtime, "the edge agent");
@@ -464,7 +469,7 @@ fn edge(args: EdgeArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
 
 fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let options = dexmouse_robot::devices::RobotOptions {
-        rig: args.rig,
+        rig: args.zenoh.rig_name(args.rig.as_deref())?,
         hand: args.hand,
         port: args.port,
         driver_config: args.driver_config,
@@ -488,7 +493,7 @@ fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
 
 fn episode(args: EpisodeArgs) -> anyhow::Result<()> {
     use dexmouse_recorder::control::{Command as C, send};
-    let keys = RigKeys::new(&args.rig)?;
+    let keys = args.zenoh.rig_keys(args.rig.as_deref())?;
     use dexmouse_recorder::episode::Outcome;
     let outcome = args.outcome.map(|o| match o {
         OutcomeArg::Success => Outcome::Success,
@@ -529,7 +534,7 @@ fn recover(args: RecoverArgs) -> anyhow::Result<()> {
 }
 
 fn record(args: RecordArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
-    let mut config = dexmouse_recorder::RecorderConfig::new(RigKeys::new(&args.rig)?, args.out);
+    let mut config = dexmouse_recorder::RecorderConfig::new(args.zenoh.rig_keys(args.rig.as_deref())?, args.out);
     config.task = args.task;
     config.start_at_once = !args.wait;
     config.mode = match args.collection_mode {

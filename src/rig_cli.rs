@@ -7,15 +7,15 @@ use std::time::{Duration, Instant};
 use clap::Args;
 use dexmouse_net::status::{AgentState, AgentStatus, RigView};
 use dexmouse_net::zenoh::Wait;
-use dexmouse_net::{RigKeys, Shutdown, ZenohArgs, presence, subscribe};
+use dexmouse_net::{Shutdown, ZenohArgs, presence, subscribe};
 use dexmouse_protocol::net::Health;
 
 /// Flags of `status`.
 #[derive(Args)]
 pub struct StatusArgs {
-    /// The rig to look at.
+    /// The rig to look at (default: the bundle's, with --rig-dir).
     #[arg(long)]
-    rig: String,
+    rig: Option<String>,
     /// Print JSON (one object: the rig and its agents) instead of a table.
     #[arg(long)]
     json: bool,
@@ -29,9 +29,9 @@ pub struct StatusArgs {
 /// Flags of `stop`.
 #[derive(Args)]
 pub struct StopArgs {
-    /// The rig whose robot to stop.
+    /// The rig whose robot to stop (default: the bundle's, with --rig-dir).
     #[arg(long)]
-    rig: String,
+    rig: Option<String>,
     #[command(flatten)]
     zenoh: ZenohArgs,
 }
@@ -45,7 +45,7 @@ pub struct RouterArgs {
 
 /// `dexmouse status`.
 pub fn status(args: StatusArgs) -> anyhow::Result<()> {
-    let keys = RigKeys::new(&args.rig)?;
+    let keys = args.zenoh.rig_keys(args.rig.as_deref())?;
     anyhow::ensure!(args.wait_s.is_finite() && args.wait_s > 0.0, "--wait-s must be a positive number of seconds");
     let session = args.zenoh.open()?;
     let start = Instant::now();
@@ -147,7 +147,7 @@ fn table(rig: &str, agents: &[AgentStatus]) -> String {
 
 /// `dexmouse stop`.
 pub fn stop(args: StopArgs) -> anyhow::Result<()> {
-    let keys = RigKeys::new(&args.rig)?;
+    let keys = args.zenoh.rig_keys(args.rig.as_deref())?;
     let session = args.zenoh.open()?;
     let reply = dexmouse_robot::mode::stop(&session, &keys, Duration::from_secs(5));
     let _ = session.close().wait();

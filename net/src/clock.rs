@@ -208,6 +208,20 @@ pub enum AskError {
         /// What was seen instead.
         why: String,
     },
+    /// The agent is up, but every query came back at once with no answer: its queryable is not there, or this
+    /// machine may not ask it (the rig's access policy drops a query it denies without a word).
+    #[error(
+        "the {who} is up but nothing answered on {key} for {waited:?}: it does not serve it, or this machine's role \
+         may not ask it (the rig's access policy)"
+    )]
+    Unanswered {
+        /// Who was asked.
+        who: String,
+        /// The key asked.
+        key: String,
+        /// How long it kept asking.
+        waited: Duration,
+    },
     /// The answerer refused, with this reason (its error reply, as text).
     #[error("{0}")]
     Refused(String),

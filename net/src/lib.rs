@@ -53,6 +53,12 @@ pub enum NetError {
         #[source]
         source: zenoh::Error,
     },
+    /// The machine's bundle (`--rig-dir`) is missing, incomplete or unreadable.
+    #[error("the rig bundle: {0}")]
+    Rig(#[from] dexmouse_rig::RigError),
+    /// No rig named, or two different ones.
+    #[error("{0}")]
+    WhichRig(String),
     /// Writing a stats file failed.
     #[error("writing {path}: {source}")]
     Io {

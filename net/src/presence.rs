@@ -124,11 +124,16 @@ pub fn wait_for(
 /// that an agent received ends with its reply or at the timeout. Only the first kind is sent again.
 const UNANSWERED_AT_ONCE: Duration = Duration::from_millis(250);
 
+/// How long queries to a present agent may keep coming back empty at once before [`ask_agent`] gives up: its
+/// declarations have long arrived by then, so the query is not served, or the access policy denies it.
+const UNANSWERED_FOR: Duration = Duration::from_secs(2);
+
 /// Asks `agent` of `keys`' rig on `selector` as [`ask`] does, once it is present (waiting for it at most
 /// `timeout`, then `timeout` for the answer). Right after the token arrives, a peer may not have seen the agent's
 /// queryables yet (through a router the declarations travel separately): a query that came back empty at once,
 /// so no agent received it, is sent again until one answers or `timeout` runs out; a query an agent received is
-/// never sent twice. `who` names the agent in the errors.
+/// never sent twice. Queries that keep coming back empty at once for [`UNANSWERED_FOR`] end in
+/// [`AskError::Unanswered`]. `who` names the agent in the errors.
 pub fn ask_agent<T: serde::de::DeserializeOwned>(
     session: &zenoh::Session,
     keys: &RigKeys,
@@ -139,10 +144,16 @@ pub fn ask_agent<T: serde::de::DeserializeOwned>(
     who: &str,
 ) -> Result<T, AskError> {
     wait_for(session, keys, agent, timeout)?;
-    let deadline = Instant::now() + timeout;
+    let start = Instant::now();
+    let deadline = start + timeout;
     loop {
         let sent = Instant::now();
         match ask(session, selector, payload.clone(), deadline.saturating_duration_since(sent), who) {
+            Err(AskError::NoReply { who, key, .. })
+                if sent.elapsed() < UNANSWERED_AT_ONCE && start.elapsed() >= UNANSWERED_FOR =>
+            {
+                return Err(AskError::Unanswered { who, key, waited: start.elapsed() });
+            }
             Err(AskError::NoReply { .. }) if sent.elapsed() < UNANSWERED_AT_ONCE && Instant::now() < deadline => {
                 std::thread::sleep(Duration::from_millis(20));
             }

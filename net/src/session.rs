@@ -51,6 +51,10 @@ pub struct ZenohArgs {
     /// Turn off UDP multicast scouting (use explicit endpoints; multicast is unreliable on Wi-Fi).
     #[arg(long)]
     pub no_multicast_scouting: bool,
+    /// This machine's bundle from `dexmouse pair add`: speak only TLS with mutual authentication under the rig's
+    /// authority, with its access policy; the rig's name comes from it (so --rig may be left out).
+    #[arg(long = "rig-dir", value_name = "BUNDLE_DIR")]
+    pub rig_dir: Option<PathBuf>,
 }
 
 impl ZenohArgs {
@@ -69,6 +73,14 @@ impl ZenohArgs {
                 config
             }
         };
+        if let Some(dir) = &self.rig_dir {
+            let bundle = dexmouse_rig::Bundle::open(dir)?;
+            for (key, value) in bundle.zenoh_settings()? {
+                config
+                    .insert_json5(&key, &value)
+                    .map_err(|e| NetError::Config(format!("{key} from the bundle {}: {e}", dir.display())))?;
+            }
+        }
         let mut set = |key: &str, value: String| {
             config.insert_json5(key, &value).map_err(|e| NetError::Config(format!("{key} = {value}: {e}")))
         };
@@ -77,6 +89,10 @@ impl ZenohArgs {
         }
         if !self.listen.is_empty() {
             set("listen/endpoints", json_list(&self.listen))?;
+        } else if self.rig_dir.is_some() && self.zenoh_config.is_none() && self.mode != Some(ZenohMode::Client) {
+            // Zenoh's default listener is plain TCP, which a bundle's TLS-only transport refuses: a peer listens on
+            // TLS instead, on a port of the system's choosing (as Zenoh's default does), for gossip to reach.
+            set("listen/endpoints", json_list(&["tls/[::]:0".to_owned()]))?;
         }
         if !self.connect.is_empty() {
             set("connect/endpoints", json_list(&self.connect))?;
@@ -111,7 +127,31 @@ impl ZenohArgs {
         if self.no_multicast_scouting {
             args.push("--no-multicast-scouting".to_owned());
         }
+        if let Some(dir) = &self.rig_dir {
+            args.extend(["--rig-dir".to_owned(), dir.display().to_string()]);
+        }
         args
+    }
+
+    /// The rig's name: `flag` (`--rig`), or the bundle's (`--rig-dir`); both must agree when both are given.
+    pub fn rig_name(&self, flag: Option<&str>) -> Result<String, NetError> {
+        let bundle = match &self.rig_dir {
+            Some(dir) => Some(dexmouse_rig::Bundle::open(dir)?.file.rig),
+            None => None,
+        };
+        match (flag, bundle) {
+            (Some(a), Some(b)) if a != b => {
+                Err(NetError::WhichRig(format!("--rig {a:?} but the bundle (--rig-dir) is of rig {b:?}")))
+            }
+            (Some(a), _) => Ok(a.to_owned()),
+            (None, Some(b)) => Ok(b),
+            (None, None) => Err(NetError::WhichRig("name the rig: --rig NAME, or --rig-dir BUNDLE_DIR".into())),
+        }
+    }
+
+    /// The rig's keys, from [`ZenohArgs::rig_name`].
+    pub fn rig_keys(&self, flag: Option<&str>) -> Result<crate::RigKeys, NetError> {
+        crate::RigKeys::new(&self.rig_name(flag)?)
     }
 }
 
