@@ -7,7 +7,6 @@
 //! the pipeline has drained, the edge and the robot, then the recorder, so the recorder sees everything), and reads their stats files and the recording.
 
 use std::collections::BTreeMap;
-use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -201,7 +200,7 @@ impl Drop for Agent {
 }
 
 fn free_port() -> anyhow::Result<u16> {
-    Ok(TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+    Ok(dexmouse_net::session::free_local_port()?)
 }
 
 fn endpoint(port: u16) -> String {

@@ -1,5 +1,5 @@
-//! The files in deploy/ work as documented: every Zenoh configuration loads, the two-machine peer pair talks
-//! (with its endpoints overridden to loopback, as deploy/README.md shows), and every flag the systemd units pass
+//! The files in deploy/ work as documented: every Zenoh configuration loads, the two-machine peer pair talks over TLS
+//! with its bundles (endpoints overridden to loopback, as deploy/README.md shows), and every flag the systemd units pass
 //! exists on the subcommand they run.
 
 mod common;
@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use common::{dexmouse, endpoint, free_port, wait_for};
+use common::{dexmouse, free_port, wait_for};
 use dexmouse_net::ZenohArgs;
 use dexmouse_net::zenoh::Wait;
 
@@ -35,27 +35,49 @@ fn every_zenoh_configuration_loads() {
 }
 
 #[test]
-fn the_peer_pair_talks() {
+fn the_peer_pair_talks_over_tls_with_its_bundles() {
+    // The files as deployed, with each machine's bundle from `dexmouse pair add`, endpoints moved to loopback.
+    let dir = common::TempDir::new("deploy-pair");
+    let rig_dir = dir.path().join("rig");
+    let pair = |args: &[&str]| {
+        let out = dexmouse().arg("pair").args(args).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    };
+    pair(&["init", "--rig", "deploy-test", "--dir", rig_dir.to_str().unwrap()]);
+    for (role, out) in [("robot", "robot"), ("edge", "laptop")] {
+        let out = dir.path().join(out);
+        pair(&["add", "--dir", rig_dir.to_str().unwrap(), "--role", role, "-o", out.to_str().unwrap()]);
+    }
     let port = free_port();
+    let tls = |p: u16| format!("tls/127.0.0.1:{p}");
     let robot = ZenohArgs {
         zenoh_config: Some(deploy("zenoh/peer-robot.json5")),
-        listen: vec![endpoint(port)],
+        listen: vec![tls(port)],
+        rig_dir: Some(dir.path().join("robot")),
         ..Default::default()
     }
     .open()
     .unwrap();
     let laptop = ZenohArgs {
         zenoh_config: Some(deploy("zenoh/peer-laptop.json5")),
-        listen: vec![endpoint(free_port())],
-        connect: vec![endpoint(port)],
+        listen: vec![tls(free_port())],
+        connect: vec![tls(port)],
+        rig_dir: Some(dir.path().join("laptop")),
         ..Default::default()
     }
     .open()
     .unwrap();
+    // Without the bundle the same files' TLS endpoints have no certificate: the session cannot listen.
+    let bare = ZenohArgs {
+        zenoh_config: Some(deploy("zenoh/peer-robot.json5")),
+        listen: vec![tls(free_port())],
+        ..Default::default()
+    };
+    assert!(bare.open().is_err(), "a TLS listener without the bundle's certificate");
     let got = Arc::new(Mutex::new(Vec::new()));
     let sink = got.clone();
     let _sub = robot
-        .declare_subscriber("dexmouse/deploy-test/**")
+        .declare_subscriber("dexmouse/deploy-test/glove/state")
         .callback(move |s| sink.lock().unwrap().push(s.payload().to_bytes().into_owned()))
         .wait()
         .unwrap();
@@ -85,7 +107,7 @@ fn systemd_units_use_flags_that_exist() {
             n += 1;
         }
     }
-    assert_eq!(n, 3, "edge, robot and recorder units");
+    assert_eq!(n, 4, "edge, robot, recorder and router units");
 }
 
 #[test]

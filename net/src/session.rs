@@ -174,6 +174,32 @@ pub const TUNING: &[(&str, &str)] = &[
     ("transport/link/tx/queue/congestion_control/drop/wait_before_drop", "20000"),
 ];
 
+/// A free TCP port on 127.0.0.1 for a process to listen on, for launchers and tests that pick their agents'
+/// endpoints before starting them. It is below the system's ephemeral range (`ip_local_port_range`, 32768 and up by
+/// default), so no listener on port 0 (Zenoh's default peers listen so) can be handed it between the pick and the
+/// bind: a port picked by binding port 0 could be, and the agent then fails with "address already in use".
+pub fn free_local_port() -> std::io::Result<u16> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static CALLS: AtomicU64 = AtomicU64::new(0);
+    let low = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<u16>().ok())
+        .unwrap_or(32768)
+        .clamp(12_000, 65_000);
+    let (first, span) = (10_000u64, u64::from(low) - 10_000);
+    // Spread over the range by process, time and call, so that processes picking at once rarely try the same one.
+    let seed = u64::from(std::process::id()).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+        ^ CALLS.fetch_add(1, Ordering::Relaxed).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    for k in 0..span {
+        let port = (first + (seed.wrapping_add(k.wrapping_mul(7919)) % span)) as u16;
+        if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
+            return Ok(port);
+        }
+    }
+    std::net::TcpListener::bind("127.0.0.1:0")?.local_addr().map(|a| a.port())
+}
+
 fn json_list(items: &[String]) -> String {
     serde_json::to_string(items).unwrap_or_else(|_| "[]".to_owned())
 }
@@ -232,5 +258,22 @@ mod tests {
         assert!(bad_endpoint.to_config().is_err());
         let missing = ZenohArgs { zenoh_config: Some("/nonexistent/z.json5".into()), ..Default::default() };
         assert!(missing.to_config().unwrap_err().to_string().contains("/nonexistent/z.json5"));
+    }
+
+    #[test]
+    fn a_free_local_port_is_below_the_ephemeral_range_and_bindable() {
+        let low: u16 = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
+            .ok()
+            .and_then(|s| s.split_whitespace().next()?.parse().ok())
+            .unwrap_or(32768);
+        let ports: Vec<u16> = (0..20).map(|_| free_local_port().unwrap()).collect();
+        for &p in &ports {
+            assert!((10_000..low.max(12_000)).contains(&p), "{p}");
+            std::net::TcpListener::bind(("127.0.0.1", p)).unwrap();
+        }
+        let mut unique = ports.clone();
+        unique.sort_unstable();
+        unique.dedup();
+        assert!(unique.len() >= 18, "spread, not one port again and again: {ports:?}");
     }
 }

@@ -152,8 +152,9 @@ impl Watch<Health> {
     }
 }
 
+/// A free port below the ephemeral range (see `dexmouse_net::session::free_local_port`).
 pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    dexmouse_net::session::free_local_port().unwrap()
 }
 
 pub fn endpoint(port: u16) -> String {
