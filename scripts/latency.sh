@@ -5,6 +5,7 @@
 #   glove -> hand (one Zenoh hop)            against the one-way floor (half the round trip)
 #   feedback at the glove's port (two hops)  against the round trip
 #   within 1.1x at p50 and 1.5x at p99.
+# Then each hop over a paired rig (demo --tls: mutual TLS and access control) against plain TCP, as a ratio.
 # Usage: scripts/latency.sh [SECONDS]   (demo length per rate, default 20)
 # Exit status: 0 if every hop passes, 1 otherwise. The figures stay in target/latency/.
 set -euo pipefail
@@ -17,12 +18,16 @@ rm -f "$out"/floor.json "$out"/demo-*.json
 cargo build --release --quiet
 cargo bench --quiet --bench zenoh_floor -- --rates 100:2000,1000:5000 --json "$out/floor.json"
 for rate in 100 1000; do
-    echo "demo at $rate Hz for $seconds s ..."
-    ./target/release/dexmouse demo --seconds "$seconds" --glove-rate-hz "$rate" --out "$out/recordings" \
-        --summary "$out/demo-$rate.json" >"$out/demo-$rate.txt" 2>&1 || {
-        cat "$out/demo-$rate.txt"
-        exit 2
-    }
+    for transport in tcp tls; do
+        flag=""; name="demo-$rate"
+        if [ "$transport" = tls ]; then flag="--tls"; name="demo-$rate-tls"; fi
+        echo "demo at $rate Hz over $transport for $seconds s ..."
+        ./target/release/dexmouse demo --seconds "$seconds" --glove-rate-hz "$rate" --out "$out/recordings" $flag \
+            --summary "$out/$name.json" >"$out/$name.txt" 2>&1 || {
+            cat "$out/$name.txt"
+            exit 2
+        }
+    done
 done
 
 python3 - "$out" <<'PY'
@@ -56,6 +61,17 @@ print()
 print("one-way floor also as stamped (ping send -> pong receive), µs: " + ", ".join(
     f"{r} Hz p50 {floor[r]['one_way_stamped_us']['p50']:.0f} / p99 {floor[r]['one_way_stamped_us']['p99']:.0f}"
     for r in (100, 1000)))
+print()
+print("the same hops over a paired rig (--tls: mutual TLS, access control) against plain TCP, same run, µs")
+print(f"{'rate':>6}  {'hop':<24}{'pct':>4}{'tcp':>8}{'tls':>8}{'tls/tcp':>9}")
+for rate in (100, 1000):
+    tcp = json.load(open(f"{out}/demo-{rate}.json"))["latency_us"]
+    tls = json.load(open(f"{out}/demo-{rate}-tls.json"))["latency_us"]
+    for name, key in (("glove->hand", "glove_to_hand"), ("feedback at port", "feedback_to_port"), ("force loop", "force_loop")):
+        for pct in ("p50", "p99"):
+            a, b = tcp[f"{key}_{pct}"], tls[f"{key}_{pct}"]
+            print(f"{rate:>4}Hz  {name:<24}{pct:>4}{a:>8.0f}{b:>8.0f}{(b / a if a else float('inf')):>8.2f}x")
+print()
 print("all hops pass" if ok else "some hops FAIL the target")
 sys.exit(0 if ok else 1)
 PY

@@ -58,6 +58,10 @@ pub struct DemoArgs {
     /// wrist tracker (the robot agent starts attached and is switched to teleop through its mode queryable).
     #[arg(long, value_enum, default_value_t = DemoMode::Attached)]
     mode: DemoMode,
+    /// Pair a throwaway rig first (`dexmouse pair`, in the demo's work folder) and run every agent with its bundle:
+    /// TLS only, mutual authentication, the roles' access policy, as a real rig on a shared network runs.
+    #[arg(long)]
+    tls: bool,
     /// The arm in teleop mode: gen3, fr5 or a URDF file.
     #[arg(long, default_value = "gen3")]
     arm: String,
@@ -164,6 +168,8 @@ pub struct Summary {
     pub peak_rss_mb: BTreeMap<String, f64>,
     /// attached or teleop.
     pub mode: String,
+    /// `tcp`, or `tls` with `--tls` (a paired rig: mutual TLS and access control).
+    pub transport: String,
     /// Teleop: the distance between the tip's target and its measured position at each IK solve, p99 (mm).
     pub arm_tracking_error_mm_p99: Option<f64>,
     /// Teleop: the same, median (mm).
@@ -203,8 +209,19 @@ fn free_port() -> anyhow::Result<u16> {
     Ok(dexmouse_net::session::free_local_port()?)
 }
 
-fn endpoint(port: u16) -> String {
-    format!("tcp/127.0.0.1:{port}")
+fn endpoint(port: u16, tls: bool) -> String {
+    format!("{}/127.0.0.1:{port}", if tls { "tls" } else { "tcp" })
+}
+
+/// With `--tls`: a rig of the demo's own in `work/rig`, and a bundle per agent (and one for the demo itself, as a
+/// console), `work/<role>`.
+fn pair_rig(work: &Path, rig: &str) -> anyhow::Result<()> {
+    use dexmouse_rig::{RigDir, Role};
+    let mut r = RigDir::init(&work.join("rig"), rig)?;
+    for role in [Role::Recorder, Role::Robot, Role::Edge, Role::Tracker, Role::Console] {
+        r.add(role, None, &["127.0.0.1".to_owned()], &work.join(role.name()))?;
+    }
+    Ok(())
 }
 
 fn spawn(name: &'static str, args: &[String], work: &Path) -> anyhow::Result<Agent> {
@@ -273,15 +290,19 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let (p_rec, p_robot, p_edge, p_demo) = (free_port()?, free_port()?, free_port()?, free_port()?);
     let p_tracker = free_port()?;
     let teleop = args.mode == DemoMode::Teleop;
-    let common = |listen: u16, connect: &[u16]| {
-        ZenohArgs {
-            listen: vec![endpoint(listen)],
-            connect: connect.iter().map(|&p| endpoint(p)).collect(),
-            no_multicast_scouting: true,
-            ..Default::default()
-        }
-        .to_args()
+    let tls = args.tls;
+    if tls {
+        pair_rig(&work, &args.rig).context("pairing the demo's rig")?;
+    }
+    let bundle = |role: &str| tls.then(|| work.join(role));
+    let net = |role: &str, listen: u16, connect: &[u16]| ZenohArgs {
+        listen: vec![endpoint(listen, tls)],
+        connect: connect.iter().map(|&p| endpoint(p, tls)).collect(),
+        no_multicast_scouting: true,
+        rig_dir: bundle(role),
+        ..Default::default()
     };
+    let common = |role: &str, listen: u16, connect: &[u16]| net(role, listen, connect).to_args();
 
     let rig = args.rig.clone();
     let startup = Duration::from_secs(20);
@@ -300,16 +321,10 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         collection_mode.into(),
         "--realtime".into(),
     ];
-    let mut recorder = spawn("recorder", &[&record_args[..], &common(p_rec, &[])].concat(), &work)?;
+    let mut recorder = spawn("recorder", &[&record_args[..], &common("recorder", p_rec, &[])].concat(), &work)?;
 
     // The demo watches the rig's health like any other peer would.
-    let session = ZenohArgs {
-        listen: vec![endpoint(p_demo)],
-        connect: vec![endpoint(p_rec)],
-        no_multicast_scouting: true,
-        ..Default::default()
-    }
-    .open()?;
+    let session = net("console", p_demo, &[p_rec]).open()?;
     let seen = Arc::new(Mutex::new(Vec::<String>::new()));
     // Every agent's latest health report: (reports so far, its counters, when it was taken in ns since the epoch).
     let latest = Arc::new(Mutex::new(BTreeMap::<String, (u64, Vec<(String, u64)>, u64)>::new()));
@@ -358,7 +373,7 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         // milliseconds at a time: allow a reply that long before it counts as a joint fault.
         robot_args.extend(["--port".into(), hand_link.display().to_string(), "--bus-latency-ms".into(), "20".into()]);
     }
-    let mut robot = spawn("robot", &[&robot_args[..], &common(p_robot, &[p_rec])].concat(), &work)?;
+    let mut robot = spawn("robot", &[&robot_args[..], &common("robot", p_robot, &[p_rec])].concat(), &work)?;
     wait_healthy(&mut robot, &seen, startup, shutdown)?;
     let mut glove_args = vec![
         "sim-glove".into(),
@@ -384,12 +399,12 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     }
     let edge_args =
         ["edge".into(), "--rig".into(), rig.clone(), "--port".into(), link.display().to_string(), "--realtime".into()];
-    let mut edge = spawn("edge", &[&edge_args[..], &common(p_edge, &[p_rec, p_robot])].concat(), &work)?;
+    let mut edge = spawn("edge", &[&edge_args[..], &common("edge", p_edge, &[p_rec, p_robot])].concat(), &work)?;
     wait_healthy(&mut edge, &seen, startup, shutdown)?;
     let tracker = if teleop {
         let tracker_args = ["sim-tracker".into(), "--rig".into(), rig.clone()];
         let mut tracker =
-            spawn("tracker", &[&tracker_args[..], &common(p_tracker, &[p_rec, p_robot])].concat(), &work)?;
+            spawn("tracker", &[&tracker_args[..], &common("tracker", p_tracker, &[p_rec, p_robot])].concat(), &work)?;
         wait_healthy(&mut tracker, &seen, startup, shutdown)?;
         // Switch the running robot agent, as `dexmouse mode --rig <rig> teleop` does.
         let reply = dexmouse_robot::mode::request(&session, &keys, Some(Mode::Teleop), Duration::from_secs(5))
@@ -533,6 +548,7 @@ fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> an
         published_messages,
         peak_rss_mb: stats.iter().map(|(k, s)| ((*k).to_owned(), s.peak_rss_mb)).collect(),
         mode: args.mode.name().to_owned(),
+        transport: if args.tls { "tls" } else { "tcp" }.to_owned(),
         arm_tracking_error_mm_p99: arm.map(|(_, v)| v.arm_tracking_error_mm_p99),
         arm_tracking_error_mm_p50: arm.map(|(_, v)| v.arm_tracking_error_mm_p50),
         ik_solve_us_p50: arm.map(|(_, v)| v.ik_solve_us_p50),
@@ -546,8 +562,9 @@ fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> an
 
 fn print_summary(s: &Summary) {
     println!(
-        "DEX-Mouse demo ({}): {:.1} s, hand {}, force feedback {}",
+        "DEX-Mouse demo ({}, over {}): {:.1} s, hand {}, force feedback {}",
         s.mode,
+        s.transport,
         s.seconds,
         s.hand,
         if s.feedback { "on" } else { "off" }

@@ -98,17 +98,36 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     let names: Vec<&str> = commands[0]["name"].as_array().unwrap().iter().map(|n| n.as_str().unwrap()).collect();
     assert_eq!(names, profile.joint_names(), "the hand's joints are named after the profile");
     let mut expected = vec![0.0; profile.joint_count()];
+    let v_max = dexmouse_robot::DEFAULT_MAX_VELOCITY_RAD_S;
+    let position = |c: &Value| -> Vec<f32> {
+        c["position"].as_array().unwrap().iter().map(|p| p.as_f64().unwrap() as f32).collect()
+    };
     // The first 0.5 s (50 frames at 100 Hz) blend from where the hand starts to the glove's targets.
-    for (g, cmd) in gloves.iter().zip(commands).skip(55) {
+    for (k, (g, cmd)) in gloves.iter().zip(commands).enumerate().skip(55) {
         let mut state = GloveState::default();
         for (i, t) in g["position_ticks"].as_array().unwrap().iter().enumerate() {
             state.position_ticks[i] = t.as_i64().unwrap() as i32;
         }
         state.thumb_abduction_ticks = g["thumb_abduction_ticks"].as_f64().unwrap() as f32;
         profile.retarget(&state, &mut expected);
-        for (got, want) in cmd["position"].as_array().unwrap().iter().zip(&expected) {
-            // The safety layer may only have slowed a target down, never moved it elsewhere.
-            assert!((got.as_f64().unwrap() as f32 - want).abs() < 0.2, "glove {}: {got} vs {want}", g["seq"]);
+        // The recorded command is what the safety layer let through: the glove's target, or, where the velocity
+        // limit held it back (frames that reached the robot bunched together on a busy machine), a step from the
+        // command before toward that target, no longer than the limit allows in the time between the two.
+        let (got, was) = (position(cmd), position(&commands[k - 1]));
+        let dt_s = (cmd["publish_time"].as_u64().unwrap() as f64
+            - commands[k - 1]["publish_time"].as_u64().unwrap() as f64)
+            / 1e9;
+        for (j, ((got, was), want)) in got.iter().zip(&was).zip(&expected).enumerate() {
+            let on_target = (got - want).abs() < 0.2;
+            let step = got - was;
+            let toward = step * (want - was) >= 0.0 && (got - want).abs() <= (was - want).abs() + 1e-4;
+            let within_limit = step.abs() as f64 <= f64::from(v_max) * (dt_s.max(0.0) + 0.002) + 1e-4;
+            assert!(
+                on_target || (toward && within_limit),
+                "glove {} joint {j}: commanded {got} (before {was}, {:.1} ms earlier), target {want}",
+                g["seq"],
+                dt_s * 1e3
+            );
         }
     }
     let index = profile.feedback_joint(GloveChannel::Index).unwrap();

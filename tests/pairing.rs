@@ -251,3 +251,18 @@ fn two_rigs_on_one_machine_with_multicast_scouting_never_see_each_other() {
     }
     drop(agents);
 }
+
+#[test]
+fn the_demo_runs_whole_over_a_paired_rig() {
+    let _alone = common::rig_alone();
+    let dir = TempDir::new("demo-tls");
+    let s = common::run_demo(dir.path(), "tls", &["--seconds", "3", "--tls"]);
+    assert_eq!(s["transport"], "tls");
+    let glove = s["glove_frames"].as_u64().unwrap();
+    assert!(glove >= 150, "{s}");
+    assert_eq!(s["hand_commands"].as_u64().unwrap(), glove, "every glove frame commanded the hand: {s}");
+    assert_eq!(s["feedback_written"].as_u64().unwrap(), glove, "and its feedback reached the glove: {s}");
+    assert!(s["feedback_engaged_frames"].as_u64().unwrap() > 0, "{s}");
+    assert_eq!(s["drops"]["recording_gaps"], 0, "{s}");
+    assert_eq!(s["recorded_messages"]["/dexmouse/demo/glove/state"].as_u64(), Some(glove), "{s}");
+}
