@@ -263,6 +263,22 @@ fn the_demo_runs_whole_over_a_paired_rig() {
     assert_eq!(s["hand_commands"].as_u64().unwrap(), glove, "every glove frame commanded the hand: {s}");
     assert_eq!(s["feedback_written"].as_u64().unwrap(), glove, "and its feedback reached the glove: {s}");
     assert!(s["feedback_engaged_frames"].as_u64().unwrap() > 0, "{s}");
-    assert_eq!(s["drops"]["recording_gaps"], 0, "{s}");
-    assert_eq!(s["recorded_messages"]["/dexmouse/demo/glove/state"].as_u64(), Some(glove), "{s}");
+    // The control streams are recorded whole; the hand's 200 Hz state is of the State class, which drops on
+    // congestion by design (a busy machine stalling the TLS links for over 28 ms): what it lost is counted, as
+    // published minus recorded.
+    let (published, recorded) = (&s["published_messages"], &s["recorded_messages"]);
+    for topic in ["glove/state", "glove/feedback", "hand/command"] {
+        let key = format!("/dexmouse/demo/{topic}");
+        assert_eq!(recorded[&key].as_u64(), Some(glove), "{topic}: {s}");
+        assert_eq!(published[&key].as_u64(), Some(glove), "{topic}: {s}");
+    }
+    let gaps: u64 = published
+        .as_object()
+        .unwrap()
+        .iter()
+        .map(|(k, n)| n.as_u64().unwrap() - recorded[k].as_u64().unwrap_or(0))
+        .sum();
+    assert_eq!(s["drops"]["recording_gaps"].as_u64(), Some(gaps), "the gaps are what the recording lacks: {s}");
+    let states = published["/dexmouse/demo/hand/state"].as_u64().unwrap();
+    assert!(gaps * 20 <= states, "more than 5 % of the hand's states lost: {s}");
 }
