@@ -155,8 +155,10 @@ fn a_paired_rig_works_for_its_roles_and_refuses_strangers_other_rigs_and_wrong_r
     assert_eq!(*impostor_cmds.lock().unwrap(), 0, "a stranger's hand command reached the console");
     let edge_fb = edge_health.counter("feedback_received").unwrap() - edge_fb0;
     let robot_fb = robot_health.counter("feedback_published").unwrap() - robot_fb0;
+    // The two counters come from reports taken up to a second apart on each side (100 feedback messages at
+    // 100 Hz, each way): a margin of 300 is far below the 1000 that any one stranger's feedback would add.
     assert!(
-        edge_fb <= robot_fb + 20,
+        edge_fb <= robot_fb + 300,
         "the edge took {edge_fb} feedback messages while the robot sent {robot_fb}: strangers' feedback got in"
     );
 
