@@ -2,6 +2,10 @@
 
 use super::*;
 use clap::Parser;
+use dexmouse_net::contracts::{
+    ArmCounters, ArmValues, EdgeCounters, EdgeLatency, RECORDING_NOTE, RecorderCounters, RobotCounters, RobotLatency,
+    RobotValues, SimGloveCounters,
+};
 
 #[derive(Parser)]
 struct Cli {

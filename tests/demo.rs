@@ -102,8 +102,19 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     let position = |c: &Value| -> Vec<f32> {
         c["position"].as_array().unwrap().iter().map(|p| p.as_f64().unwrap() as f32).collect()
     };
-    // The first 0.5 s (50 frames at 100 Hz) blend from where the hand starts to the glove's targets.
-    for (k, (g, cmd)) in gloves.iter().zip(commands).enumerate().skip(55) {
+    // The first commands blend from where the hand starts to the glove's targets over 0.5 s of the glove's stream,
+    // each frame advancing the blend by the gap since the one before, at most 10 ms (MAX_BLEND_STEP): 50 frames at
+    // 100 Hz, more when frames reached the robot bunched together. Checked from the first command after it.
+    let stamp = |c: &Value| c["publish_time"].as_u64().unwrap() as f64 / 1e9;
+    let max_step = dexmouse_robot::hand_loop::MAX_BLEND_STEP.as_secs_f64();
+    let mut blended = 0.0;
+    let after_blend = (1..commands.len())
+        .find(|&k| {
+            blended += (stamp(&commands[k]) - stamp(&commands[k - 1])).clamp(0.0, max_step);
+            blended > 0.5 + 2.0 * max_step
+        })
+        .expect("the blend ends within the run");
+    for (k, (g, cmd)) in gloves.iter().zip(commands).enumerate().skip(after_blend) {
         let mut state = GloveState::default();
         for (i, t) in g["position_ticks"].as_array().unwrap().iter().enumerate() {
             state.position_ticks[i] = t.as_i64().unwrap() as i32;
