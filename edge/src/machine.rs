@@ -157,6 +157,12 @@ enum Port {
 /// Feedback messages remembered until the glove reports them applied.
 const IN_FLIGHT: usize = 64;
 
+/// After a tick that came more than half the feedback timeout after the one before (the edge's own thread did
+/// not run, on a starved machine), a release waits this long: feedback that reached the edge meanwhile is handled
+/// by Zenoh's threads, which the same stall held up, and may not be written yet. The edge's not running is no sign
+/// that the robot stopped answering; the glove's own 100 ms timeout still releases the force if nothing reaches it.
+pub const STALL_GRACE: Duration = Duration::from_millis(20);
+
 /// Why the edge must stop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ProtocolMismatch {
@@ -175,6 +181,10 @@ pub struct EdgeCore {
     host_seq: u32,
     last_feedback: Option<Duration>,
     released: bool,
+    /// The previous tick, and until when a release waits after the edge's own thread did not run (see
+    /// [`STALL_GRACE`]).
+    last_tick: Option<Duration>,
+    stall_grace_until: Duration,
     /// Feedback written and not yet reported applied: (host seq, the answered glove frame's receive stamp).
     in_flight: VecDeque<(u32, u64)>,
     open_error_logged: bool,
@@ -200,6 +210,8 @@ impl EdgeCore {
             host_seq: 0,
             last_feedback: None,
             released: true,
+            last_tick: None,
+            stall_grace_until: Duration::ZERO,
             in_flight: VecDeque::with_capacity(IN_FLIGHT),
             open_error_logged: false,
             corrupt_logged: false,
@@ -357,7 +369,14 @@ impl EdgeCore {
                 out.notice(Notice::Silent);
             }
         }
-        if !self.released && self.last_feedback.is_some_and(|t| now.saturating_sub(t) > self.timings.feedback_timeout) {
+        if self.last_tick.replace(now).is_some_and(|t| now.saturating_sub(t) > self.timings.feedback_timeout / 2) {
+            self.stall_grace_until = now + STALL_GRACE;
+        }
+        let in_grace = now < self.stall_grace_until;
+        if !self.released
+            && !in_grace
+            && self.last_feedback.is_some_and(|t| now.saturating_sub(t) > self.timings.feedback_timeout)
+        {
             let streaming = matches!(self.port, Port::Open { last_frame, .. }
                 if now.saturating_sub(last_frame) < self.timings.feedback_timeout / 2);
             self.counters.releases_while_streaming += u64::from(streaming);

@@ -76,6 +76,14 @@ fn feedback(glove_seq: u32, glove_stamp_ns: u64) -> FeedbackCommand {
     }
 }
 
+/// Ticks every 5 ms from `from_ms` to `to_ms` (inclusive), as the edge's loop does.
+fn ticks(e: &mut EdgeCore, io: &mut Io, from_ms: u64, to_ms: u64) {
+    for t in (from_ms..=to_ms).step_by(5) {
+        e.on_tick(ms(t), io);
+    }
+    e.on_tick(ms(to_ms), io);
+}
+
 /// An edge whose port opened at 0 and whose glove answered the handshake.
 fn connected(io: &mut Io) -> EdgeCore {
     let mut e = EdgeCore::new(timings());
@@ -169,11 +177,10 @@ fn feedback_is_written_at_once_and_released_once_when_it_stops() {
     let p50 = e.to_port.quantile_us(0.5).unwrap();
     assert!((399..=401).contains(&p50), "glove frame to port on the edge's clock: {p50} us");
     assert!(!e.is_released());
-    // Within the timeout nothing happens; past it, one release.
-    e.on_tick(ms(190), &mut io);
+    // Within the timeout nothing happens; past it, one release (the edge ticks every few milliseconds).
+    ticks(&mut e, &mut io, 95, 190);
     assert_eq!(io.written.len(), 10);
-    e.on_tick(ms(191), &mut io);
-    e.on_tick(ms(300), &mut io);
+    ticks(&mut e, &mut io, 191, 300);
     assert_eq!(&io.written[10..], &[HostMessage::Release]);
     assert_eq!(e.counters().releases, 1);
     assert_eq!(e.counters().releases_while_streaming, 0, "the glove sent nothing after its handshake either");
@@ -280,4 +287,39 @@ fn the_robot_leaving_releases_the_glove_at_once_and_its_return_engages_it_again(
     e.on_feedback(ms(310), &feedback(31, 0), &mut io);
     assert!(!e.is_released());
     assert!(matches!(io.written.last(), Some(HostMessage::Feedback(_))));
+}
+
+#[test]
+fn after_the_edge_itself_stalled_a_release_waits_for_the_feedback_held_up_with_it() {
+    let mut io = Io::default();
+    let mut e = connected(&mut io);
+    for i in 0..5u64 {
+        e.on_feedback(ms(10 * i), &feedback(i as u32, 0), &mut io);
+        e.on_tick(ms(10 * i + 1), &mut io);
+    }
+    io.written.clear();
+    // The edge's thread does not run from 41 ms to 200 ms (a starved machine): its next tick sees feedback 160 ms
+    // old, but it is itself the reason; the feedback that arrived meanwhile is written just after.
+    e.on_tick(ms(200), &mut io);
+    assert!(!e.is_released(), "no release at the tick right after the edge's own stall");
+    e.on_feedback(ms(205), &feedback(20, 0), &mut io);
+    e.on_tick(ms(210), &mut io);
+    assert!(!e.is_released() && !io.written.contains(&HostMessage::Release));
+    // Feedback that really stopped is released at the timeout, the edge ticking normally again.
+    ticks(&mut e, &mut io, 215, 300);
+    assert!(!e.is_released(), "95 ms after the last feedback");
+    ticks(&mut e, &mut io, 305, 310);
+    assert!(e.is_released());
+    assert_eq!(io.written.iter().filter(|m| **m == HostMessage::Release).count(), 1);
+    // A stall with no feedback during it: the release comes when the grace ends, not before.
+    let mut io = Io::default();
+    let mut e = connected(&mut io);
+    e.on_feedback(ms(10), &feedback(1, 0), &mut io);
+    e.on_tick(ms(11), &mut io);
+    e.on_tick(ms(300), &mut io);
+    assert!(!e.is_released());
+    e.on_tick(ms(319), &mut io);
+    assert!(!e.is_released());
+    e.on_tick(ms(321), &mut io);
+    assert!(e.is_released());
 }
