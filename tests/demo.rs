@@ -33,7 +33,7 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     // say where it went), not load.
     assert_eq!(n("hand_commands"), glove, "the robot commanded the hand once per glove frame: {s}");
     assert_eq!(n("feedback_frames"), glove, "one feedback per glove frame: {s}");
-    // The edge stops first, so feedback still in flight then may go unwritten.
+    // The glove stops first, so the feedback to its last frame or two may find its port gone.
     assert!(n("feedback_written") + 2 >= n("feedback_frames"), "the edge wrote every feedback to the glove: {s}");
     assert!(n("feedback_engaged_frames") > 20, "contact rendered force: {s}");
     // A release while the glove streams would mean lost feedback; one while the glove itself paused is the safety

@@ -263,7 +263,8 @@ fn the_demo_runs_whole_over_a_paired_rig() {
     let glove = s["glove_frames"].as_u64().unwrap();
     assert!(glove >= 150, "{s}");
     assert_eq!(s["hand_commands"].as_u64().unwrap(), glove, "every glove frame commanded the hand: {s}");
-    assert_eq!(s["feedback_written"].as_u64().unwrap(), glove, "and its feedback reached the glove: {s}");
+    // The glove stops first: the feedback to its last frame or two may find the port gone.
+    assert!(s["feedback_written"].as_u64().unwrap() + 2 >= glove, "and its feedback reached the glove: {s}");
     assert!(s["feedback_engaged_frames"].as_u64().unwrap() > 0, "{s}");
     // The control streams are recorded whole; the hand's 200 Hz state is of the State class, which drops on
     // congestion by design (a busy machine stalling the TLS links for over 28 ms): what it lost is counted, as
