@@ -104,17 +104,28 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     };
     // The first commands blend from where the hand starts to the glove's targets over 0.5 s of the glove's stream,
     // each frame advancing the blend by the gap since the one before, at most 10 ms (MAX_BLEND_STEP): 50 frames at
-    // 100 Hz, more when frames reached the robot bunched together. Checked from the first command after it.
+    // 100 Hz, more when frames reached the robot bunched together. A pause of the stream longer than the stale
+    // timeout (100 ms; a starved machine) holds the hand and starts a new blend. Commands inside a blend are not
+    // checked here (the mode-switch test bounds their steps).
     let stamp = |c: &Value| c["publish_time"].as_u64().unwrap() as f64 / 1e9;
     let max_step = dexmouse_robot::hand_loop::MAX_BLEND_STEP.as_secs_f64();
     let mut blended = 0.0;
-    let after_blend = (1..commands.len())
-        .find(|&k| {
-            blended += (stamp(&commands[k]) - stamp(&commands[k - 1])).clamp(0.0, max_step);
-            blended > 0.5 + 2.0 * max_step
+    let in_blend: Vec<bool> = (0..commands.len())
+        .map(|k| {
+            let gap = if k == 0 { f64::INFINITY } else { stamp(&commands[k]) - stamp(&commands[k - 1]) };
+            if gap > 0.095 {
+                blended = 0.0;
+            } else {
+                blended += gap.clamp(0.0, max_step);
+            }
+            blended <= 0.5 + 2.0 * max_step
         })
-        .expect("the blend ends within the run");
+        .collect();
+    let after_blend = in_blend.iter().position(|b| !b).expect("the blend ends within the run");
     for (k, (g, cmd)) in gloves.iter().zip(commands).enumerate().skip(after_blend) {
+        if in_blend[k] || in_blend[k - 1] {
+            continue;
+        }
         let mut state = GloveState::default();
         for (i, t) in g["position_ticks"].as_array().unwrap().iter().enumerate() {
             state.position_ticks[i] = t.as_i64().unwrap() as i32;
