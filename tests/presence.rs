@@ -173,12 +173,17 @@ fn the_edge_releases_the_glove_when_the_robot_leaves_and_the_robot_holds_when_th
     assert!(edge.log_text().contains("the robot agent is back on the rig"), "{}", edge.log_text());
 
     // The edge dies: the robot holds the hand at once, says why, and runs on.
-    let holds = robot_health.counter("holds").unwrap_or(0);
     edge.signal(Signal::SIGKILL);
+    let killed_ns = common::now_ns();
     let robot_log = dir.path().join("robot-again.log");
     wait_for(WAIT, "the robot to log the edge leaving", || {
         let log = std::fs::read_to_string(&robot_log).unwrap_or_default();
         log.contains("the edge agent left the rig: holding the hand where it is").then_some(())
     });
-    robot_health.wait_counter(WAIT, "holds", holds + 1);
+    // The new robot's own report, taken after the kill, counts the hold (the Watch also holds the first robot's).
+    robot_health.wait_until(WAIT, "a robot report after the kill counting the hold", |seen| {
+        seen.iter().any(|(_, h)| {
+            h.header.stamp_ns > killed_ns && h.counters.iter().any(|(k, v)| k == "holds" && *v >= 1)
+        })
+    });
 }
