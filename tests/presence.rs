@@ -182,8 +182,7 @@ fn the_edge_releases_the_glove_when_the_robot_leaves_and_the_robot_holds_when_th
     });
     // The new robot's own report, taken after the kill, counts the hold (the Watch also holds the first robot's).
     robot_health.wait_until(WAIT, "a robot report after the kill counting the hold", |seen| {
-        seen.iter().any(|(_, h)| {
-            h.header.stamp_ns > killed_ns && h.counters.iter().any(|(k, v)| k == "holds" && *v >= 1)
-        })
+        seen.iter()
+            .any(|(_, h)| h.header.stamp_ns > killed_ns && h.counters.iter().any(|(k, v)| k == "holds" && *v >= 1))
     });
 }
