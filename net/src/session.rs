@@ -193,11 +193,21 @@ pub fn free_local_port() -> std::io::Result<u16> {
         ^ CALLS.fetch_add(1, Ordering::Relaxed).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     for k in 0..span {
         let port = (first + (seed.wrapping_add(k.wrapping_mul(7919)) % span)) as u16;
-        if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
+        if bindable_without_reuse(port) {
             return Ok(port);
         }
     }
     std::net::TcpListener::bind("127.0.0.1:0")?.local_addr().map(|a| a.port())
+}
+
+/// Whether a listener that does not set `SO_REUSEADDR` could bind `port` on 127.0.0.1 now. The standard library's
+/// `TcpListener` sets it, and so binds a port whose earlier connections still wait in TIME_WAIT, which a listener
+/// without it then cannot: a port used moments ago by another test's agent would pass the probe and fail the agent.
+fn bindable_without_reuse(port: u16) -> bool {
+    use socket2::{Domain, Socket, Type};
+    let Ok(socket) = Socket::new(Domain::IPV4, Type::STREAM, None) else { return false };
+    let addr = std::net::SocketAddr::from(([127, 0, 0, 1], port));
+    socket.set_reuse_address(false).is_ok() && socket.bind(&addr.into()).is_ok() && socket.listen(1).is_ok()
 }
 
 fn json_list(items: &[String]) -> String {
@@ -275,5 +285,21 @@ mod tests {
         unique.sort_unstable();
         unique.dedup();
         assert!(unique.len() >= 18, "spread, not one port again and again: {ports:?}");
+    }
+
+    #[test]
+    fn a_port_whose_connections_wait_in_time_wait_is_not_offered() {
+        use std::io::Read;
+        // A listener whose accepted connection it closes first: that side's port waits in TIME_WAIT.
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = listener.local_addr().unwrap().port();
+        let mut client = std::net::TcpStream::connect(("127.0.0.1", port)).unwrap();
+        let (server_side, _) = listener.accept().unwrap();
+        drop(server_side);
+        let _ = client.read(&mut [0u8; 1]); // sees the close
+        drop(client);
+        drop(listener);
+        assert!(std::net::TcpListener::bind(("127.0.0.1", port)).is_ok(), "std's SO_REUSEADDR probe would offer it");
+        assert!(!bindable_without_reuse(port), "a listener without SO_REUSEADDR cannot bind it yet");
     }
 }
