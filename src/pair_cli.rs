@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
+use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Args, Subcommand};
 use dexmouse_rig::{RigDir, Role};
 
@@ -29,9 +30,9 @@ enum PairCommand {
         /// The rig's folder.
         #[arg(long, value_name = "RIG_DIR")]
         dir: PathBuf,
-        /// What the machine does.
-        #[arg(long, value_enum)]
-        role: RoleArg,
+        /// What the machine does: edge, robot, tracker, recorder, camera, console or router.
+        #[arg(long, value_parser = role_parser())]
+        role: Role,
         /// Its name in the rig (default: the role, then role-2, ...).
         #[arg(long)]
         name: Option<String>,
@@ -59,37 +60,10 @@ enum PairCommand {
     },
 }
 
-/// A role on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum RoleArg {
-    /// The operator's laptop with the glove.
-    Edge,
-    /// The robot's computer.
-    Robot,
-    /// The wrist tracker.
-    Tracker,
-    /// The recorder.
-    Recorder,
-    /// A camera.
-    Camera,
-    /// An operator's console.
-    Console,
-    /// A Zenoh router.
-    Router,
-}
-
-impl From<RoleArg> for Role {
-    fn from(r: RoleArg) -> Self {
-        match r {
-            RoleArg::Edge => Role::Edge,
-            RoleArg::Robot => Role::Robot,
-            RoleArg::Tracker => Role::Tracker,
-            RoleArg::Recorder => Role::Recorder,
-            RoleArg::Camera => Role::Camera,
-            RoleArg::Console => Role::Console,
-            RoleArg::Router => Role::Router,
-        }
-    }
+/// The `--role` parser: the role names of `dexmouse_rig::Role`, listed in `--help` and in the error for another.
+fn role_parser() -> impl TypedValueParser<Value = Role> {
+    PossibleValuesParser::new(Role::ALL.map(Role::name))
+        .try_map(|name: String| Role::from_name(&name).ok_or(format!("no role {name:?}")))
 }
 
 /// `dexmouse pair`.
@@ -106,7 +80,7 @@ pub fn pair(args: PairArgs) -> anyhow::Result<()> {
         }
         PairCommand::Add { dir, role, name, hosts, out } => {
             let mut r = RigDir::open(&dir).with_context(|| format!("opening the rig in {}", dir.display()))?;
-            let m = r.add(role.into(), name.as_deref(), &hosts, &out)?;
+            let m = r.add(role, name.as_deref(), &hosts, &out)?;
             println!(
                 "{} ({}, certificate {}) until {}: bundle in {}",
                 m.name,

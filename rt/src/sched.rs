@@ -78,14 +78,8 @@ impl LoopScheduling {
 /// loop").
 pub fn raise_loop_priority(what: &str) -> LoopScheduling {
     let me = thread_native_id();
-    if let Ok((ThreadSchedulePolicy::Realtime(policy), params)) = thread_schedule_policy_param(me) {
-        let priority = params.sched_priority;
-        tracing::info!("{what} already runs the real-time policy {policy:?} at priority {priority}; left as it is");
-        return LoopScheduling::Realtime {
-            fifo: policy == RealtimeThreadSchedulePolicy::Fifo,
-            priority,
-            set_here: false,
-        };
+    if let Some(already) = already_realtime(what) {
+        return already;
     }
     let fifo_error = match ThreadPriorityValue::try_from(FIFO_PRIORITY) {
         Ok(value) => match set_thread_priority_and_policy(
@@ -109,16 +103,17 @@ pub fn raise_loop_priority(what: &str) -> LoopScheduling {
 /// process's `main`, before any library starts a thread, every thread of the process inherits it (see the module's
 /// documentation). `what` names the process in the log line ("the edge agent").
 pub fn raise_process_priority(what: &str) -> LoopScheduling {
-    if let Ok((ThreadSchedulePolicy::Realtime(policy), params)) = thread_schedule_policy_param(thread_native_id()) {
-        let priority = params.sched_priority;
-        tracing::info!("{what} already runs the real-time policy {policy:?} at priority {priority}; left as it is");
-        return LoopScheduling::Realtime {
-            fifo: policy == RealtimeThreadSchedulePolicy::Fifo,
-            priority,
-            set_here: false,
-        };
-    }
-    raise_nice(what, "runs the normal policy")
+    already_realtime(what).unwrap_or_else(|| raise_nice(what, "runs the normal policy"))
+}
+
+/// The calling thread's real-time policy, if it already has one (both raises leave it as it is).
+fn already_realtime(what: &str) -> Option<LoopScheduling> {
+    let Ok((ThreadSchedulePolicy::Realtime(policy), params)) = thread_schedule_policy_param(thread_native_id()) else {
+        return None;
+    };
+    let priority = params.sched_priority;
+    tracing::info!("{what} already runs the real-time policy {policy:?} at priority {priority}; left as it is");
+    Some(LoopScheduling::Realtime { fifo: policy == RealtimeThreadSchedulePolicy::Fifo, priority, set_here: false })
 }
 
 /// The nice part of both: `why` says why the thread stays under the normal policy.
