@@ -106,6 +106,8 @@ struct RateResult {
     rate_hz: u32,
     sent: usize,
     echoes: Vec<Echo>,
+    /// How long each measured put took (the ping's own cost of handing a sample to Zenoh), µs.
+    put_us: Vec<f64>,
 }
 
 fn sorted(mut v: Vec<f64>) -> Vec<f64> {
@@ -131,6 +133,7 @@ impl RateResult {
             "round_trip_us": pct(&rtt),
             "one_way_half_rtt_us": pct(&half),
             "one_way_stamped_us": pct(&self.one_way_stamped_us()),
+            "put_us": pct(&sorted(self.put_us.clone())),
         })
     }
 }
@@ -147,6 +150,7 @@ fn run_rate(
     let warmup = (rate_hz / 2) as usize;
     let first_measured = *next_seq + warmup as u64;
     let start = Instant::now();
+    let mut put_us = Vec::with_capacity(samples);
     for k in 0..(warmup + samples) {
         let deadline = start + period * k as u32;
         if let Some(wait) = deadline.checked_duration_since(Instant::now()) {
@@ -156,7 +160,11 @@ fn run_rate(
         bytes[..8].copy_from_slice(&next_seq.to_le_bytes());
         bytes[8..16].copy_from_slice(&unix_now_ns().to_le_bytes());
         *next_seq += 1;
+        let before = Instant::now();
         let _ = ping.put(bytes.to_vec()).wait();
+        if k >= warmup {
+            put_us.push(before.elapsed().as_secs_f64() * 1e6);
+        }
     }
     let last = *next_seq;
     // Answers still in flight: wait for the last one, at most a second.
@@ -168,7 +176,7 @@ fn run_rate(
         std::thread::sleep(Duration::from_millis(5));
     }
     let got: Vec<Echo> = echoes.lock().unwrap().drain(..).filter(|e| e.seq >= first_measured && e.seq < last).collect();
-    RateResult { rate_hz, sent: samples, echoes: got }
+    RateResult { rate_hz, sent: samples, echoes: got, put_us }
 }
 
 fn main() {
@@ -240,15 +248,15 @@ fn main() {
     println!("Zenoh floor: 64-byte ping-pong between two processes, loopback TCP, express, RealTime, Drop");
     println!("(sessions from dexmouse_net::ZenohArgs as the agents open them; all times in µs)");
     println!(
-        "{:>8} {:>7} {:>8} | {:>16} | {:>16} | {:>16}",
-        "rate Hz", "sent", "answered", "round trip p50/p99", "RTT/2 p50/p99", "stamped 1-way p50/p99"
+        "{:>8} {:>7} {:>8} | {:>16} | {:>16} | {:>16} | {:>16}",
+        "rate Hz", "sent", "answered", "round trip p50/p99", "RTT/2 p50/p99", "stamped 1-way p50/p99", "put p50/p99"
     );
     let mut results = Vec::new();
     for &(rate_hz, samples) in &rates {
         let r = run_rate(&ping, &echoes, &mut seq, rate_hz, samples);
-        let (rtt, one) = (r.rtt_us(), r.one_way_stamped_us());
+        let (rtt, one, put) = (r.rtt_us(), r.one_way_stamped_us(), sorted(r.put_us.clone()));
         println!(
-            "{:>8} {:>7} {:>8} | {:>8.0} / {:>7.0} | {:>8.0} / {:>7.0} | {:>8.0} / {:>7.0}",
+            "{:>8} {:>7} {:>8} | {:>8.0} / {:>7.0} | {:>8.0} / {:>7.0} | {:>8.0} / {:>7.0} | {:>8.0} / {:>7.0}",
             rate_hz,
             r.sent,
             r.echoes.len(),
@@ -258,6 +266,8 @@ fn main() {
             quantile(&rtt, 0.99) / 2.0,
             quantile(&one, 0.5),
             quantile(&one, 0.99),
+            quantile(&put, 0.5),
+            quantile(&put, 0.99),
         );
         results.push(r.json());
     }

@@ -5,7 +5,8 @@
 #   glove -> hand (one Zenoh hop)            against the one-way floor (half the round trip)
 #   feedback at the glove's port (two hops)  against the round trip
 #   within 1.1x at p50 and 1.5x at p99.
-# Then each hop over a paired rig (demo --tls: mutual TLS and access control) against plain TCP, as a ratio.
+# Then each hop over a paired rig (demo --tls: mutual TLS and access control) against plain TCP, as a ratio, and
+# with the datagram twin (demo --datagram: udp/, or QUIC datagrams with --tls) against the stream link alone.
 # Usage: scripts/latency.sh [SECONDS]   (demo length per rate, default 20)
 # Exit status: 0 if every hop passes, 1 otherwise. The figures stay in target/latency/.
 set -euo pipefail
@@ -18,9 +19,13 @@ rm -f "$out"/floor.json "$out"/demo-*.json
 cargo build --release --quiet
 cargo bench --quiet --bench zenoh_floor -- --rates 100:2000,1000:5000 --json "$out/floor.json"
 for rate in 100 1000; do
-    for transport in tcp tls; do
-        flag=""; name="demo-$rate"
-        if [ "$transport" = tls ]; then flag="--tls"; name="demo-$rate-tls"; fi
+    for transport in tcp tls udp quic; do
+        case $transport in
+            tcp) flag=""; name="demo-$rate" ;;
+            tls) flag="--tls"; name="demo-$rate-tls" ;;
+            udp) flag="--datagram"; name="demo-$rate-udp" ;;
+            quic) flag="--tls --datagram"; name="demo-$rate-quic" ;;
+        esac
         echo "demo at $rate Hz over $transport for $seconds s ..."
         ./target/release/dexmouse demo --seconds "$seconds" --glove-rate-hz "$rate" --out "$out/recordings" $flag \
             --summary "$out/$name.json" >"$out/$name.txt" 2>&1 || {
@@ -58,6 +63,25 @@ for rate in (100, 1000):
     print(f"{'':>8}glove frames sent {demo['glove_sent_frames']}, at edge {demo['glove_frames']}, "
           f"hand commands {demo['hand_commands']}; drops {drops or 'none'}")
 print()
+print("where glove->hand and the feedback go, µs (the stamps of two agents on this machine's one clock; "
+      "floor: stamped one-way, ping send -> pong receive)")
+print(f"{'rate':>6}  {'part':<40}{'p50':>7}{'p99':>7}   floor p50 / p99")
+for rate in (100, 1000):
+    lat = json.load(open(f"{out}/demo-{rate}.json"))["latency_us"]
+    st = floor[rate]["one_way_stamped_us"]
+    for name, key, fl in (
+        ("edge receive -> its put returned", "edge_receive_to_put", False),
+        ("edge receive -> robot callback (1 hop)", "glove_to_robot", True),
+        ("robot callback -> hand command", "robot_to_hand", False),
+        ("robot feedback put -> port (1 hop)", "robot_to_port", True),
+    ):
+        f = f"{st['p50']:>7.0f} / {st['p99']:.0f}" if fl else ""
+        print(f"{rate:>4}Hz  {name:<40}{lat[key + '_p50']:>7}{lat[key + '_p99']:>7}   {f}")
+    print(f"{'':>8}glove->hand against the stamped one-way floor (a hop from a woken thread, as the edge's is): "
+          f"p50 {lat['glove_to_hand_p50'] / st['p50']:.2f}x, p99 {lat['glove_to_hand_p99'] / st['p99']:.2f}x; "
+          f"Zenoh's put from the woken ping thread p50 {floor[rate]['put_us']['p50']:.0f} / "
+          f"p99 {floor[rate]['put_us']['p99']:.0f}")
+print()
 print("one-way floor also as stamped (ping send -> pong receive), µs: " + ", ".join(
     f"{r} Hz p50 {floor[r]['one_way_stamped_us']['p50']:.0f} / p99 {floor[r]['one_way_stamped_us']['p99']:.0f}"
     for r in (100, 1000)))
@@ -71,6 +95,18 @@ for rate in (100, 1000):
         for pct in ("p50", "p99"):
             a, b = tcp[f"{key}_{pct}"], tls[f"{key}_{pct}"]
             print(f"{rate:>4}Hz  {name:<24}{pct:>4}{a:>8.0f}{b:>8.0f}{(b / a if a else float('inf')):>8.2f}x")
+print()
+print("with the datagram twin (--datagram: the real-time streams over udp/, or QUIC datagrams on a paired rig) "
+      "against the stream link alone, same run, µs")
+print(f"{'rate':>6}  {'hop':<24}{'pct':>4}{'tcp':>8}{'udp':>8}{'udp/tcp':>9}{'tls':>8}{'quic':>8}{'quic/tls':>9}")
+for rate in (100, 1000):
+    d = {t: json.load(open(f"{out}/demo-{rate}{'' if t == 'tcp' else '-' + t}.json"))["latency_us"]
+         for t in ("tcp", "udp", "tls", "quic")}
+    for name, key in (("glove->hand", "glove_to_hand"), ("feedback at port", "feedback_to_port"), ("force loop", "force_loop")):
+        for pct in ("p50", "p99"):
+            v = {t: d[t][f"{key}_{pct}"] for t in d}
+            print(f"{rate:>4}Hz  {name:<24}{pct:>4}{v['tcp']:>8}{v['udp']:>8}{v['udp'] / v['tcp'] if v['tcp'] else 0:>8.2f}x"
+                  f"{v['tls']:>8}{v['quic']:>8}{v['quic'] / v['tls'] if v['tls'] else 0:>8.2f}x")
 print()
 print("all hops pass" if ok else "some hops FAIL the target")
 sys.exit(0 if ok else 1)

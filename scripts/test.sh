@@ -16,6 +16,16 @@ if ! cmp -s "$requirements" "$venv/installed-requirements.txt"; then
     "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$requirements"
     cp "$requirements" "$venv/installed-requirements.txt"
 fi
+# The network-fault tests (tests/faults.rs) drop and refuse packets with iptables inside their network namespaces.
+# As root (CI runs so), install Debian's iptables when it is missing; without root the tests skip themselves.
+if [ "$(id -u)" = 0 ] && ! command -v iptables >/dev/null 2>&1 && [ ! -x /usr/sbin/iptables ] \
+    && command -v apt-get >/dev/null 2>&1; then
+    echo "scripts/test.sh: installing iptables for the network-fault tests" >&2
+    if ! { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends iptables; } \
+        >/dev/null 2>&1; then
+        echo "scripts/test.sh: could not install iptables: tests/faults.rs will fail" >&2
+    fi
+fi
 export DEXMOUSE_PYTHON="$PWD/$venv/bin/python"
 log=target/test-output.log
 status=0

@@ -57,6 +57,11 @@ pub struct DemoArgs {
     /// TLS only, mutual authentication, the roles' access policy, as a real rig on a shared network runs.
     #[arg(long)]
     tls: bool,
+    /// Give every link a datagram twin on the same port (`udp/`, or with `--tls` an encrypted, mutually
+    /// authenticated `quic/...?rel=0`): the best-effort real-time streams take it, the rest the stream link, as a
+    /// rig on Wi-Fi should run (README, "Over Wi-Fi").
+    #[arg(long)]
+    datagram: bool,
     /// The arm in teleop mode: gen3, fr5 or a URDF file.
     #[arg(long, default_value = "gen3")]
     arm: String,
@@ -135,8 +140,13 @@ fn free_port() -> anyhow::Result<u16> {
     Ok(dexmouse_net::session::free_local_port()?)
 }
 
-fn endpoint(port: u16, tls: bool) -> String {
-    format!("{}/127.0.0.1:{port}", if tls { "tls" } else { "tcp" })
+/// The endpoints of a link on `port`: the stream one, and with `datagram` its datagram twin.
+fn endpoints(port: u16, tls: bool, datagram: bool) -> Vec<String> {
+    let mut e = vec![format!("{}/127.0.0.1:{port}", if tls { "tls" } else { "tcp" })];
+    if datagram {
+        e.push(if tls { format!("quic/127.0.0.1:{port}?rel=0") } else { format!("udp/127.0.0.1:{port}") });
+    }
+    e
 }
 
 /// With `--tls`: a rig of the demo's own in `work/rig`, and a bundle per agent (and one for the demo itself, as a
@@ -221,9 +231,10 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         pair_rig(&work, &args.rig).context("pairing the demo's rig")?;
     }
     let bundle = |role: &str| tls.then(|| work.join(role));
+    let datagram = args.datagram;
     let net = |role: &str, listen: u16, connect: &[u16]| ZenohArgs {
-        listen: vec![endpoint(listen, tls)],
-        connect: connect.iter().map(|&p| endpoint(p, tls)).collect(),
+        listen: endpoints(listen, tls, datagram),
+        connect: connect.iter().flat_map(|&p| endpoints(p, tls, datagram)).collect(),
         no_multicast_scouting: true,
         rig_dir: bundle(role),
         ..Default::default()

@@ -46,8 +46,10 @@ pub struct Summary {
     /// Drops: glove sequence gaps at the edge and the robot, the recorder's queue drops and its streams' sequence
     /// gaps, feedback lost between robot and edge, port write errors, joint faults.
     pub drops: BTreeMap<String, u64>,
-    /// Latency percentiles in µs: `glove_to_hand` (edge receive → hand command written), `feedback_to_port`
-    /// (edge receive → feedback written to the glove's port), `force_loop` (edge receive → the glove reports the
+    /// Latency percentiles in µs: `glove_to_hand` (edge receive → hand command written), split into
+    /// `glove_to_robot` (→ the robot's receive callback) and `robot_to_hand` (callback → command written);
+    /// `feedback_to_port` (edge receive → feedback written to the glove's port), of which `robot_to_port` is the
+    /// way back (the robot's stamp of the feedback → written); `force_loop` (edge receive → the glove reports the
     /// force applied; includes the wait for the glove's next cycle).
     pub latency_us: BTreeMap<String, u64>,
     /// The largest penetration of an operator finger past the robot's (blocked) finger, in ticks.
@@ -62,7 +64,8 @@ pub struct Summary {
     pub peak_rss_mb: BTreeMap<String, f64>,
     /// attached or teleop.
     pub mode: String,
-    /// `tcp`, or `tls` with `--tls` (a paired rig: mutual TLS and access control).
+    /// `tcp`, or `tls` with `--tls` (a paired rig: mutual TLS and access control); `tcp+udp` or
+    /// `tls+quic-datagram` with `--datagram` (the real-time streams over the datagram twin).
     pub transport: String,
     /// Teleop: the distance between the tip's target and its measured position at each IK solve, p99 (mm).
     pub arm_tracking_error_mm_p99: Option<f64>,
@@ -113,8 +116,12 @@ pub(super) fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentSt
     let mut latency_us = BTreeMap::new();
     let sources = [
         ("glove_to_hand", robot_l.glove_to_hand),
+        ("glove_to_robot", robot_l.glove_to_robot),
+        ("robot_to_hand", robot_l.robot_to_hand),
         ("force_loop", edge_l.force_loop),
         ("feedback_to_port", edge_l.feedback_to_port),
+        ("robot_to_port", edge_l.robot_to_port),
+        ("edge_receive_to_put", edge_l.receive_to_put),
     ];
     for (name, l) in sources {
         latency_us.insert(format!("{name}_p50"), l.p50_us);
@@ -154,7 +161,13 @@ pub(super) fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentSt
         published_messages,
         peak_rss_mb: stats.iter().map(|(k, s)| ((*k).to_owned(), s.peak_rss_mb)).collect(),
         mode: args.mode.name().to_owned(),
-        transport: if args.tls { "tls" } else { "tcp" }.to_owned(),
+        transport: match (args.tls, args.datagram) {
+            (false, false) => "tcp",
+            (true, false) => "tls",
+            (false, true) => "tcp+udp",
+            (true, true) => "tls+quic-datagram",
+        }
+        .to_owned(),
         arm_tracking_error_mm_p99: arm.map(|(_, v)| v.arm_tracking_error_mm_p99),
         arm_tracking_error_mm_p50: arm.map(|(_, v)| v.arm_tracking_error_mm_p50),
         ik_solve_us_p50: arm.map(|(_, v)| v.ik_solve_us_p50),
@@ -191,11 +204,21 @@ pub(super) fn print_summary(s: &Summary) {
     println!("  link errors    {} corrupt frames skipped", s.link_errors);
     println!("  drops          {}", s.drops.iter().map(|(k, v)| format!("{k} {v}")).collect::<Vec<_>>().join(", "));
     let l = |k: &str| s.latency_us.get(k).copied().unwrap_or(0);
-    println!("  latency        glove->hand p50 {} us, p99 {} us", l("glove_to_hand_p50"), l("glove_to_hand_p99"));
     println!(
-        "                 feedback at the glove's port p50 {} us, p99 {} us",
+        "  latency        glove->hand p50 {} us, p99 {} us (edge->robot callback {} / {}, callback->hand {} / {})",
+        l("glove_to_hand_p50"),
+        l("glove_to_hand_p99"),
+        l("glove_to_robot_p50"),
+        l("glove_to_robot_p99"),
+        l("robot_to_hand_p50"),
+        l("robot_to_hand_p99")
+    );
+    println!(
+        "                 feedback at the glove's port p50 {} us, p99 {} us (robot->port {} / {})",
         l("feedback_to_port_p50"),
-        l("feedback_to_port_p99")
+        l("feedback_to_port_p99"),
+        l("robot_to_port_p50"),
+        l("robot_to_port_p99")
     );
     println!(
         "                 force loop (glove frame to force applied) p50 {} us, p99 {} us",

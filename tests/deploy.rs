@@ -50,9 +50,11 @@ fn the_peer_pair_talks_over_tls_with_its_bundles() {
     }
     let port = free_port();
     let tls = |p: u16| format!("tls/127.0.0.1:{p}");
+    // With the files' datagram twin: QUIC datagrams on the same port, the same certificates.
+    let quic = |p: u16| format!("quic/127.0.0.1:{p}?rel=0");
     let robot = ZenohArgs {
         zenoh_config: Some(deploy("zenoh/peer-robot.json5")),
-        listen: vec![tls(port)],
+        listen: vec![tls(port), quic(port)],
         rig_dir: Some(dir.path().join("robot")),
         ..Default::default()
     }
@@ -61,7 +63,7 @@ fn the_peer_pair_talks_over_tls_with_its_bundles() {
     let laptop = ZenohArgs {
         zenoh_config: Some(deploy("zenoh/peer-laptop.json5")),
         listen: vec![tls(free_port())],
-        connect: vec![tls(port)],
+        connect: vec![tls(port), quic(port)],
         rig_dir: Some(dir.path().join("laptop")),
         ..Default::default()
     }
@@ -82,11 +84,29 @@ fn the_peer_pair_talks_over_tls_with_its_bundles() {
         .wait()
         .unwrap();
     wait_for(Duration::from_secs(10), "the laptop's put to reach the robot", || {
-        laptop.put("dexmouse/deploy-test/glove/state", vec![1u8, 2, 3]).wait().unwrap();
+        // Best-effort, as the real-time streams are: it takes the datagram link.
+        laptop
+            .put("dexmouse/deploy-test/glove/state", vec![1u8, 2, 3])
+            .reliability(dexmouse_net::zenoh::qos::Reliability::BestEffort)
+            .wait()
+            .unwrap();
         std::thread::sleep(Duration::from_millis(20));
         (!got.lock().unwrap().is_empty()).then_some(())
     });
     assert_eq!(got.lock().unwrap()[0], vec![1, 2, 3]);
+    // Two links to the robot, both under its certificate: the TLS stream and the QUIC datagram link, which is the
+    // one the best-effort put took.
+    let links: Vec<_> = wait_for(Duration::from_secs(10), "both links to the robot", || {
+        let links: Vec<_> = laptop.info().links().wait().collect();
+        (links.len() == 2).then_some(links)
+    });
+    let mut protocols: Vec<String> = links.iter().map(|l| l.dst().protocol().as_str().to_owned()).collect();
+    protocols.sort();
+    assert_eq!(protocols, ["quic", "tls"], "{links:?}");
+    for link in &links {
+        assert_eq!(link.auth_identifier(), Some("robot.deploy-test"), "{link:?}");
+        assert_eq!(link.is_streamed(), link.dst().protocol().as_str() == "tls", "{link:?}");
+    }
 }
 
 #[test]

@@ -83,7 +83,7 @@ fn a_paired_rig_works_for_its_roles_and_refuses_strangers_other_rigs_and_wrong_r
     let robot_at = format!("tls/127.0.0.1:{port}");
     let off = "--no-multicast-scouting";
     let robot_args = s(&["robot", "--rig-dir", &bundle(d, "lab1", "robot"), "--listen", &robot_at, off]);
-    let _robot = Proc::spawn("robot", d, &robot_args);
+    let robot = Proc::spawn("robot", d, &robot_args);
     let link = d.join("glove").display().to_string();
     let _glove = Proc::spawn("sim-glove", d, &s(&["sim-glove", "--link", &link]));
     wait_for(WAIT, "the glove's link", || std::fs::read_link(d.join("glove")).ok());
@@ -209,6 +209,11 @@ fn a_paired_rig_works_for_its_roles_and_refuses_strangers_other_rigs_and_wrong_r
     assert!(stopped.status.success(), "{}", String::from_utf8_lossy(&stopped.stderr));
     let index = std::fs::read_to_string(data.join("index.jsonl")).unwrap();
     assert!(index.contains("\"task\":\"legit\"") && !index.contains("impostor"), "{index}");
+    // The robot's log names the machine that connected with the wrong role (whose requests it then ignored), once
+    // per link it opened, by its certificate.
+    let log = robot.log_text();
+    let named = log.lines().filter(|l| l.contains("link up") && l.contains("certificate tracker.lab1")).count();
+    assert!(named >= 1, "the robot's log does not name the tracker-role peer:\n{log}");
     let _ = console.close().wait();
 }
 

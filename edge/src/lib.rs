@@ -195,6 +195,7 @@ pub fn run(
     let mut link: Option<Box<dyn std::io::Read + Send>> = None;
     let mut buf = [0u8; 4096];
     let mut to_publish = Vec::with_capacity(16);
+    let mut to_zenoh = dexmouse_net::telemetry::LatencyHistogram::default();
     tracing::info!("edge agent for rig {:?} on {}", keys.rig(), config.port.display());
     let mut outcome = Ok(());
     while !shutdown.is_triggered() {
@@ -256,6 +257,7 @@ pub fn run(
             if let Err(e) = glove_pub.put(&sample) {
                 tracing::debug!("{e}");
             }
+            to_zenoh.record_span_ns(received_ns, unix_now_ns());
         }
     }
 
@@ -269,8 +271,13 @@ pub fn run(
     outcome?;
     let mut stats = AgentStats::new(AGENT);
     stat_counters(&core.counters(), glove_pub.sequenced(), feedback_decode_errors.count()).write_into(&mut stats);
-    contracts::EdgeLatency { force_loop: core.force_loop.summary(), feedback_to_port: core.to_port.summary() }
-        .write_into(&mut stats);
+    contracts::EdgeLatency {
+        force_loop: core.force_loop.summary(),
+        feedback_to_port: core.to_port.summary(),
+        robot_to_port: core.robot_to_port.summary(),
+        receive_to_put: to_zenoh.summary(),
+    }
+    .write_into(&mut stats);
     stats.published.insert(glove_pub.key(), glove_pub.sequenced());
     agent.finish(&mut stats);
     Ok(stats)
@@ -297,5 +304,6 @@ fn stat_counters(c: &EdgeCounters, published: u64, feedback_decode_errors: u64) 
         releases_while_streaming: c.releases_while_streaming,
         robot_departures: c.robot_departures,
         feedback_decode_errors,
+        feedback_stale: c.feedback_stale,
     }
 }

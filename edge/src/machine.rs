@@ -76,6 +76,14 @@ pub enum Notice {
     RobotBack,
     /// The glove's own health changed (thumb encoder, missed deadlines).
     GloveHealth(monitor::Notice),
+    /// Feedback arrived older than the feedback timeout (counted from its glove frame's receive here) and was not
+    /// written: stale force is not rendered (reported once until fresh feedback is written again).
+    FeedbackStale {
+        /// How old it was.
+        age: Duration,
+        /// The timeout.
+        timeout: Duration,
+    },
 }
 
 impl std::fmt::Display for Notice {
@@ -105,6 +113,13 @@ impl std::fmt::Display for Notice {
             Notice::RobotGone => f.write_str("the robot agent left the rig: the glove is without force"),
             Notice::RobotBack => f.write_str("the robot agent is back on the rig"),
             Notice::GloveHealth(n) => n.fmt(f),
+            Notice::FeedbackStale { age, timeout } => write!(
+                f,
+                "force feedback arrives {} ms after its glove frame, over the {} ms timeout: not rendering it \
+                 (further stale feedback is only counted)",
+                age.as_millis(),
+                timeout.as_millis()
+            ),
         }
     }
 }
@@ -145,6 +160,8 @@ pub struct EdgeCounters {
     pub releases_while_streaming: u64,
     /// Times the robot agent left the rig (its presence went).
     pub robot_departures: u64,
+    /// Feedback messages not written because they arrived older than the feedback timeout.
+    pub feedback_stale: u64,
 }
 
 /// Whether the glove's link is open, and what is known of it.
@@ -190,8 +207,11 @@ pub struct EdgeCore {
     open_error_logged: bool,
     corrupt_logged: bool,
     silent_logged: bool,
+    stale_logged: bool,
     /// Glove frame → feedback written to the glove's port.
     pub to_port: LatencyHistogram,
+    /// The robot's stamp of a feedback message (before its put) → written to the port.
+    pub robot_to_port: LatencyHistogram,
     /// Glove frame → the glove reports having applied the feedback (the full force loop).
     pub force_loop: LatencyHistogram,
     counters: EdgeCounters,
@@ -216,7 +236,9 @@ impl EdgeCore {
             open_error_logged: false,
             corrupt_logged: false,
             silent_logged: false,
+            stale_logged: false,
             to_port: LatencyHistogram::default(),
+            robot_to_port: LatencyHistogram::default(),
             force_loop: LatencyHistogram::default(),
             counters: EdgeCounters::default(),
         }
@@ -327,6 +349,18 @@ impl EdgeCore {
     /// Force feedback from the robot arrived at `now`: write it to the glove at once.
     pub fn on_feedback(&mut self, now: Duration, fb: &FeedbackCommand, out: &mut impl EdgeOutputs) {
         self.counters.feedback_received += 1;
+        // The glove frame's stamp is this agent's own receive time: its age is on one clock. Feedback older than
+        // the timeout describes a robot the operator's hand has moved on from; it is dropped, and does not count
+        // as feedback arriving (so the glove is released if nothing fresher comes).
+        let age = Duration::from_nanos(out.now_ns().saturating_sub(fb.glove_stamp_ns));
+        if age > self.timings.feedback_timeout {
+            self.counters.feedback_stale += 1;
+            if !self.stale_logged {
+                self.stale_logged = true;
+                out.notice(Notice::FeedbackStale { age, timeout: self.timings.feedback_timeout });
+            }
+            return;
+        }
         self.host_seq = self.host_seq.wrapping_add(1);
         let msg = HostMessage::Feedback(ForceFeedback {
             seq: self.host_seq,
@@ -337,8 +371,10 @@ impl EdgeCore {
             return;
         }
         self.counters.feedback_written += 1;
-        // The glove frame's stamp is this agent's own receive time: the force loop on one clock.
-        self.to_port.record_span_ns(fb.glove_stamp_ns, out.now_ns());
+        self.stale_logged = false;
+        let written_ns = out.now_ns();
+        self.to_port.record_span_ns(fb.glove_stamp_ns, written_ns);
+        self.robot_to_port.record_span_ns(fb.header.stamp_ns, written_ns);
         if self.in_flight.len() == IN_FLIGHT {
             self.in_flight.pop_front();
         }

@@ -192,6 +192,38 @@ fn feedback_is_written_at_once_and_released_once_when_it_stops() {
 }
 
 #[test]
+fn feedback_older_than_the_timeout_is_never_rendered_and_the_glove_is_released() {
+    let mut io = Io::default();
+    let mut e = connected(&mut io);
+    io.written.clear();
+    // Fresh feedback (50 ms after its glove frame): written.
+    io.now_ns = 1_050_000_000;
+    e.on_feedback(ms(50), &feedback(0, 1_000_000_000), &mut io);
+    assert_eq!(io.written.len(), 1);
+    // Then every answer arrives 210 ms after its glove frame (a 100 ms delay each way): none is written, the first
+    // is reported, and since nothing fresh arrives the glove is released at the timeout as if feedback had stopped.
+    for i in 1..=30u64 {
+        let t_ms = 50 + 10 * i;
+        io.now_ns = 1_000_000_000 + t_ms * 1_000_000;
+        e.on_feedback(ms(t_ms), &feedback(i as u32, io.now_ns - 210_000_000), &mut io);
+        e.on_tick(ms(t_ms), &mut io);
+    }
+    assert_eq!(e.counters().feedback_stale, 30);
+    assert_eq!(e.counters().feedback_written, 1);
+    assert!(!io.written.iter().any(|m| matches!(m, HostMessage::Feedback(f) if f.glove_seq > 0)), "stale rendered");
+    assert_eq!(io.written.last(), Some(&HostMessage::Release));
+    assert_eq!(e.counters().releases, 1);
+    let stale: Vec<_> = io.notices.iter().filter(|n| matches!(n, Notice::FeedbackStale { .. })).collect();
+    assert_eq!(stale, [&Notice::FeedbackStale { age: ms(210), timeout: ms(100) }], "reported once");
+    // Fresh feedback again: written, and a later stale one is reported again.
+    io.now_ns = 1_400_000_000;
+    e.on_feedback(ms(400), &feedback(40, 1_395_000_000), &mut io);
+    assert!(!e.is_released());
+    e.on_feedback(ms(410), &feedback(41, 1_200_000_000), &mut io);
+    assert_eq!(io.notices.iter().filter(|n| matches!(n, Notice::FeedbackStale { .. })).count(), 2);
+}
+
+#[test]
 fn a_release_while_the_glove_streams_is_told_apart_from_a_silent_glove() {
     let mut io = Io::default();
     let mut e = connected(&mut io);

@@ -24,6 +24,7 @@ pub struct AgentScaffold {
     _clock: ClockResponder,
     _config: StaticReply,
     presence: Option<Presence>,
+    _links: zenoh::session::LinkEventsListener<()>,
 }
 
 impl AgentScaffold {
@@ -44,6 +45,7 @@ impl AgentScaffold {
             _clock: serve_clock(session, keys, name)?,
             _config: serve_static(session, &keys.config(name), described)?,
             presence: None,
+            _links: log_links(session, name)?,
         })
     }
 
@@ -71,4 +73,35 @@ impl AgentScaffold {
         let (key, count) = self.health.published();
         stats.published.insert(key, count);
     }
+}
+
+/// Logs every link to another Zenoh node as it opens and closes, once each, naming the peer: its address, the
+/// protocol (a stream link, or a datagram link that the best-effort streams take) and, on a paired rig, the common
+/// name of its certificate (`<role>.<rig>`), so a machine that connected with a role the policy does not allow what
+/// it tries is named in the log (what it is denied, Zenoh drops without a word). A peer refused at the TLS handshake
+/// (no certificate of the rig's authority) never becomes a link; Zenoh's TLS layer logs those attempts itself.
+fn log_links(
+    session: &zenoh::Session,
+    agent: &'static str,
+) -> Result<zenoh::session::LinkEventsListener<()>, NetError> {
+    use zenoh::Wait;
+    use zenoh::sample::SampleKind;
+    session
+        .info()
+        .link_events_listener()
+        .callback(move |event| {
+            let link = event.link();
+            let kind = if link.is_streamed() { "stream" } else { "datagram" };
+            let who = link.auth_identifier().map(|cn| format!(", certificate {cn}")).unwrap_or_default();
+            match event.kind() {
+                SampleKind::Put => {
+                    tracing::info!("{agent}: {kind} link up to {} (peer {}{who})", link.dst(), link.zid())
+                }
+                SampleKind::Delete => {
+                    tracing::info!("{agent}: {kind} link down to {} (peer {}{who})", link.dst(), link.zid())
+                }
+            }
+        })
+        .wait()
+        .map_err(NetError::zenoh("listening for link events"))
 }

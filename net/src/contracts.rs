@@ -351,6 +351,8 @@ stat_names! { counters, counter, u64,
         robot_departures,
         /// Feedback samples that did not decode.
         feedback_decode_errors,
+        /// Feedback not written because it arrived older than the feedback timeout.
+        feedback_stale,
     }
 }
 
@@ -361,6 +363,11 @@ stat_names! { latency, latency_summary, LatencySummary,
         force_loop,
         /// Edge receive of a glove frame → its feedback written to the glove's port.
         feedback_to_port,
+        /// Of that, the robot's stamp of the feedback (just before its put) → written to the glove's port (the
+        /// Zenoh hop back and the edge's work; two clocks, meaningful where both agents share one).
+        robot_to_port,
+        /// Edge receive of a glove frame → its put to Zenoh returned (the edge's own work on the way out).
+        receive_to_put,
     }
 }
 
@@ -401,6 +408,11 @@ stat_names! { latency, latency_summary, LatencySummary,
     RobotLatency {
         /// Edge receive of a glove frame → the hand command written.
         glove_to_hand,
+        /// Of that, edge receive → the frame in the robot's receive callback (the edge's work and the Zenoh hop;
+        /// two clocks, meaningful where both agents share one, as in the demo).
+        glove_to_robot,
+        /// And the robot's receive callback → the hand command written (the robot's own work).
+        robot_to_hand,
     }
 }
 

@@ -168,7 +168,13 @@ impl ZenohArgs {
 /// a 60 s demo at 1 kHz beside two CPU-bound processes lost 2405 glove samples between edge and robot and 5831
 /// samples on the way to the recorder with Zenoh's defaults, and 1 and 0 with these. The cost: a put waits (up to
 /// 20 ms) while its queue is full, never in steady state; a publisher with several subscribers waits for the slowest.
+///
+/// And a session may have two links to a peer (`transport/unicast/max_links`; both sides must allow it): given a
+/// `tcp/` and a `udp/` endpoint of the same peer (`--listen tcp/IP:P,udp/IP:P` on one side, the same `--connect` on
+/// the other), Zenoh sends the best-effort real-time streams ([`crate::Qos::Control`], [`crate::Qos::State`]) over
+/// the datagram link and everything else over the stream link.
 pub const TUNING: &[(&str, &str)] = &[
+    ("transport/unicast/max_links", "2"),
     ("transport/link/tx/queue/size/real_time", "8"),
     ("transport/link/tx/queue/size/interactive_high", "8"),
     ("transport/link/tx/queue/congestion_control/drop/wait_before_drop", "20000"),

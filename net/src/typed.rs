@@ -8,18 +8,26 @@ use dexmouse_protocol::codec::{decode, encode_to_vec};
 use dexmouse_protocol::net::{Header, NetMessage};
 use zenoh::Wait;
 use zenoh::bytes::Encoding;
-use zenoh::qos::{CongestionControl, Priority};
+use zenoh::qos::{CongestionControl, Priority, Reliability};
 
 use crate::NetError;
 
 /// Quality of service by stream class. Every class drops on congestion: a slow peer never blocks a control loop.
+///
+/// The real-time classes ([`Qos::Control`], [`Qos::State`]) are best-effort: where the session has a datagram link
+/// (a `udp/` endpoint beside the `tcp/` one, see [`crate::session::TUNING`]) they take it, so a lost packet costs
+/// only its own sample instead of stalling every later one behind a TCP retransmission; over TCP alone they arrive
+/// as reliably as before. The others are reliable and take the stream link.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Qos {
-    /// The teleoperation loop (glove state, feedback, hand commands): real-time priority, sent at once.
+    /// The teleoperation loop (glove state, feedback, hand commands): real-time priority, sent at once,
+    /// best-effort.
     Control,
-    /// Measured state for observers (hand state): high priority, sent at once.
+    /// Measured state for observers (hand, arm and wrist state): high priority, sent at once, best-effort.
     State,
-    /// Health and other slow telemetry: data priority, batched.
+    /// Changes observers must not miss (the robot's mode): high priority, sent at once, reliable.
+    Event,
+    /// Health and other slow telemetry: data priority, batched, reliable.
     Telemetry,
 }
 
@@ -27,8 +35,16 @@ impl Qos {
     fn priority(self) -> Priority {
         match self {
             Qos::Control => Priority::RealTime,
-            Qos::State => Priority::InteractiveHigh,
+            Qos::State | Qos::Event => Priority::InteractiveHigh,
             Qos::Telemetry => Priority::Data,
+        }
+    }
+
+    /// Whether a sample of this class may be lost on its own (and so takes a datagram link where there is one).
+    pub fn reliability(self) -> Reliability {
+        match self {
+            Qos::Control | Qos::State => Reliability::BestEffort,
+            Qos::Event | Qos::Telemetry => Reliability::Reliable,
         }
     }
 }
@@ -49,6 +65,7 @@ impl<T: NetMessage> TypedPublisher<T> {
             .encoding(Encoding::from(T::ENCODING))
             .congestion_control(CongestionControl::Drop)
             .priority(qos.priority())
+            .reliability(qos.reliability())
             .express(qos != Qos::Telemetry)
             .wait()
             .map_err(NetError::zenoh(format!("declaring a publisher on {key}")))?;

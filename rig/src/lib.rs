@@ -5,7 +5,8 @@
 //! - [`RigDir`]: the rig's folder, `pair init` and `pair add`: `rig.toml` (the machines), `ca.pem` and the rig's
 //!   secret, `ca.key`.
 //! - [`Bundle`]: what one machine holds (`bundle.toml`, `ca.pem`, `machine.pem`, `machine.key`, `policy.json5`)
-//!   and the Zenoh settings it implies ([`Bundle::zenoh_settings`]: TLS only, mutual authentication, the policy).
+//!   and the Zenoh settings it implies ([`Bundle::zenoh_settings`]: TLS only, over TCP or QUIC for a datagram link;
+//!   mutual authentication; the policy).
 //!
 //! Private keys are written owner-only (0600) in folders that are owner-only (0700). No network, no Zenoh: the
 //! network crate applies the settings.
@@ -350,8 +351,9 @@ impl Bundle {
         Ok(Self { dir: dir.to_owned(), file })
     }
 
-    /// The Zenoh settings (configuration path, JSON5 value) that make a session of this machine speak only TLS with
-    /// mutual authentication under the rig's authority, and enforce the bundle's access policy.
+    /// The Zenoh settings (configuration path, JSON5 value) that make a session of this machine speak only TLS (over
+    /// TCP, or over QUIC for a `quic/HOST:PORT?rel=0` datagram link) with mutual authentication under the rig's
+    /// authority, and enforce the bundle's access policy.
     ///
     /// The name in the peer's certificate is not checked against the address dialled (`verify_name_on_connect:
     /// false`): peers learn each other's addresses by gossip (interface addresses, DHCP), which no certificate can
@@ -368,7 +370,9 @@ impl Bundle {
         let policy_path = self.dir.join("policy.json5");
         let policy = read(&policy_path)?;
         let mut s = vec![
-            ("transport/link/protocols".to_owned(), r#"["tls"]"#.to_owned()),
+            // TLS over TCP for the stream link; QUIC (TLS 1.3 too, the same certificates and mTLS) for a datagram
+            // link (`quic/HOST:PORT?rel=0`): plain tcp/ and udp/ are refused.
+            ("transport/link/protocols".to_owned(), r#"["tls", "quic"]"#.to_owned()),
             ("transport/link/tls/root_ca_certificate".to_owned(), path("ca.pem")?),
             ("transport/link/tls/enable_mtls".to_owned(), "true".to_owned()),
             ("transport/link/tls/verify_name_on_connect".to_owned(), "false".to_owned()),

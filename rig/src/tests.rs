@@ -84,7 +84,7 @@ fn a_bundle_loads_into_tls_settings_and_refuses_a_readable_key() {
     let b = Bundle::open(&out).unwrap();
     assert_eq!((b.file.rig.as_str(), b.file.role), ("lab1", Role::Edge));
     let s: std::collections::BTreeMap<String, String> = b.zenoh_settings().unwrap().into_iter().collect();
-    assert_eq!(s["transport/link/protocols"], r#"["tls"]"#);
+    assert_eq!(s["transport/link/protocols"], r#"["tls", "quic"]"#);
     assert_eq!(s["transport/link/tls/enable_mtls"], "true");
     assert!(s["transport/link/tls/connect_private_key"].ends_with("machine.key\""));
     let policy: serde_json::Value = serde_json::from_str(&s["access_control"]).unwrap();

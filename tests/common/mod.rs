@@ -9,6 +9,9 @@ use std::time::{Duration, Instant};
 use dexmouse_net::ZenohArgs;
 use dexmouse_protocol::net::{Health, NetMessage};
 
+pub mod netns;
+pub mod relay;
+
 /// The binary under test.
 pub fn dexmouse() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_dexmouse"));

@@ -237,13 +237,19 @@ struct HandIo {
     pending_command: Option<HandCommand>,
     feedback_pub: TypedPublisher<FeedbackCommand>,
     states: Vec<HandState>,
+    /// When the glove frame at hand arrived here (Zenoh's receive callback), ns since the Unix epoch.
+    received_ns: u64,
     glove_to_hand: LatencyHistogram,
+    glove_to_robot: LatencyHistogram,
+    robot_to_hand: LatencyHistogram,
 }
 
 impl HandOutputs for HandIo {
     fn hand_command(&mut self, glove: &GloveSample, targets_rad: &[f32]) {
         let written_ns = unix_now_ns();
         self.glove_to_hand.record_span_ns(glove.header.stamp_ns, written_ns);
+        self.glove_to_robot.record_span_ns(glove.header.stamp_ns, self.received_ns);
+        self.robot_to_hand.record_span_ns(self.received_ns, written_ns);
         let cmd = HandCommand {
             header: self.command_pub.next_header(written_ns),
             glove_seq: glove.state.seq,
@@ -305,10 +311,11 @@ impl<H: HandDriver> HandShared<H> {
         }
     }
 
-    fn on_glove(&mut self, cell: &mode::ModeCell, now: Duration, sample: &GloveSample) {
+    fn on_glove(&mut self, cell: &mode::ModeCell, now: Duration, rx: &Received<GloveSample>) {
         self.sync_mode(cell, now);
         let Self { hand_loop, io, .. } = self;
-        hand_loop.on_glove(now, sample, io);
+        io.received_ns = rx.received_ns;
+        hand_loop.on_glove(now, &rx.msg, io);
         if let Some(cmd) = io.pending_command.take() {
             let _ = io.command_pub.put(&cmd);
         }
@@ -346,12 +353,15 @@ fn run_hand<H: HandDriver + 'static>(
         pending_command: None,
         feedback_pub: TypedPublisher::declare(session, &keys.glove_feedback(), Qos::Control)?,
         states: Vec::with_capacity(1),
+        received_ns: 0,
         glove_to_hand: LatencyHistogram::default(),
+        glove_to_robot: LatencyHistogram::default(),
+        robot_to_hand: LatencyHistogram::default(),
     };
     let mut state_pub = TypedPublisher::<HandState>::declare(session, &keys.hand_state(), Qos::State)?;
     let mut states = Vec::with_capacity(1);
     let shared = Arc::new(Mutex::new(HandShared { hand_loop, io, mode_version }));
-    let mut mode_pub = TypedPublisher::<RobotMode>::declare(session, &keys.robot_mode(), Qos::State)?;
+    let mut mode_pub = TypedPublisher::<RobotMode>::declare(session, &keys.robot_mode(), Qos::Event)?;
     let _mode_control = mode::serve(session, keys, mode_cell.clone())?;
     let description = RobotDescription {
         agent: AGENT.into(),
@@ -392,7 +402,7 @@ fn run_hand<H: HandDriver + 'static>(
         let (shared, cell, drops) = (shared.clone(), mode_cell.clone(), queue_drops.clone());
         subscribe::<GloveSample, _>(session, &keys.glove_state(), move |rx| {
             if in_callback {
-                lock(&shared).on_glove(&cell, start.elapsed(), &rx.msg);
+                lock(&shared).on_glove(&cell, start.elapsed(), &rx);
             } else if let Err(TrySendError::Full(_)) = tx.try_send(rx) {
                 drops.fetch_add(1, Ordering::Relaxed);
             }
@@ -455,9 +465,9 @@ fn run_hand<H: HandDriver + 'static>(
         match rx.recv_timeout(wait) {
             Ok(first) => {
                 let mut s = lock(&shared);
-                s.on_glove(mode_cell, start.elapsed(), &first.msg);
+                s.on_glove(mode_cell, start.elapsed(), &first);
                 while let Ok(more) = rx.try_recv() {
-                    s.on_glove(mode_cell, start.elapsed(), &more.msg);
+                    s.on_glove(mode_cell, start.elapsed(), &more);
                 }
             }
             Err(RecvTimeoutError::Timeout) => {}
@@ -468,7 +478,12 @@ fn run_hand<H: HandDriver + 'static>(
     let s = lock(&shared);
     let mut stats = lock(out);
     counters(&s).write_into(&mut stats);
-    RobotLatency { glove_to_hand: s.io.glove_to_hand.summary() }.write_into(&mut stats);
+    RobotLatency {
+        glove_to_hand: s.io.glove_to_hand.summary(),
+        glove_to_robot: s.io.glove_to_robot.summary(),
+        robot_to_hand: s.io.robot_to_hand.summary(),
+    }
+    .write_into(&mut stats);
     RobotValues { max_penetration_ticks: f64::from(s.hand_loop.max_penetration_ticks()) }.write_into(&mut stats);
     for (key, count) in [
         (s.io.command_pub.key(), s.io.command_pub.sequenced()),

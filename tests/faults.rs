@@ -1,0 +1,576 @@
+//! The rig under network faults (issue 11, "Proven under faults"): the robot agent in a network namespace of its
+//! own, the simulated glove, the edge, the recorder and this test's observer in the root namespace, and between them a
+//! namespace standing for the network, which drops, partitions or refuses packets (tests/common/netns.rs), or a
+//! userspace relay that delays them (tests/common/relay.rs). Each test breaks the network in one way while the real
+//! processes run, then asserts and prints, one line per stream, what got through, at what rate, with what gaps and
+//! latency.
+//!
+//! The edge listens on `tcp/IP:P,udp/IP:P` and the robot dials both (the datagram path for the real-time streams),
+//! or `tcp/` alone to compare ([`Link`]). Every link across the network is dialled by the robot alone: it listens
+//! only on its own loopback, and reaches the recorder and the observer, which listen on the root side's address, by
+//! gossip. So each link has one dialling side (zenoh issue #2806), and a restarted robot redials them all.
+//!
+//! Figures come from the processes themselves: health reports (counters, taken inside the fault's window), the
+//! hand commands this test's session receives (each carries its glove frame's stamp: glove-to-hand latency), the
+//! glove frames the edge publishes (whether the glove renders fresh feedback), the recording's log times, the
+//! agents' stats files and their logs' timestamps (when the edge released and the robot held). All processes share
+//! this machine's clock.
+//!
+//! A machine that cannot make namespaces (not root, no `ip netns`) skips each test with one line saying why. The
+//! tests run one at a time (`rig::alone`): each is a whole rig of real-time processes, and two on two cores would
+//! measure each other.
+
+mod common;
+
+#[path = "faults/figures.rs"]
+mod figures;
+#[path = "faults/rig.rs"]
+mod rig;
+
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use common::relay::{Relay, RelayConfig};
+use common::{free_port, now_ns, wait_exit};
+use dexmouse_net::contracts::{EdgeCounters, EdgeLatency, RobotCounters, RobotLatency};
+use dexmouse_net::telemetry::LatencySummary;
+use dexmouse_protocol::net::GloveSample;
+use figures::{Goals, Percentiles, Window, logged_at, ms, percentiles, print_streams};
+use nix::sys::signal::Signal;
+use rig::{
+    FEEDBACK_TIMEOUT_MS, Link, Rig, STALE_MS, WAIT, alone, glove_line, glove_to_hand_ms, loop_streams, source_pauses,
+    traffic, udp_share, us, window,
+};
+
+/// The issue's durations: 30 s of loss, a 3 s partition.
+const LOSS: Duration = Duration::from_secs(30);
+const PARTITION: Duration = Duration::from_secs(3);
+/// How long the loop runs behind the delaying relay, at each delay.
+const DELAYED: Duration = Duration::from_secs(10);
+/// The relay's delay each way, and its jitter: the issue's 100 ms, whose round trip exceeds the feedback timeout,
+/// and a shorter one whose round trip is within it.
+const DELAY_MS: u64 = 100;
+const JITTER_MS: u64 = 10;
+const SHORT_DELAY_MS: u64 = 30;
+const SHORT_JITTER_MS: u64 = 5;
+/// Glove-to-hand p99 under loss that a busy machine keeps (two CPU-bound processes beside the rig: the glove's own
+/// stream then stalls and reaches the edge in bursts, up to ~45 ms p99 measured); head-of-line blocking fails it
+/// (TCP alone: 0.9 to 6.3 s at 20 % loss here, 126 ms at 5 % in the issue's measurement). The quiet machine's aim,
+/// 20 ms, is printed.
+const BUSY_GLOVE_TO_HAND_P99_MS: f64 = 80.0;
+/// The issue's bound: the edge releases force within this of the feedback stopping.
+const RELEASE_BOUND_MS: f64 = 200.0;
+/// The robot holds at its stale timeout plus one hand-loop tick (5 ms at 200 Hz); allowed on a busy machine.
+const HOLD_SLACK_MS: f64 = 50.0;
+/// After a partition heals, the datagram path carries fresh samples again within this (measured 20 to 70 ms, also
+/// beside two CPU-bound processes; TCP alone took about 0.7 s, its retransmission backing off).
+const RESUME_BOUND_MS: f64 = 2_000.0;
+/// Zenoh's link lease (its default; `TUNING` keeps it): a link that hears nothing for this long is closed.
+const LEASE: Duration = Duration::from_secs(10);
+/// A restarted robot (process start included) is back in the loop, and in the recording, within this.
+const RESTART_BOUND_MS: f64 = 10_000.0;
+
+/// Random loss of `p` each way for [`LOSS`] on an established session.
+fn loss(name: &str, link: Link, p: f64) {
+    let _alone = alone();
+    let Some(mut rig) = Rig::start(name, link) else { return };
+    rig.start_robot(&rig.edge_endpoints());
+    rig.wait_loop("before the loss");
+    rig.wait_recorder_takes_robot(0);
+
+    let before = rig.net.counts();
+    rig.net.drop_randomly(p);
+    let on_ns = now_ns();
+    std::thread::sleep(LOSS); // the fault's duration
+    let off_ns = now_ns();
+    let counts = rig.net.counts().since(&before);
+    let dropped = rig.net.heal();
+    // The session goes on by itself once the loss ends.
+    rig.wait_loop("after the loss");
+    let robot = window(&rig.robot_health, on_ns, off_ns, "robot");
+    let edge = window(&rig.edge_health, on_ns, off_ns, "edge");
+    let (latencies, commands_got, commands_sent) = glove_to_hand_ms(&rig.commands, on_ns, off_ns);
+    let (robot_stats, _) = rig.stop_robot();
+    let run = rig.finish();
+
+    let g2h = percentiles(&latencies);
+    let robot_l = RobotLatency::from_stats(&robot_stats).unwrap();
+    let edge_l = EdgeLatency::from_stats(&run.edge).unwrap();
+    let streams = loop_streams(&rig, &robot, &edge, &run.recording, (on_ns, off_ns), (commands_got, commands_sent));
+    println!(
+        "faults::{name} ({}, {:.0} % random drop each way for {:.1} s; {dropped} packets dropped)",
+        link.name(),
+        p * 100.0,
+        ms(off_ns - on_ns) / 1e3
+    );
+    print_streams(&streams);
+    println!(
+        "  glove->hand in the window (robot stamps, this test's commands) p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
+        g2h.p50, g2h.p99, g2h.max
+    );
+    println!(
+        "  whole run (stats): glove->hand p50 {:.2} / p99 {:.2} ms; feedback at the port p50 {:.2} / p99 {:.2} ms; \
+         force loop p50 {:.2} / p99 {:.2} ms",
+        us(robot_l.glove_to_hand.p50_us),
+        us(robot_l.glove_to_hand.p99_us),
+        us(edge_l.feedback_to_port.p50_us),
+        us(edge_l.feedback_to_port.p99_us),
+        us(edge_l.force_loop.p50_us),
+        us(edge_l.force_loop.p99_us)
+    );
+    let (releases, streaming, holds) =
+        (edge.delta("releases"), edge.delta("releases_while_streaming"), robot.delta("holds"));
+    let (pauses, longest_pause_ms) = source_pauses(&rig.gloves, on_ns, off_ns, STALE_MS as f64);
+    println!("  edge releases {releases} ({streaming} while the glove streamed); robot holds {holds}");
+    println!(
+        "  before the network: {}; the edge's glove stream paused {pauses} times for {STALE_MS} ms or more \
+         (longest {longest_pause_ms:.0} ms)",
+        glove_line(&run.glove)
+    );
+    println!("  network (window): {}", traffic(&counts, &["edge", "recorder", "test"]));
+
+    // The streams go on whatever the link: every one keeps a share, and the loop ran again after the loss (above).
+    for s in &streams {
+        assert!(s.fraction() >= 0.10, "{name}: {} stopped under loss: {}", s.name, s.line());
+    }
+    let (udp_to, udp_from) = udp_share(&counts, "edge");
+    let mut goals = Goals::default();
+    if link == Link::Datagram {
+        goals.require(
+            udp_to >= 0.5 && udp_from >= 0.5,
+            format!(
+                "the real-time streams take the datagram path: UDP {:.0} % of the packets to the robot, {:.0} % from it",
+                udp_to * 100.0,
+                udp_from * 100.0
+            ),
+        );
+    }
+    for s in &streams {
+        goals.require(s.fraction() >= 0.75, format!("{} keeps at least 75 %: {:.1} %", s.name, s.fraction() * 100.0));
+    }
+    goals.aim(g2h.p99 < 20.0, format!("glove->hand p99 under 20 ms: {:.2} ms", g2h.p99));
+    goals.require(
+        g2h.p99 < BUSY_GLOVE_TO_HAND_P99_MS,
+        format!("glove->hand p99 under {BUSY_GLOVE_TO_HAND_P99_MS} ms (a busy machine's bound): {:.2} ms", g2h.p99),
+    );
+    // With 20 % loss each way, ten round trips lost in a row (what the 100 ms timeouts take) happen about once in
+    // 30,000 frames. What else stops the feedback is the glove's own stream pausing (the glove or its serial link
+    // stalled on a busy machine, counted above, before any network): the robot holds, and the edge releases, maybe
+    // as the stream resumes ("while streaming"). Beyond those, at most two.
+    goals.require(
+        streaming <= pauses + 2 && holds <= pauses + 2,
+        format!(
+            "force released only when feedback stops: {streaming} releases while streaming, {holds} holds for \
+             {pauses} pauses of the glove's own stream"
+        ),
+    );
+    goals.finish(name, link == Link::Datagram);
+}
+
+#[test]
+fn loss_of_5_percent_on_the_datagram_path_keeps_every_stream() {
+    loss("loss_5", Link::Datagram, 0.05);
+}
+
+#[test]
+fn loss_of_20_percent_on_the_datagram_path_keeps_every_stream() {
+    loss("loss_20", Link::Datagram, 0.20);
+}
+
+/// The same loss over TCP alone: the goals are printed (met or not: head-of-line blocking), only the streams going
+/// on is asserted.
+#[test]
+fn loss_of_20_percent_over_tcp_alone_for_comparison() {
+    loss("loss_20_tcp", Link::Tcp, 0.20);
+}
+
+/// One phase of the delay test: the relay's delay each way, and the figures of its window.
+struct Delayed {
+    delay_ms: u64,
+    jitter_ms: u64,
+    robot: Window,
+    edge: Window,
+    g2h: Percentiles,
+    commands: (u64, u64),
+    window: (u64, u64),
+    /// Glove frames in the window, and how many rendered fresh feedback.
+    frames: u64,
+    fresh: u64,
+    pauses: u64,
+}
+
+/// Sets the relay's delay, waits until it is on the glove's way (a hand command at least that late) and the glove
+/// shows its effect (fresh feedback if `rendered`, else none), then lets the loop run [`DELAYED`] and takes the
+/// window's figures.
+fn delayed(rig: &Rig, relay: &Relay, delay_ms: u64, jitter_ms: u64, rendered: bool) -> Delayed {
+    relay.set_delay(Duration::from_millis(delay_ms), Duration::from_millis(jitter_ms));
+    let set_ns = now_ns();
+    let late_ns = (delay_ms - jitter_ms) * 1_000_000;
+    rig.commands.wait_until(WAIT, &format!("a hand command {delay_ms} ms late"), |c| {
+        c.iter().any(|(_, c)| c.header.stamp_ns > set_ns && c.header.stamp_ns - c.glove_stamp_ns >= late_ns)
+    });
+    let late_seen_ns = now_ns();
+    let what = if rendered { "fresh feedback" } else { "no fresh feedback (released)" };
+    rig.gloves.wait_until(WAIT, &format!("the glove rendering {what} at {delay_ms} ms"), |g| {
+        g.iter().any(|(_, g)| g.header.stamp_ns > late_seen_ns && g.state.feedback.stale != rendered)
+    });
+    let on_ns = now_ns();
+    std::thread::sleep(DELAYED); // how long the loop runs delayed
+    let off_ns = now_ns();
+    let robot = window(&rig.robot_health, on_ns, off_ns, "robot");
+    let edge = window(&rig.edge_health, on_ns, off_ns, "edge");
+    let (latencies, got, sent) = glove_to_hand_ms(&rig.commands, on_ns, off_ns);
+    let (frames, fresh) = {
+        let seen = rig.gloves.seen();
+        let inside: Vec<&GloveSample> =
+            seen.iter().map(|(_, g)| g).filter(|g| (on_ns..=off_ns).contains(&g.header.stamp_ns)).collect();
+        (inside.len() as u64, inside.iter().filter(|g| !g.state.feedback.stale).count() as u64)
+    };
+    let (pauses, _) = source_pauses(&rig.gloves, on_ns, off_ns, STALE_MS as f64);
+    Delayed {
+        delay_ms,
+        jitter_ms,
+        robot,
+        edge,
+        g2h: percentiles(&latencies),
+        commands: (got, sent),
+        window: (on_ns, off_ns),
+        frames,
+        fresh,
+        pauses,
+    }
+}
+
+/// Prints a phase; checks what holds whatever the delay: the hand follows the glove late by the delay and no later,
+/// nothing is lost, nothing holds or releases but for the glove's own stream pausing.
+fn check_delayed(rig: &Rig, run: &rig::Finished, d: &Delayed) {
+    let streams = loop_streams(rig, &d.robot, &d.edge, &run.recording, d.window, d.commands);
+    let (written, stale, received) =
+        (d.edge.delta("feedback_written"), d.edge.delta("feedback_stale"), d.edge.delta("feedback_received"));
+    let (streaming, holds) = (d.edge.delta("releases_while_streaming"), d.robot.delta("holds"));
+    println!(
+        "  {} ms ± {} ms each way, {:.1} s: glove->hand p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms",
+        d.delay_ms,
+        d.jitter_ms,
+        ms(d.window.1 - d.window.0) / 1e3,
+        d.g2h.p50,
+        d.g2h.p99,
+        d.g2h.max
+    );
+    print_streams(&streams);
+    println!(
+        "    feedback at the edge: {received} received, {written} written, {stale} dropped as older than the \
+         {FEEDBACK_TIMEOUT_MS} ms timeout; the glove rendered fresh feedback in {} of {} frames",
+        d.fresh, d.frames
+    );
+    println!(
+        "    edge releases while streaming {streaming}; robot holds {holds}; the glove's own stream paused {} times",
+        d.pauses
+    );
+    for s in &streams {
+        assert!(s.fraction() >= 0.95, "delay is no loss: {}", s.line());
+    }
+    let (delay, jitter) = (d.delay_ms as f64, d.jitter_ms as f64);
+    assert!(d.g2h.p50 >= delay - jitter, "the delay is on the glove's way: glove->hand p50 {:.1} ms", d.g2h.p50);
+    let bound = delay + jitter + BUSY_GLOVE_TO_HAND_P99_MS;
+    assert!(d.g2h.p99 <= bound, "glove->hand stays bounded by {bound} ms: p99 {:.1} ms", d.g2h.p99);
+    // A queue that delays without losing keeps the arrivals' spacing: nothing goes stale but for the glove's own
+    // stream pausing (on a busy machine); the release after such a pause may come as the stream resumes, the
+    // feedback for the new frames being a round trip behind.
+    assert!(
+        streaming <= d.pauses + 1 && holds <= d.pauses + 1,
+        "{streaming} releases while streaming, {holds} holds for {} pauses of the glove's stream, under delay alone",
+        d.pauses
+    );
+}
+
+/// The force loop under added delay: a round trip within the feedback timeout slows it but it stays bounded and
+/// rendered; beyond the timeout (100 ms each way), feedback still arrives but none of it is rendered.
+#[test]
+fn added_delay_slows_the_force_loop_within_bounds_and_stale_feedback_is_never_rendered() {
+    let _alone = alone();
+    let Some(mut rig) = Rig::start("delay", Link::Datagram) else { return };
+    let ip = rig.net.root_ip;
+    let relay_port = free_port();
+    rig.net.count_port("relay", relay_port);
+    let config = RelayConfig {
+        delay: Duration::from_millis(SHORT_DELAY_MS),
+        jitter: Duration::from_millis(SHORT_JITTER_MS),
+        seed: 0x5EED,
+    };
+    let relay = Relay::start(SocketAddr::from((ip, relay_port)), SocketAddr::from((ip, rig.edge_port)), true, config)
+        .expect("starting the relay");
+    // Gossip tells the robot the edge's own address: refuse it there, so that everything goes through the relay.
+    rig.net.reject_from_robot(rig.edge_port);
+    rig.start_robot(&rig.link.endpoints(ip, relay_port));
+    rig.wait_loop("through the relay");
+    let short = delayed(&rig, &relay, SHORT_DELAY_MS, SHORT_JITTER_MS, true);
+    let long = delayed(&rig, &relay, DELAY_MS, JITTER_MS, false);
+    rig.stop_robot();
+    let run = rig.finish();
+    let (tcp_connections, udp_datagrams, tcp_bytes) =
+        (relay.tcp_connections(), relay.udp_datagrams(), relay.tcp_bytes());
+    drop(relay);
+
+    let edge_l = EdgeLatency::from_stats(&run.edge).unwrap();
+    let f = |l: LatencySummary| {
+        let [p50, p90, p99, max] = [l.p50_us, l.p90_us, l.p99_us, l.max_us].map(us);
+        format!("p50 {p50:.1} / p90 {p90:.1} / p99 {p99:.1} / max {max:.1} ms")
+    };
+    println!(
+        "faults::delay (tcp+udp through a relay; it carried {tcp_connections} TCP connections, {tcp_bytes} bytes, \
+         {udp_datagrams} datagrams)"
+    );
+    check_delayed(&rig, &run, &short);
+    check_delayed(&rig, &run, &long);
+    println!(
+        "  rendered feedback only (the whole run): force loop (glove frame -> force applied) {}",
+        f(edge_l.force_loop)
+    );
+    println!("  age of the feedback written to the glove, since its glove frame {}", f(edge_l.feedback_to_port));
+    println!("  and since the robot computed it {}", f(edge_l.robot_to_port));
+    println!("  {}", glove_line(&run.glove));
+
+    assert!(tcp_connections >= 1, "the robot's stream link went through the relay");
+    assert!(udp_datagrams > 1000, "the real-time streams took the datagram path through the relay: {udp_datagrams}");
+    // Within the timeout: the feedback is rendered, late by the round trip, bounded. (A busy machine's stalls make
+    // some of it older than the timeout, and the edge rightly drops that: 85 % was written beside two CPU-bound
+    // processes, all of it on a quiet machine.)
+    let (written, received) = (short.edge.delta("feedback_written"), short.edge.delta("feedback_received"));
+    assert!(
+        written as f64 >= 0.75 * received as f64,
+        "feedback within the timeout is rendered: {written} of {received}"
+    );
+    // (After each pause of the glove's own stream the glove goes without force for a round trip: a busy machine's.)
+    assert!(
+        short.fresh as f64 >= 0.75 * short.frames as f64,
+        "the glove renders it: {} of {}",
+        short.fresh,
+        short.frames
+    );
+    let (delay, jitter) = (SHORT_DELAY_MS as f64, SHORT_JITTER_MS as f64);
+    let [force_p50, force_p90] = [edge_l.force_loop.p50_us, edge_l.force_loop.p90_us].map(us);
+    assert!(force_p50 >= 2.0 * (delay - jitter), "the delay is on the force loop both ways: p50 {force_p50:.1} ms");
+    // Both ways delayed, one glove cycle (10 ms) to apply, and room for a busy machine. Its p90: beside two CPU-bound
+    // processes the glove's own stalls (up to seconds, before any network) reach its p99.
+    assert!(force_p90 <= 2.0 * (delay + jitter) + 10.0 + 50.0, "the force loop stays bounded: p90 {force_p90:.1} ms");
+    // Beyond it: feedback arrives, none is rendered, the glove is without force.
+    let (written, stale, received) =
+        (long.edge.delta("feedback_written"), long.edge.delta("feedback_stale"), long.edge.delta("feedback_received"));
+    let published = long.robot.delta("feedback_published") as f64 * long.edge.seconds() / long.robot.seconds();
+    assert!(received as f64 >= 0.95 * published, "the late feedback still arrives: {received} of {published:.0}");
+    assert_eq!(written, 0, "feedback older than the timeout is not written to the glove ({stale} dropped)");
+    assert_eq!(long.fresh, 0, "the glove renders no stale force: {} of {} frames", long.fresh, long.frames);
+    // And over the whole run, nothing written was older than the timeout (its age is taken as it is written).
+    let oldest_ms = us(edge_l.feedback_to_port.max_us);
+    assert!(
+        oldest_ms <= FEEDBACK_TIMEOUT_MS as f64 + 5.0,
+        "feedback older than the timeout was rendered: {oldest_ms:.1} ms"
+    );
+}
+
+#[test]
+fn a_3_s_partition_releases_the_glove_holds_the_hand_and_heals_without_restarts() {
+    let _alone = alone();
+    let Some(mut rig) = Rig::start("partition", Link::Datagram) else { return };
+    rig.start_robot(&rig.edge_endpoints());
+    rig.wait_loop("before the partition");
+    rig.wait_recorder_takes_robot(0);
+    let fresh = rig.gloves.seen().last().map(|(_, g)| !g.state.feedback.stale);
+    assert_eq!(fresh, Some(true), "the glove renders fresh feedback before the partition");
+
+    // The rule takes effect between these two (the iptables command takes milliseconds, more on a busy machine).
+    let cut_ns = now_ns();
+    rig.net.partition();
+    let cut_done_ns = now_ns();
+    std::thread::sleep(PARTITION); // the partition's duration
+    let heal_ns = now_ns();
+    let dropped = rig.net.heal();
+    // Resumed: a glove frame captured after the heal commanded the hand, and the glove renders fresh feedback.
+    rig.commands.wait_until(WAIT, "a hand command for a glove frame taken after the heal", |c| {
+        c.iter().any(|(_, c)| c.glove_stamp_ns > heal_ns)
+    });
+    rig.gloves.wait_until(WAIT, "the glove rendering fresh feedback after the heal", |g| {
+        g.iter().any(|(_, g)| g.header.stamp_ns > heal_ns && !g.state.feedback.stale)
+    });
+    rig.wait_loop("after the heal");
+    let robot = rig.robot.as_mut().unwrap();
+    for p in [robot, &mut rig.edge, &mut rig.glove, &mut rig.recorder] {
+        assert!(p.is_running(), "the {} runs on through the partition: {}", p.name, p.log_text());
+    }
+    let (robot_stats, robot_log) = rig.stop_robot();
+    let edge_log = rig.edge.log_text();
+    let run = rig.finish();
+
+    let hand_back_ns =
+        rig.commands.seen().iter().map(|(_, c)| c).find(|c| c.glove_stamp_ns > heal_ns).unwrap().header.stamp_ns;
+    let gloves: Vec<GloveSample> = rig.gloves.seen().iter().map(|(_, g)| g.clone()).collect();
+    let force_back_ns =
+        gloves.iter().find(|g| g.header.stamp_ns > heal_ns && !g.state.feedback.stale).unwrap().header.stamp_ns;
+    // The release, as the glove reports it: its first frame after the cut without fresh feedback; and the last frame
+    // before it in which the glove applied a new feedback message.
+    let released = gloves.iter().find(|g| g.header.stamp_ns > cut_ns && g.state.feedback.stale);
+    let released_ns = released.expect("the glove reported its force released during the partition").header.stamp_ns;
+    let last_feedback_ns = gloves
+        .windows(2)
+        .filter(|w| w[1].header.stamp_ns < released_ns && w[1].state.feedback_seq != w[0].state.feedback_seq)
+        .map(|w| w[1].header.stamp_ns)
+        .next_back()
+        .unwrap_or(cut_ns);
+    let edge_released_ns = logged_at(&edge_log, "released the glove's force").into_iter().find(|&t| t > cut_ns);
+    // The hold, as the robot logged it; the last hand command this test got before it was written at or before the
+    // robot's last glove frame (so the hold's delay from that frame is at most this).
+    let held_ns = logged_at(&robot_log, "holding the hand where it is").into_iter().find(|&t| t > cut_ns);
+    let held_ns = held_ns.unwrap_or_else(|| panic!("the robot logged no hold after the cut:\n{robot_log}"));
+    let last_command_ns =
+        rig.commands.seen().iter().map(|(_, c)| c.header.stamp_ns).filter(|&t| t < held_ns).max().unwrap();
+    let resumed_ms = ms(hand_back_ns.max(force_back_ns) - heal_ns);
+    let edge_c = EdgeCounters::from_stats(&run.edge).unwrap();
+    let robot_c = RobotCounters::from_stats(&robot_stats).unwrap();
+
+    let hand_state = run.recording.messages(&rig.topic(&rig.keys.hand_state()));
+    let hand_gap = figures::longest_gap(hand_state);
+    let after_heal = hand_state.iter().filter(|(_, t)| *t > heal_ns).count();
+    let recorded = run.recording.stream_in(
+        "hand/state robot -> recorder (whole episode)",
+        &rig.topic(&rig.keys.hand_state()),
+        0,
+        u64::MAX,
+    );
+    println!(
+        "faults::partition ({}, everything dropped both ways for {:.1} s; {dropped} packets dropped)",
+        rig.link.name(),
+        ms(heal_ns - cut_ns) / 1e3
+    );
+    println!(
+        "  release: the glove without fresh feedback {:.1} ms after it last applied feedback, the edge logged its \
+         release after {} ms ({:.1} and {} ms after the cut began; the rule took {:.1} ms to apply)",
+        ms(released_ns.saturating_sub(last_feedback_ns)),
+        edge_released_ns.map_or("(none)".to_owned(), |t| format!("{:.1}", ms(t.saturating_sub(last_feedback_ns)))),
+        ms(released_ns - cut_ns),
+        edge_released_ns.map_or("(none)".to_owned(), |t| format!("{:.1}", ms(t - cut_ns))),
+        ms(cut_done_ns - cut_ns)
+    );
+    println!(
+        "  hold: the robot held {:.1} ms after the last hand command this test got from it ({:.1} ms after the cut)",
+        ms(held_ns - last_command_ns),
+        ms(held_ns.saturating_sub(cut_ns))
+    );
+    println!(
+        "  resume after the heal: a fresh glove frame commanded the hand after {:.1} ms, the glove rendered fresh \
+         feedback after {:.1} ms",
+        ms(hand_back_ns - heal_ns),
+        ms(force_back_ns.saturating_sub(heal_ns))
+    );
+    println!(
+        "  counts: edge releases {} ({} while streaming), robot departures {}; robot holds {}",
+        edge_c.releases, edge_c.releases_while_streaming, edge_c.robot_departures, robot_c.holds
+    );
+    println!(
+        "  recording: hand/state longest arrival gap {:.0} ms, {} messages after the heal; {}",
+        hand_gap,
+        after_heal,
+        recorded.line()
+    );
+
+    // Measured from the last feedback the glove applied: when the feedback really stopped (the rule's own start
+    // is known only to within the command's duration).
+    let after_feedback_ms = ms(released_ns.saturating_sub(last_feedback_ns));
+    assert!(after_feedback_ms <= RELEASE_BOUND_MS, "the glove's force released within 200 ms: {after_feedback_ms:.1}");
+    let edge_released_ns = edge_released_ns.unwrap_or_else(|| panic!("the edge logged no release:\n{edge_log}"));
+    let edge_ms = ms(edge_released_ns.saturating_sub(last_feedback_ns));
+    assert!(edge_ms <= RELEASE_BOUND_MS, "the edge released within 200 ms of the last feedback: {edge_ms:.1} ms");
+    assert!(
+        ms(held_ns - last_command_ns) <= STALE_MS as f64 + HOLD_SLACK_MS,
+        "the hand held within its stale timeout of the last glove frame"
+    );
+    assert!(resumed_ms <= RESUME_BOUND_MS, "the session resumed within {RESUME_BOUND_MS} ms: {resumed_ms:.1} ms");
+    assert!(run.recording.complete, "the recorder finished its episode's file");
+    assert_eq!(run.index.lines().count(), 1, "the episode is indexed: {}", run.index);
+    assert!(hand_gap >= 2_000.0, "the recording shows the partition as a gap: {hand_gap:.0} ms");
+    assert!(after_heal > 100, "the recording goes on after the heal: {after_heal} hand states");
+}
+
+#[test]
+fn a_killed_robot_restarts_and_the_edge_and_the_recorder_take_it_back() {
+    let _alone = alone();
+    let Some(mut rig) = Rig::start("restart", Link::Datagram) else { return };
+    rig.start_robot(&rig.edge_endpoints());
+    rig.wait_loop("the first robot");
+    rig.wait_recorder_takes_robot(0);
+
+    let kill_ns = now_ns();
+    let mut first = rig.robot.take().unwrap();
+    first.signal(Signal::SIGKILL);
+    wait_exit(&mut first.child, WAIT);
+    rig.old_robots.push(first);
+    rig.gloves.wait_until(WAIT, "the glove released after the kill", |g| {
+        g.iter().any(|(_, g)| g.header.stamp_ns > kill_ns && g.state.feedback.stale)
+    });
+    let restart_ns = now_ns();
+    rig.start_robot(&rig.edge_endpoints());
+    rig.gloves.wait_until(WAIT, "the glove rendering the new robot's feedback", |g| {
+        g.iter().any(|(_, g)| g.header.stamp_ns > restart_ns && !g.state.feedback.stale)
+    });
+    rig.wait_loop("the new robot");
+    rig.wait_recorder_takes_robot(restart_ns);
+    // The old robot's session outlives it on the datagram link, which has no close, until its lease: the new
+    // robot must drive on through that session's end.
+    let lease_over_ns = kill_ns + LEASE.as_nanos() as u64 + 2_000_000_000;
+    rig.edge_health.wait_until(WAIT, "an edge report 2 s past the old robot's lease", |h| {
+        h.iter().any(|(_, r)| r.header.stamp_ns > lease_over_ns)
+    });
+    rig.wait_loop("after the old robot's lease");
+    for p in [&mut rig.edge, &mut rig.glove, &mut rig.recorder] {
+        assert!(p.is_running(), "the {} runs on: {}", p.name, p.log_text());
+    }
+    let stop_ns = now_ns();
+    let counted = |name| rig.edge_health.counter(name).unwrap_or(0);
+    let (releases, departures) = (counted("releases"), counted("robot_departures"));
+    rig.stop_robot();
+    let edge_log = rig.edge.log_text();
+    let run = rig.finish();
+
+    let gloves: Vec<GloveSample> = rig.gloves.seen().iter().map(|(_, g)| g.clone()).collect();
+    let released_ns =
+        gloves.iter().find(|g| g.header.stamp_ns > kill_ns && g.state.feedback.stale).unwrap().header.stamp_ns;
+    let back_ns =
+        gloves.iter().find(|g| g.header.stamp_ns > restart_ns && !g.state.feedback.stale).unwrap().header.stamp_ns;
+    let stale_after_back =
+        gloves.iter().filter(|g| (back_ns..stop_ns).contains(&g.header.stamp_ns) && g.state.feedback.stale).count();
+    let (pauses, _) = source_pauses(&rig.gloves, back_ns, stop_ns, FEEDBACK_TIMEOUT_MS as f64);
+    let left = logged_at(&edge_log, "the robot agent left the rig");
+    let back = logged_at(&edge_log, "the robot agent is back on the rig");
+    let hand_state = run.recording.messages(&rig.topic(&rig.keys.hand_state()));
+    let recorder_back_ns = hand_state.iter().map(|&(_, t)| t).find(|&t| t > restart_ns);
+    let restarts = hand_state.windows(2).filter(|w| w[1].0 < w[0].0).count();
+    let since_kill = |t: &u64| format!("{:.1} ms", ms(t.saturating_sub(kill_ns)));
+    println!("faults::restart ({}; the robot SIGKILLed, then started again at once)", rig.link.name());
+    println!("  the glove without fresh feedback {:.1} ms after the kill", ms(released_ns - kill_ns));
+    println!(
+        "  the edge logged the robot leaving at {:?} and back at {:?} after the kill",
+        left.iter().filter(|&&t| t > kill_ns && t < stop_ns).map(since_kill).collect::<Vec<_>>(),
+        back.iter().filter(|&&t| t > kill_ns && t < stop_ns).map(since_kill).collect::<Vec<_>>()
+    );
+    println!(
+        "  from the restart: the glove rendered the new robot's feedback after {:.1} ms, the recorder recorded its \
+         hand state after {} (process start included)",
+        ms(back_ns - restart_ns),
+        recorder_back_ns.map_or("(never)".to_owned(), |t| format!("{:.1} ms", ms(t - restart_ns)))
+    );
+    println!(
+        "  edge until the new robot stopped: releases {releases}, robot departures {departures}; \
+         {stale_after_back} glove frames without fresh feedback after the new robot's came ({pauses} pauses of the \
+         glove's own stream); recording: hand/state \
+         restarts its sequence {restarts} time(s)"
+    );
+
+    assert!(ms(released_ns - kill_ns) <= RELEASE_BOUND_MS, "the glove released within 200 ms of the robot's death");
+    assert!(ms(back_ns - restart_ns) <= RESTART_BOUND_MS, "the edge took the new robot back");
+    let recorder_back_ns = recorder_back_ns.expect("the recorder recorded the new robot");
+    assert!(ms(recorder_back_ns - restart_ns) <= RESTART_BOUND_MS, "the recorder took the new robot back");
+    // The old robot's session ends (its lease) while the new one drives: the edge must not take the robot for gone.
+    let gone_while_driving = left.iter().filter(|&&t| t > back_ns && t < stop_ns).count();
+    assert_eq!(gone_while_driving, 0, "the edge took the robot for gone while the new one drove:\n{edge_log}");
+    assert!(run.recording.complete && restarts >= 1, "one episode holds both robots' hand states");
+}
