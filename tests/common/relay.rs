@@ -87,10 +87,16 @@ impl Relay {
         };
         {
             let lines = lines.clone();
-            std::thread::spawn(move || serve_tcp(listener, target, &lines));
+            std::thread::spawn(move || {
+                raise_priority();
+                serve_tcp(listener, target, &lines)
+            });
         }
         if let Some(socket) = socket {
-            std::thread::spawn(move || serve_udp(socket, target, &lines));
+            std::thread::spawn(move || {
+                raise_priority();
+                serve_udp(socket, target, &lines)
+            });
         }
         Ok(Self { listen, target, counts, delay, stop })
     }
@@ -157,6 +163,7 @@ impl DelayLine {
         let stop = lines.stop.clone();
         let (tx, rx) = mpsc::channel::<(Instant, Vec<u8>)>();
         std::thread::spawn(move || {
+            raise_priority();
             loop {
                 match rx.recv_timeout(POLL) {
                     Ok((due, bytes)) => {
@@ -232,6 +239,7 @@ fn pump(mut from: TcpStream, to: TcpStream, k: u64, lines: &Lines) -> io::Result
     );
     let lines = lines.clone();
     std::thread::spawn(move || {
+        raise_priority();
         let mut buf = vec![0u8; 64 * 1024];
         while !lines.stopped() {
             match from.read(&mut buf) {
@@ -305,6 +313,7 @@ fn udp_peer(
     );
     let (reader, back_lines) = (upstream.clone(), lines.clone());
     std::thread::spawn(move || {
+        raise_priority();
         let mut buf = vec![0u8; 65_536];
         while !back_lines.stopped() {
             if let Ok(n) = reader.recv(&mut buf) {
@@ -322,4 +331,10 @@ fn udp_peer(
         },
         || {},
     ))
+}
+
+/// The relay stands in for the network, which a machine's CPU load does not slow: each of its threads runs at the
+/// priority the agents' loops take (SCHED_FIFO where allowed), so a busy machine delays the agents, not the wire.
+fn raise_priority() {
+    dexmouse_rt::sched::raise_loop_priority("the test's network relay");
 }

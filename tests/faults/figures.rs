@@ -16,6 +16,17 @@ pub fn counter(h: &Health, name: &str) -> Option<u64> {
     h.counters.iter().find(|(k, _)| k == name).map(|&(_, v)| v)
 }
 
+/// The counter `name` of `reports` (one agent's, in order) at `at_ns`, interpolated between the reports around it.
+pub fn counter_at(reports: &[(u64, Health)], name: &str, at_ns: u64) -> Option<f64> {
+    let points: Vec<(u64, u64)> =
+        reports.iter().filter_map(|(_, h)| Some((h.header.stamp_ns, counter(h, name)?))).collect();
+    let after = points.iter().position(|&(t, _)| t >= at_ns)?;
+    let (t1, v1) = points[after];
+    let Some(&(t0, v0)) = after.checked_sub(1).map(|i| &points[i]) else { return Some(v1 as f64) };
+    let f = (at_ns - t0) as f64 / (t1 - t0).max(1) as f64;
+    Some(v0 as f64 + f * (v1 as f64 - v0 as f64))
+}
+
 /// Two health reports of one agent: what its counters did between them.
 pub struct Window {
     first: Health,
@@ -31,6 +42,11 @@ impl Window {
     pub fn delta(&self, name: &str) -> u64 {
         let get = |h: &Health| counter(h, name).unwrap_or_else(|| panic!("the {} reports no {name}", h.agent));
         get(&self.last).saturating_sub(get(&self.first))
+    }
+
+    /// When the first and the last report were taken, ns since the epoch.
+    pub fn stamps_ns(&self) -> (u64, u64) {
+        (self.first.header.stamp_ns, self.last.header.stamp_ns)
     }
 
     /// The seconds between the two reports, on the agent's clock.

@@ -14,7 +14,7 @@ use dexmouse_protocol::net::{GloveSample, HandCommand, Health};
 
 use crate::common::netns::{Counts, Direction, FaultNet, Unavailable, count_label};
 use crate::common::{Proc, TempDir, Watch, dexmouse, free_port, now_ns, wait_for};
-use crate::figures::{Recording, Stream, Window, counter, ms};
+use crate::figures::{Recording, Stream, Window, counter, counter_at, ms};
 
 /// The longest any awaited event may take on a busy machine before the test fails.
 pub const WAIT: Duration = Duration::from_secs(20);
@@ -409,11 +409,18 @@ pub fn loop_streams(
     let window_s = ms(to_ns - from_ns) / 1e3;
     let glove = robot.delta("glove_samples");
     let gaps = robot.delta("glove_seq_gaps");
-    // The feedback's two ends report on their own clocks' seconds: compare rates, shown as counts over the edge's
-    // window.
-    let sent_rate = robot.delta("feedback_published") as f64 / robot.seconds();
+    // The feedback's two ends report at their own times: what the robot published over the edge's window, from its
+    // counter interpolated between its reports at the window's ends.
     let received = edge.delta("feedback_received");
-    let sent = (sent_rate * edge.seconds()).round() as u64;
+    let (from, to) = edge.stamps_ns();
+    let sent = {
+        let reports = rig.robot_health.seen();
+        let at = |t| counter_at(&reports, "feedback_published", t);
+        match (at(from), at(to)) {
+            (Some(a), Some(b)) => (b - a).round() as u64,
+            _ => (robot.delta("feedback_published") as f64 * edge.seconds() / robot.seconds()).round() as u64,
+        }
+    };
     let mut streams = vec![
         Stream::new("glove/state   edge -> robot", glove, glove + gaps, robot.seconds()),
         Stream::new("glove/feedback robot -> edge", received, sent.max(received), edge.seconds()),
