@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use dexmouse_net::contracts::RECORDING_NOTE;
 use dexmouse_net::telemetry::AgentStats;
 use dexmouse_net::{RigKeys, ZenohArgs};
-use dexmouse_protocol::net::{GloveSample, HandCommand, Health};
+use dexmouse_protocol::net::{FeedbackCommand, GloveSample, HandCommand, Health};
 
 use crate::common::netns::{Counts, Direction, FaultNet, Unavailable, count_label};
 use crate::common::{Proc, TempDir, Watch, dexmouse, free_port, now_ns, wait_for};
@@ -95,6 +95,8 @@ pub struct Rig {
     pub gloves: Watch<GloveSample>,
     /// Hand commands as this test's session receives them from the robot (across the network).
     pub commands: Watch<HandCommand>,
+    /// The robot's force feedback as this test's session receives it (across the network, as the edge does).
+    pub feedback: Watch<FeedbackCommand>,
     pub edge_health: Watch<Health>,
     pub robot_health: Watch<Health>,
     pub recorder_health: Watch<Health>,
@@ -189,6 +191,7 @@ impl Rig {
             recorder,
             gloves: Watch::new(&session, &keys.glove_state()),
             commands: Watch::new(&session, &keys.hand_command()),
+            feedback: Watch::new(&session, &keys.glove_feedback()),
             edge_health: Watch::new(&session, &keys.health("edge")),
             robot_health: Watch::new(&session, &keys.health("robot")),
             recorder_health: Watch::new(&session, &keys.health("recorder")),
