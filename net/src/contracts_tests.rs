@@ -147,8 +147,9 @@ fn the_names_are_the_ones_the_agents_write_today() {
     // The counter names of edge/src/lib.rs's counters_list, robot-side/agent/src/{lib,arm}.rs, src/main.rs's
     // simulated glove, recorder/src/lib.rs and edge/src/tracker.rs, as they are written now.
     assert_eq!(EdgeCounters::NAMES[..3], ["glove_frames", "glove_published", "frame_errors"]);
-    assert_eq!(EdgeCounters::NAMES.len(), 18);
+    assert_eq!(EdgeCounters::NAMES.len(), 19);
     assert!(EdgeCounters::NAMES.contains(&"robot_departures"));
+    assert_eq!(EdgeCounters::NAMES.last(), Some(&"feedback_stale"));
     assert_eq!(RobotCounters::NAMES[..9].last(), Some(&"joint_faults"));
     assert_eq!(ArmCounters::NAMES.len(), 14);
     assert_eq!(ArmValues::NAMES[4], "arm_tracking_error_mm_p99");
