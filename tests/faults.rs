@@ -6,7 +6,7 @@
 //! latency.
 //!
 //! The edge listens on `tcp/IP:P,udp/IP:P` and the robot dials both (the datagram path for the real-time streams),
-//! or `tcp/` alone to compare ([`Link`]). Every link across the network is dialled by the robot alone: it listens
+//! or `tcp/` alone to compare, or, on a rig paired for the test, `tls/IP:P,quic/IP:P?rel=0` ([`Link`]). Every link across the network is dialled by the robot alone: it listens
 //! only on its own loopback, and reaches the recorder and the observer, which listen on the root side's address, by
 //! gossip. So each link has one dialling side (zenoh issue #2806), and a restarted robot redials them all.
 //!
@@ -65,6 +65,10 @@ const HOLD_SLACK_MS: f64 = 50.0;
 /// After a partition heals, the datagram path carries fresh samples again within this (measured 20 to 70 ms, also
 /// beside two CPU-bound processes; TCP alone took about 0.7 s, its retransmission backing off).
 const RESUME_BOUND_MS: f64 = 2_000.0;
+/// The same over QUIC (a paired rig): 1.4 to 1.7 s measured. QUIC sends its datagrams under its loss recovery, and
+/// its probe timeout doubles with every unanswered probe through the partition, so its first probe after the heal
+/// can come up to about the partition's length later; Zenoh 1.10 exposes no setting of quinn's for it.
+const QUIC_RESUME_BOUND_MS: f64 = 2.0 * PARTITION.as_secs_f64() * 1e3;
 /// Zenoh's link lease (its default; `TUNING` keeps it): a link that hears nothing for this long is closed.
 const LEASE: Duration = Duration::from_secs(10);
 /// A restarted robot (process start included) is back in the loop, and in the recording, within this.
@@ -135,7 +139,7 @@ fn loss(name: &str, link: Link, p: f64) {
     }
     let (udp_to, udp_from) = udp_share(&counts, "edge");
     let mut goals = Goals::default();
-    if link == Link::Datagram {
+    if link.datagram() {
         goals.require(
             udp_to >= 0.5 && udp_from >= 0.5,
             format!(
@@ -164,7 +168,7 @@ fn loss(name: &str, link: Link, p: f64) {
              {pauses} pauses of the glove's own stream"
         ),
     );
-    goals.finish(name, link == Link::Datagram);
+    goals.finish(name, link.datagram());
 }
 
 #[test]
@@ -175,6 +179,13 @@ fn loss_of_5_percent_on_the_datagram_path_keeps_every_stream() {
 #[test]
 fn loss_of_20_percent_on_the_datagram_path_keeps_every_stream() {
     loss("loss_20", Link::Datagram, 0.20);
+}
+
+/// The same loss on a paired rig: TLS and QUIC datagrams, mutual authentication and the access policy on every link
+/// (what a lab's Wi-Fi should carry).
+#[test]
+fn loss_of_20_percent_on_a_paired_rig_over_quic_datagrams_keeps_every_stream() {
+    loss("loss_20_quic", Link::Secured, 0.20);
 }
 
 /// The same loss over TCP alone: the goals are printed (met or not: head-of-line blocking), only the streams going
@@ -365,8 +376,19 @@ fn added_delay_slows_the_force_loop_within_bounds_and_stale_feedback_is_never_re
 
 #[test]
 fn a_3_s_partition_releases_the_glove_holds_the_hand_and_heals_without_restarts() {
+    partition("partition", Link::Datagram);
+}
+
+/// The same on a paired rig: QUIC's connection and the TLS one outlive the partition (or are redialled) as well.
+#[test]
+fn a_3_s_partition_of_a_paired_rig_over_quic_heals_without_restarts() {
+    partition("partition_quic", Link::Secured);
+}
+
+/// A [`PARTITION`] of the network on an established session, over `link`.
+fn partition(name: &str, link: Link) {
     let _alone = alone();
-    let Some(mut rig) = Rig::start("partition", Link::Datagram) else { return };
+    let Some(mut rig) = Rig::start(name, link) else { return };
     rig.start_robot(&rig.edge_endpoints());
     rig.wait_loop("before the partition");
     rig.wait_recorder_takes_robot(0);
@@ -441,7 +463,7 @@ fn a_3_s_partition_releases_the_glove_holds_the_hand_and_heals_without_restarts(
         u64::MAX,
     );
     println!(
-        "faults::partition ({}, everything dropped both ways for {:.1} s; {dropped} packets dropped)",
+        "faults::{name} ({}, everything dropped both ways for {:.1} s; {dropped} packets dropped)",
         rig.link.name(),
         ms(heal_ns - cut_ns) / 1e3
     );
@@ -488,7 +510,8 @@ fn a_3_s_partition_releases_the_glove_holds_the_hand_and_heals_without_restarts(
         ms(held_ns - last_command_ns) <= STALE_MS as f64 + HOLD_SLACK_MS,
         "the hand held within its stale timeout of the last glove frame"
     );
-    assert!(resumed_ms <= RESUME_BOUND_MS, "the session resumed within {RESUME_BOUND_MS} ms: {resumed_ms:.1} ms");
+    let bound_ms = if link == Link::Secured { QUIC_RESUME_BOUND_MS } else { RESUME_BOUND_MS };
+    assert!(resumed_ms <= bound_ms, "the session resumed within {bound_ms} ms: {resumed_ms:.1} ms");
     assert!(run.recording.complete, "the recorder finished its episode's file");
     assert_eq!(run.index.lines().count(), 1, "the episode is indexed: {}", run.index);
     assert!(hand_gap >= 2_000.0, "the recording shows the partition as a gap: {hand_gap:.0} ms");
@@ -497,8 +520,19 @@ fn a_3_s_partition_releases_the_glove_holds_the_hand_and_heals_without_restarts(
 
 #[test]
 fn a_killed_robot_restarts_and_the_edge_and_the_recorder_take_it_back() {
+    restart("restart", Link::Datagram);
+}
+
+/// The same on a paired rig: the new robot's TLS and QUIC handshakes, the old one's QUIC connection left to time out.
+#[test]
+fn a_killed_robot_of_a_paired_rig_restarts_and_is_taken_back_over_quic() {
+    restart("restart_quic", Link::Secured);
+}
+
+/// The robot SIGKILLed on an established session over `link`, then started again at once.
+fn restart(name: &str, link: Link) {
     let _alone = alone();
-    let Some(mut rig) = Rig::start("restart", Link::Datagram) else { return };
+    let Some(mut rig) = Rig::start(name, link) else { return };
     rig.start_robot(&rig.edge_endpoints());
     rig.wait_loop("the first robot");
     rig.wait_recorder_takes_robot(0);
@@ -549,7 +583,7 @@ fn a_killed_robot_restarts_and_the_edge_and_the_recorder_take_it_back() {
     let recorder_back_ns = hand_state.iter().map(|&(_, t)| t).find(|&t| t > restart_ns);
     let restarts = hand_state.windows(2).filter(|w| w[1].0 < w[0].0).count();
     let since_kill = |t: &u64| format!("{:.1} ms", ms(t.saturating_sub(kill_ns)));
-    println!("faults::restart ({}; the robot SIGKILLed, then started again at once)", rig.link.name());
+    println!("faults::{name} ({}; the robot SIGKILLed, then started again at once)", rig.link.name());
     println!("  the glove without fresh feedback {:.1} ms after the kill", ms(released_ns - kill_ns));
     println!(
         "  the edge logged the robot leaving at {:?} and back at {:?} after the kill",

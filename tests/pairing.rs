@@ -81,8 +81,11 @@ fn a_paired_rig_works_for_its_roles_and_refuses_strangers_other_rigs_and_wrong_r
     make_rig(d, "lab2", &["edge"]);
     let port = free_port();
     let robot_at = format!("tls/127.0.0.1:{port}");
+    // The robot's datagram twin on the same port number (UDP): QUIC, TLS 1.3 and the same certificates.
+    let quic_at = format!("quic/127.0.0.1:{port}?rel=0");
     let off = "--no-multicast-scouting";
-    let robot_args = s(&["robot", "--rig-dir", &bundle(d, "lab1", "robot"), "--listen", &robot_at, off]);
+    let listen = format!("{robot_at},{quic_at}");
+    let robot_args = s(&["robot", "--rig-dir", &bundle(d, "lab1", "robot"), "--listen", &listen, off]);
     let robot = Proc::spawn("robot", d, &robot_args);
     let link = d.join("glove").display().to_string();
     let _glove = Proc::spawn("sim-glove", d, &s(&["sim-glove", "--link", &link]));
@@ -117,8 +120,23 @@ fn a_paired_rig_works_for_its_roles_and_refuses_strangers_other_rigs_and_wrong_r
             .unwrap();
     let other_rig = session(Some(bundle(d, "lab2", "edge")), &robot_at);
     let wrong_role = session(Some(bundle(d, "lab1", "tracker")), &robot_at);
-    let strangers =
-        [("no certificate", &no_cert), ("another rig's authority", &other_rig), ("the wrong role", &wrong_role)];
+    // The same three at the robot's QUIC endpoint alone, against a console that receives glove state over it.
+    let no_cert_udp =
+        ZenohArgs { connect: vec![format!("udp/127.0.0.1:{port}")], no_multicast_scouting: true, ..Default::default() }
+            .open()
+            .unwrap();
+    let other_rig_quic = session(Some(bundle(d, "lab2", "edge")), &quic_at);
+    let wrong_role_quic = session(Some(bundle(d, "lab1", "tracker")), &quic_at);
+    let console_quic = session(Some(bundle(d, "lab1", "console")), &quic_at);
+    let (quic_gloves, _c3) = count_gloves(&console_quic, &keys);
+    let strangers = [
+        ("no certificate", &no_cert),
+        ("another rig's authority", &other_rig),
+        ("the wrong role", &wrong_role),
+        ("no certificate (UDP to the QUIC port)", &no_cert_udp),
+        ("another rig's authority over QUIC", &other_rig_quic),
+        ("the wrong role over QUIC", &wrong_role_quic),
+    ];
     let counts: Vec<_> = strangers.iter().map(|(_, s)| count_gloves(s, &keys)).collect();
 
     // Each stranger commands the hand and sends feedback, a thousand times each, while the console receives 300
@@ -149,6 +167,7 @@ fn a_paired_rig_works_for_its_roles_and_refuses_strangers_other_rigs_and_wrong_r
     wait_for(WAIT, "the next health reports", || {
         (edge_health.len() > r_edge + 1 && robot_health.len() > r_robot + 1).then_some(())
     });
+    assert!(quic_gloves.load(Ordering::Relaxed) > 0, "the console over QUIC received no glove state");
     for ((name, _), (n, _)) in strangers.iter().zip(&counts) {
         assert_eq!(n.load(Ordering::Relaxed), 0, "{name} received glove state");
     }

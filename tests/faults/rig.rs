@@ -13,7 +13,7 @@ use dexmouse_net::{RigKeys, ZenohArgs};
 use dexmouse_protocol::net::{FeedbackCommand, GloveSample, HandCommand, Health};
 
 use crate::common::netns::{Counts, Direction, FaultNet, Unavailable, count_label};
-use crate::common::{Proc, TempDir, Watch, dexmouse, free_port, now_ns, wait_for};
+use crate::common::{Proc, TempDir, Watch, dexmouse, free_port, now_ns, s, wait_for};
 use crate::figures::{Recording, Stream, Window, counter, counter_at, ms};
 
 /// The longest any awaited event may take on a busy machine before the test fails.
@@ -30,6 +30,9 @@ pub enum Link {
     Datagram,
     /// `tcp/IP:P` alone, to compare.
     Tcp,
+    /// A paired rig (`dexmouse pair`, every agent with its bundle): `tls/IP:P,quic/IP:P?rel=0`, TLS 1.3 with mutual
+    /// authentication and the roles' access policy on both, the real-time streams on QUIC's datagrams.
+    Secured,
 }
 
 impl Link {
@@ -37,14 +40,61 @@ impl Link {
         match self {
             Link::Datagram => vec![format!("tcp/{ip}:{port}"), format!("udp/{ip}:{port}")],
             Link::Tcp => vec![format!("tcp/{ip}:{port}")],
+            Link::Secured => vec![format!("tls/{ip}:{port}"), format!("quic/{ip}:{port}?rel=0")],
         }
+    }
+
+    /// The stream endpoint alone (the observer dials it; everything else comes by gossip).
+    pub fn stream(self, ip: Ipv4Addr, port: u16) -> String {
+        self.endpoints(ip, port).swap_remove(0)
+    }
+
+    /// Whether the real-time streams travel as datagrams.
+    pub fn datagram(self) -> bool {
+        self != Link::Tcp
     }
 
     pub fn name(self) -> &'static str {
         match self {
             Link::Datagram => "tcp+udp",
             Link::Tcp => "tcp only",
+            Link::Secured => "tls+quic, paired",
         }
+    }
+}
+
+/// A paired rig named `rig` in `dir/authority`, with a bundle for each agent's role and the observer's (the
+/// console's) in `dir/bundles/<role>`; returns that folder.
+fn pair(dir: &Path, rig: &str, ip: Ipv4Addr) -> PathBuf {
+    let (authority, bundles) = (dir.join("authority"), dir.join("bundles"));
+    let run = |args: &[&str]| {
+        let out = dexmouse().arg("pair").args(args).output().unwrap();
+        assert!(out.status.success(), "pair {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    };
+    run(&["init", "--rig", rig, "--dir", authority.to_str().unwrap()]);
+    for role in ["edge", "robot", "recorder", "console"] {
+        let out = bundles.join(role);
+        let host = ip.to_string();
+        run(&[
+            "add",
+            "--dir",
+            authority.to_str().unwrap(),
+            "--role",
+            role,
+            "--host",
+            &host,
+            "-o",
+            out.to_str().unwrap(),
+        ]);
+    }
+    bundles
+}
+
+/// How an agent of role `role` names its rig: by its bundle on a paired rig, by name otherwise.
+fn identity(bundles: Option<&Path>, rig: &str, role: &str) -> Vec<String> {
+    match bundles {
+        Some(b) => vec!["--rig-dir".to_owned(), b.join(role).display().to_string()],
+        None => vec!["--rig".to_owned(), rig.to_owned()],
     }
 }
 
@@ -69,7 +119,7 @@ pub fn spawn(name: &str, dir: &Path, mut cmd: Command) -> Proc {
 }
 
 /// `dexmouse ARGS` in the root namespace.
-pub fn root_cmd(args: &[&str]) -> Command {
+pub fn root_cmd<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Command {
     let mut c = dexmouse();
     c.args(args);
     c
@@ -108,6 +158,8 @@ pub struct Rig {
     pub keys: RigKeys,
     pub edge_port: u16,
     pub robot_stats: PathBuf,
+    /// The paired rig's bundles, one folder per role ([`Link::Secured`]).
+    pub bundles: Option<PathBuf>,
 }
 
 impl Rig {
@@ -130,45 +182,55 @@ impl Rig {
             net.count_port(who, port);
         }
         let file = |f: &str| dir.path().join(f).display().to_string();
+        let bundles = (link == Link::Secured).then(|| pair(dir.path(), &rig, ip));
+        let id = |role: &str| identity(bundles.as_deref(), &rig, role);
         let glove_link = file("glove");
         let glove = root_cmd(&["sim-glove", "--link", &glove_link, "--realtime", "--stats", &file("sim-glove.json")]);
         let glove = spawn("sim-glove", dir.path(), glove);
         wait_for(WAIT, "the glove's link", || std::fs::read_link(&glove_link).ok());
         let (edge_eps, recorder_eps) = (link.endpoints(ip, edge_port).join(","), link.endpoints(ip, recorder_port));
         let timeout = FEEDBACK_TIMEOUT_MS.to_string();
-        let edge = root_cmd(&[
-            "edge",
-            "--rig",
-            &rig,
-            "--port",
-            &glove_link,
-            "--realtime",
-            "--feedback-timeout-ms",
-            &timeout,
-            "--stats",
-            &file("edge.json"),
-            "--listen",
-            &edge_eps,
-            "--no-multicast-scouting",
-        ]);
+        let edge = root_cmd(
+            &[
+                &["edge".to_owned()][..],
+                &id("edge"),
+                &s(&[
+                    "--port",
+                    &glove_link,
+                    "--realtime",
+                    "--feedback-timeout-ms",
+                    &timeout,
+                    "--stats",
+                    &file("edge.json"),
+                    "--listen",
+                    &edge_eps,
+                    "--no-multicast-scouting",
+                ]),
+            ]
+            .concat(),
+        );
         let edge = spawn("edge", dir.path(), edge);
-        let recorder = root_cmd(&[
-            "record",
-            "--rig",
-            &rig,
-            "--out",
-            &file("data"),
-            "--task",
-            "faults",
-            "--realtime",
-            "--stats",
-            &file("recorder.json"),
-            "--listen",
-            &recorder_eps.join(","),
-            "--connect",
-            &edge_eps,
-            "--no-multicast-scouting",
-        ]);
+        let recorder = root_cmd(
+            &[
+                &["record".to_owned()][..],
+                &id("recorder"),
+                &s(&[
+                    "--out",
+                    &file("data"),
+                    "--task",
+                    "faults",
+                    "--realtime",
+                    "--stats",
+                    &file("recorder.json"),
+                    "--listen",
+                    &recorder_eps.join(","),
+                    "--connect",
+                    &edge_eps,
+                    "--no-multicast-scouting",
+                ]),
+            ]
+            .concat(),
+        );
         let recorder = spawn("recorder", dir.path(), recorder);
         // This test's threads (its session's, Zenoh's runtime, the relay's) at the agents' priority: a subscriber
         // that falls behind makes the edge's glove publisher wait (`wait_before_drop`, net/src/session.rs), so an
@@ -176,8 +238,9 @@ impl Rig {
         dexmouse_rt::sched::raise_process_priority("the fault tests' observer");
         let session = ZenohArgs {
             listen: link.endpoints(ip, test_port),
-            connect: vec![format!("tcp/{ip}:{edge_port}"), format!("tcp/{ip}:{recorder_port}")],
+            connect: vec![link.stream(ip, edge_port), link.stream(ip, recorder_port)],
             no_multicast_scouting: true,
+            rig_dir: bundles.as_ref().map(|b| b.join("console")),
             ..Default::default()
         }
         .open()
@@ -203,6 +266,7 @@ impl Rig {
             keys,
             edge_port,
             robot_stats: PathBuf::new(),
+            bundles,
         };
         r.gloves.wait_until(WAIT, "glove state from the edge", |g| g.len() > 10);
         r.recorder_health.wait_until(WAIT, "the recorder's health", |h| !h.is_empty());
@@ -226,26 +290,13 @@ impl Rig {
         }
         let stale = STALE_MS.to_string();
         // Listening on its own loopback only: nothing across the network dials the robot (see the module's text).
-        let listen = format!("tcp/127.0.0.1:{}", free_port());
-        cmd.args([
-            "robot",
-            "--rig",
-            self.rig.as_str(),
-            "--hand",
-            "blue-robin",
-            "--realtime",
-            "--stale-ms",
-            stale.as_str(),
-        ])
-        .arg("--stats")
-        .arg(&self.robot_stats)
-        .args([
-            "--connect",
-            connect.join(",").as_str(),
-            "--listen",
-            listen.as_str(),
-            "--no-multicast-scouting",
-        ]);
+        let listen = self.link.stream(Ipv4Addr::LOCALHOST, free_port());
+        cmd.arg("robot")
+            .args(identity(self.bundles.as_deref(), &self.rig, "robot"))
+            .args(["--hand", "blue-robin", "--realtime", "--stale-ms", stale.as_str()])
+            .arg("--stats")
+            .arg(&self.robot_stats)
+            .args(["--connect", connect.join(",").as_str(), "--listen", listen.as_str(), "--no-multicast-scouting"]);
         if let Some(old) = self.robot.replace(spawn(&name, self.dir.path(), cmd)) {
             self.old_robots.push(old);
         }
