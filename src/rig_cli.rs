@@ -39,6 +39,12 @@ pub struct StopArgs {
 /// Flags of `router`.
 #[derive(Args)]
 pub struct RouterArgs {
+    /// Serve a rig on an endpoint with that rig's router bundle (`pair add --role router`): BUNDLE_DIR=ENDPOINT,
+    /// e.g. /etc/dexmouse/lab1=tls/0.0.0.0:7447 (repeatable, one per listener; a `quic/...?rel=0` twin on the same
+    /// port gives the rig's datagram path). Each listener presents its rig's certificate and admits only that rig's
+    /// machines; every rig's access policy is enforced. Instead of --rig-dir and --listen.
+    #[arg(long, value_name = "BUNDLE_DIR=ENDPOINT", value_parser = dexmouse_rig::router::parse_rig_listen)]
+    rig_listen: Vec<(std::path::PathBuf, String)>,
     #[command(flatten)]
     zenoh: ZenohArgs,
 }
@@ -168,12 +174,29 @@ pub fn stop(args: StopArgs) -> anyhow::Result<()> {
 /// tcp/0.0.0.0:7447, Zenoh's default port.
 pub fn router(mut args: RouterArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     args.zenoh.mode = Some(dexmouse_net::session::ZenohMode::Router);
-    if args.zenoh.listen.is_empty() && args.zenoh.zenoh_config.is_none() {
-        args.zenoh.listen = vec!["tcp/0.0.0.0:7447".into()];
-    }
-    let session = args.zenoh.open()?;
-    tracing::info!("zenoh router {} listening on {}", session.zid(), args.zenoh.listen.join(", "));
-    println!("router listening: {}", args.zenoh.listen.join(", "));
+    let (session, serving) = if args.rig_listen.is_empty() {
+        if args.zenoh.listen.is_empty() && args.zenoh.zenoh_config.is_none() {
+            args.zenoh.listen = vec!["tcp/0.0.0.0:7447".into()];
+        }
+        (args.zenoh.open()?, args.zenoh.listen.join(", "))
+    } else {
+        anyhow::ensure!(
+            args.zenoh.rig_dir.is_none() && args.zenoh.listen.is_empty(),
+            "--rig-listen names each rig's bundle and endpoints: leave out --rig-dir and --listen"
+        );
+        let rigs = dexmouse_rig::router::rig_listeners(&args.rig_listen)?;
+        let mut config = args.zenoh.to_config()?;
+        for (key, value) in dexmouse_rig::router::router_settings(&rigs)? {
+            config.insert_json5(&key, &value).map_err(|e| anyhow::anyhow!("{key} for the router of rigs: {e}"))?;
+        }
+        let session =
+            dexmouse_net::zenoh::open(config).wait().map_err(|e| anyhow::anyhow!("opening the router: {e}"))?;
+        let serving: Vec<String> =
+            rigs.iter().map(|r| format!("rig {} on {}", r.bundle.file.rig, r.endpoints.join(" and "))).collect();
+        (session, serving.join("; "))
+    };
+    tracing::info!("zenoh router {} listening: {serving}", session.zid());
+    println!("router listening: {serving}");
     while !shutdown.sleep(Duration::from_secs(3600)) {}
     let _ = session.close().wait();
     Ok(())

@@ -513,14 +513,16 @@ pub fn run(
     if config.start_at_once {
         rec.start(None).map_err(|e| e.into_recorder_error(&config.out_dir))?;
     }
-    let result = write_loop(&mut rec, &rx, &control_rx, &probe_rx, &mut agent, &dropped, shutdown);
+    let mut result = write_loop(&mut rec, &rx, &control_rx, &probe_rx, &mut agent, &dropped, shutdown);
     drop(subscriber);
-    // Write what is still queued, then finish the episode.
-    while let Ok(s) = rx.try_recv() {
-        rec.on_sample(&s)?;
+    // Write what is still queued, then finish the episode. After a failure (a full disk) the first error is the
+    // one reported: the file refuses every later write with an error of its own that says nothing of the cause.
+    if result.is_ok() {
+        result = std::iter::from_fn(|| rx.try_recv().ok()).try_for_each(|s| rec.on_sample(&s));
     }
     if rec.current.is_some() {
-        rec.stop().map_err(|e| e.into_recorder_error(&config.out_dir))?;
+        let stopped = rec.stop().map_err(|e| e.into_recorder_error(&config.out_dir));
+        result = result.and(stopped.map(drop));
     }
     shutdown.trigger();
     let _ = prober.join();

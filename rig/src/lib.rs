@@ -7,11 +7,13 @@
 //! - [`Bundle`]: what one machine holds (`bundle.toml`, `ca.pem`, `machine.pem`, `machine.key`, `policy.json5`)
 //!   and the Zenoh settings it implies ([`Bundle::zenoh_settings`]: TLS only, over TCP or QUIC for a datagram link;
 //!   mutual authentication; the policy).
+//! - [`router`]: one router for several rigs (each rig's listeners with its certificates, every rig's policy).
 //!
 //! Private keys are written owner-only (0600) in folders that are owner-only (0700). No network, no Zenoh: the
 //! network crate applies the settings.
 
 pub mod roles;
+pub mod router;
 
 use std::io::Write;
 use std::os::unix::fs::{OpenOptionsExt, PermissionsExt};

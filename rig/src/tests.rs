@@ -108,3 +108,86 @@ fn revoking_marks_the_machine_and_bad_names_are_refused() {
     assert!(matches!(RigDir::init(&t.0.join("bad"), "lab 1"), Err(RigError::Name(_))));
     assert!(matches!(rig.add(Role::Edge, None, &["not a host!".into()], &t.0.join("e")), Err(RigError::Host(_))));
 }
+
+/// A router bundle of a fresh rig `rig` under `t`.
+fn router_bundle(t: &Tmp, rig: &str) -> Bundle {
+    let mut dir = RigDir::init(&t.0.join(rig), rig).unwrap();
+    let out = t.0.join(format!("{rig}-router"));
+    dir.add(Role::Router, None, &[], &out).unwrap();
+    Bundle::open(&out).unwrap()
+}
+
+#[test]
+fn a_router_of_two_rigs_merges_their_policies_and_allows_no_machine_the_other_rigs_keys() {
+    let t = Tmp::new("router");
+    let (a, b) = (router_bundle(&t, "lab1"), router_bundle(&t, "lab2"));
+    let p = router::merged_policy(&[&a, &b]).unwrap();
+    assert_eq!(p["default_permission"], "deny");
+    let ids: Vec<&str> = p["rules"].as_array().unwrap().iter().map(|r| r["id"].as_str().unwrap()).collect();
+    let mut unique = ids.clone();
+    unique.sort_unstable();
+    unique.dedup();
+    assert_eq!(unique.len(), ids.len(), "rule ids stay unique across rigs");
+    for policy in p["policies"].as_array().unwrap() {
+        let rig = policy["id"].as_str().unwrap().split('/').next().unwrap().to_owned();
+        for subject in policy["subjects"].as_array().unwrap() {
+            let subject = p["subjects"].as_array().unwrap().iter().find(|s| s["id"] == *subject).unwrap();
+            let cn = subject["cert_common_names"][0].as_str().unwrap();
+            assert!(cn.ends_with(&format!(".{rig}")), "{cn} in a policy of {rig}");
+        }
+        for rule in policy["rules"].as_array().unwrap() {
+            let rule = p["rules"].as_array().unwrap().iter().find(|r| r["id"] == *rule).expect("the rule exists");
+            for key in rule["key_exprs"].as_array().unwrap() {
+                let key = key.as_str().unwrap();
+                assert!(key.starts_with(&format!("dexmouse/{rig}/")), "{key} in a rule of {rig}");
+            }
+        }
+    }
+    // Every machine of both rigs is a subject, once.
+    let cns: Vec<&str> =
+        p["subjects"].as_array().unwrap().iter().map(|s| s["cert_common_names"][0].as_str().unwrap()).collect();
+    assert_eq!(cns.len(), 2 * Role::ALL.len());
+    assert!(cns.contains(&"edge.lab1") && cns.contains(&"edge.lab2"));
+}
+
+#[test]
+fn a_router_of_rigs_gives_each_listener_its_rigs_certificates() {
+    let t = Tmp::new("router-listen");
+    let (a, b) = (router_bundle(&t, "lab1"), router_bundle(&t, "lab2"));
+    let pairs = vec![
+        (a.dir.clone(), "tls/0.0.0.0:7447".to_owned()),
+        (a.dir.clone(), "quic/0.0.0.0:7447?rel=0".to_owned()),
+        (b.dir.clone(), "tls/0.0.0.0:7448".to_owned()),
+    ];
+    let rigs = router::rig_listeners(&pairs).unwrap();
+    assert_eq!(rigs.len(), 2);
+    assert_eq!(rigs[0].endpoints.len(), 2);
+    let s = router::router_settings(&rigs).unwrap();
+    let get = |k: &str| s.iter().find(|(key, _)| key == k).map(|(_, v)| v.clone()).unwrap();
+    let endpoints: Vec<String> = serde_json::from_str(&get("listen/endpoints")).unwrap();
+    let ca = |b: &Bundle| b.dir.join("ca.pem").canonicalize().unwrap().display().to_string();
+    assert!(endpoints[0].starts_with("tls/0.0.0.0:7447#root_ca_certificate_file=") && endpoints[0].contains(&ca(&a)));
+    assert!(endpoints[1].starts_with("quic/0.0.0.0:7447?rel=0#") && endpoints[1].contains(&ca(&a)));
+    assert!(endpoints[2].contains(&ca(&b)) && !endpoints[2].contains(&ca(&a)));
+    assert!(endpoints.iter().all(|e| e.ends_with("enable_mtls=true")));
+    let policy: serde_json::Value = serde_json::from_str(&get("access_control")).unwrap();
+    assert_eq!(policy["subjects"].as_array().unwrap().len(), 2 * Role::ALL.len());
+    assert_eq!(get("transport/link/protocols"), r#"["tls", "quic"]"#);
+
+    // Refused: a bundle of another role, a rig served twice, flags without a tls/ or quic/ endpoint.
+    let mut dir = RigDir::open(&t.0.join("lab1")).unwrap();
+    let console = t.0.join("lab1-console");
+    dir.add(Role::Console, None, &[], &console).unwrap();
+    let err = router::rig_listeners(&[(console, "tls/0.0.0.0:1".into())]).unwrap_err().to_string();
+    assert!(err.contains("--role router"), "{err}");
+    let again = t.0.join("lab1-router-2");
+    dir.add(Role::Router, Some("router-2"), &[], &again).unwrap();
+    let err = router::rig_listeners(&[(a.dir.clone(), "tls/0.0.0.0:1".into()), (again, "tls/0.0.0.0:2".into())])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("already served"), "{err}");
+    for bad in ["lab1", "lab1=tcp/0.0.0.0:7447", "=tls/0.0.0.0:1", "lab1=tls/0.0.0.0:1#enable_mtls=false"] {
+        assert!(router::parse_rig_listen(bad).is_err(), "{bad}");
+    }
+    assert_eq!(router::parse_rig_listen("a/b=quic/h:1?rel=0").unwrap(), ("a/b".into(), "quic/h:1?rel=0".into()));
+}
