@@ -184,8 +184,15 @@ fn one_router_serves_two_rigs_that_never_see_each_other() {
         up.sort();
         (v["rig"].as_str().unwrap().to_owned(), up)
     };
-    assert_eq!(status("lab1", &lab1_at), ("lab1".to_owned(), vec!["edge".to_owned(), "robot".to_owned()]));
-    assert_eq!(status("lab2", &lab2_at), ("lab2".to_owned(), vec!["edge".to_owned(), "robot".to_owned()]));
+    // (`status` reports what it saw in its wait: on a busy machine an agent's presence may come after it, so ask
+    // until both of the rig's agents are listed, then check that nothing else is.)
+    for (rig, entry) in [("lab1", &lab1_at), ("lab2", &lab2_at)] {
+        let (seen_rig, up) = wait_for(WAIT, "status listing the rig's edge and robot", || {
+            let (r, up) = status(rig, entry);
+            (up.iter().any(|a| a == "edge") && up.iter().any(|a| a == "robot")).then_some((r, up))
+        });
+        assert_eq!((seen_rig.as_str(), up), (rig, vec!["edge".to_owned(), "robot".to_owned()]), "status of {rig}");
+    }
     // The rogue commands lab2's hand, a thousand times.
     let mut cmd = TypedPublisher::<HandCommand>::declare(&rogue, "dexmouse/lab2/hand/command", Qos::Control).unwrap();
     for k in 0..1000u64 {

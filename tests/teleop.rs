@@ -306,19 +306,22 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
         // The commands are what the safety limits let through: frames the robot handled close together (the edge
         // read them in one go, or the robot was descheduled) are held back to the velocity limit, and the next
         // command catches up, at that limit. So a larger step is allowed only right after a command that itself
-        // ran at the limit, and only up to the limit (with 1 ms of slack on the stamps).
-        let at_limit = |a, b| step(a, b) >= 0.95 * v_max * (dt_robot_s(a, b) - 1e-3).max(0.0);
+        // ran at the limit, and only up to the limit. The limiter measures time with the loop's `now`, the stamps
+        // are taken after it: on a busy machine the two gaps differ by milliseconds (a thread descheduled between
+        // them), so a command counts as at the limit within 3 ms of slack on its gap.
+        let at_limit = |a, b| step(a, b) >= 0.95 * v_max * (dt_robot_s(a, b) - 3e-3).max(0.0);
         if k > 0 && at_limit(&resumed[k - 1], &w[0]) {
             bound = bound.max(v_max * (dt_robot_s(&w[0], &w[1]) + 1e-3));
         }
         // What separated the two commands says why a step is large: lost glove frames, a pause of the glove's
         // stream (far apart at the edge), or the robot lagging (far apart at the robot only).
         let dt_s = (w[1].header.stamp_ns as f64 - w[0].header.stamp_ns as f64) / 1e9;
+        let before = (k > 0).then(|| (step(&resumed[k - 1], &w[0]), dt_robot_s(&resumed[k - 1], &w[0]) * 1e3));
         assert!(
             d <= bound,
             "hand command jumped {d} rad (bound {bound}: the glove's own step {glove_step} + the blend's) between \
              commands {k} and {} after the hold: glove seq {} -> {}, {:.1} ms apart at the edge, {:.1} ms apart at \
-             the robot",
+             the robot; the step before (rad, ms apart at the robot): {before:?}",
             k + 1,
             w[0].glove_seq,
             w[1].glove_seq,

@@ -7,10 +7,11 @@
 //! (gaps counted per stream). Samples of other publishers are recorded raw. Nothing received during an episode is
 //! dropped for not being understood.
 //!
-//! Zenoh's receive callback only copies each sample into a bounded queue (a full queue drops and counts, it never
-//! blocks Zenoh); the writer loop drains it and flushes every second, closing the chunk, so a crash loses at most
-//! the last second ([`recover`] rebuilds the file). Episodes are started, stopped, discarded and marked through
-//! [`control`]; Ctrl-C finishes the current one cleanly.
+//! Zenoh's receive callback only copies each sample, with its receive stamp, into a bounded queue (a full queue drops
+//! and counts, it never blocks Zenoh); the writer loop drains it every 10 ms (one wake-up per tick, not per sample)
+//! and flushes every second, closing the chunk, so a crash loses at most the last second ([`recover`] rebuilds the
+//! file). Episodes are started, stopped, discarded and marked through [`control`]; Ctrl-C finishes the current one
+//! cleanly.
 //!
 //! # Layout
 //! - [`run`]: the subscription, the clock prober, the writer loop and its episodes.
@@ -32,7 +33,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, TrySendError, channel, sync_channel};
+use std::sync::mpsc::{Receiver, TryRecvError, TrySendError, channel, sync_channel};
 use std::time::{Duration, Instant};
 
 use control::{ControlError, EpisodeReply};
@@ -65,6 +66,9 @@ pub struct RecorderConfig {
     pub mode: String,
     /// Samples that may wait between Zenoh and the disk before new ones are dropped (and counted).
     pub queue_capacity: usize,
+    /// The writer wakes this often and writes everything queued since (one wake-up per tick, not one per sample:
+    /// at 1 kHz that leaves the CPU to the loop's agents; every sample keeps the receive stamp its callback took).
+    pub write_tick: Duration,
     /// Flush (close the current chunk and write it out) at least this often.
     pub flush_interval: Duration,
     /// Probe the agents' clocks this often.
@@ -72,8 +76,8 @@ pub struct RecorderConfig {
 }
 
 impl RecorderConfig {
-    /// Defaults: task "unlabelled", first episode at once, attached mode, a queue of 65 536 samples, flushed every
-    /// second, clocks probed every 2 s.
+    /// Defaults: task "unlabelled", first episode at once, attached mode, a queue of 65 536 samples written every
+    /// 10 ms, flushed every second, clocks probed every 2 s.
     pub fn new(keys: RigKeys, out_dir: PathBuf) -> Self {
         Self {
             keys,
@@ -82,6 +86,7 @@ impl RecorderConfig {
             start_at_once: true,
             mode: "attached".into(),
             queue_capacity: 65_536,
+            write_tick: Duration::from_millis(10),
             flush_interval: Duration::from_secs(1),
             clock_interval: Duration::from_secs(2),
         }
@@ -567,11 +572,15 @@ fn write_loop(
     shutdown: &Shutdown,
 ) -> Result<(), RecorderError> {
     let mut last_flush = Instant::now();
+    let mut next_tick = Instant::now();
     while !shutdown.is_triggered() {
-        match rx.recv_timeout(Duration::from_millis(50)) {
-            Ok(s) => rec.on_sample(&s)?,
-            Err(RecvTimeoutError::Timeout) => {}
-            Err(RecvTimeoutError::Disconnected) => break,
+        // Everything queued since the last tick, then sleep to the next (the queue holds seconds of samples).
+        loop {
+            match rx.try_recv() {
+                Ok(s) => rec.on_sample(&s)?,
+                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Disconnected) => return Ok(()),
+            }
         }
         while let Ok(p) = probe_rx.try_recv() {
             rec.on_probe(p)?;
@@ -605,6 +614,11 @@ fn write_loop(
                 ),
             ]
         });
+        // A tick missed on a busy machine is not made up: the next one is a tick from now.
+        next_tick = (next_tick + rec.config.write_tick).max(Instant::now());
+        if shutdown.sleep_until(next_tick) {
+            break;
+        }
     }
     Ok(())
 }
