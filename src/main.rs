@@ -299,11 +299,45 @@ enum CollectionModeArg {
     Teleoperation,
 }
 
+/// Zenoh's TLS and QUIC listeners warn on every handshake they refuse, and a refused machine redials every few
+/// seconds: those warnings go to [`dexmouse_net::refusals`] (counted, and logged once per reason by the agent)
+/// instead of the log.
+struct RefusedHandshakes;
+
+impl<S> tracing_subscriber::layer::Filter<S> for RefusedHandshakes {
+    fn enabled(&self, _: &tracing::Metadata<'_>, _: &tracing_subscriber::layer::Context<'_, S>) -> bool {
+        true
+    }
+
+    fn event_enabled(&self, event: &tracing::Event<'_>, _: &tracing_subscriber::layer::Context<'_, S>) -> bool {
+        if !event.metadata().target().starts_with("zenoh_link") {
+            return true;
+        }
+        struct Message(String);
+        impl tracing::field::Visit for Message {
+            fn record_debug(&mut self, field: &tracing::field::Field, value: &dyn std::fmt::Debug) {
+                if field.name() == "message" {
+                    self.0 = format!("{value:?}");
+                }
+            }
+        }
+        let mut message = Message(String::new());
+        event.record(&mut message);
+        !dexmouse_net::refusals::note(&message.0)
+    }
+}
+
 fn main() -> ExitCode {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
         tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn,zenoh_link_tls::utils=error")
     });
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    {
+        use tracing_subscriber::Layer;
+        use tracing_subscriber::layer::SubscriberExt;
+        use tracing_subscriber::util::SubscriberInitExt;
+        let stderr = tracing_subscriber::fmt::layer().with_writer(std::io::stderr);
+        tracing_subscriber::registry().with(stderr.with_filter(filter).with_filter(RefusedHandshakes)).init();
+    }
     let cli = Cli::parse();
     let shutdown = Shutdown::new();
     let on_signal = shutdown.clone();

@@ -184,7 +184,10 @@ fn force_feedback_limits_penetration() {
     let off = run_demo(dir.path(), "off", &["--seconds", "4.5", "--no-feedback"]);
     let (p_on, p_off) = (on["max_penetration_ticks"].as_f64().unwrap(), off["max_penetration_ticks"].as_f64().unwrap());
     assert!(p_off > 600.0, "without feedback the operator closes far past the object: {p_off}");
-    assert!(p_on < 0.6 * p_off, "feedback must limit penetration: {p_on} with vs {p_off} without");
+    // Idle, feedback stops the finger at 421 ticks against 919 without (0.46); how soon it stops depends on the
+    // force loop's latency, which a busy machine stretches (572 against 919, 0.62, measured beside two CPU-bound
+    // processes and the rest of the suite). Feedback that works takes at least 30 % off; none or broken takes none.
+    assert!(p_on < 0.7 * p_off, "feedback must limit penetration: {p_on} with vs {p_off} without");
     assert!(on["feedback_engaged_frames"].as_u64().unwrap() > 0);
     assert_eq!(off["feedback_engaged_frames"].as_u64().unwrap(), 0);
     assert_eq!(off["feedback_frames"].as_u64().unwrap(), 0);

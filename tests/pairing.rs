@@ -233,6 +233,23 @@ fn a_paired_rig_works_for_its_roles_and_refuses_strangers_other_rigs_and_wrong_r
     let log = robot.log_text();
     let named = log.lines().filter(|l| l.contains("link up") && l.contains("certificate tracker.lab1")).count();
     assert!(named >= 1, "the robot's log does not name the tracker-role peer:\n{log}");
+    // The strangers refused at the handshake (another rig's authority, no certificate) redialled all along: each
+    // reason is logged once, the attempts are counted, and none of Zenoh's own per-attempt warnings is left.
+    let refused: Vec<&str> =
+        log.lines().filter(|l| l.contains("refused a machine at the TLS/QUIC handshake")).collect();
+    assert!(!refused.is_empty(), "the robot logged no refused handshake:\n{log}");
+    for line in &refused {
+        println!("robot: {line}");
+    }
+    let mut reasons: Vec<&str> = refused.iter().map(|l| l.split("handshake: ").nth(1).unwrap_or(l)).collect();
+    reasons.iter_mut().for_each(|r| *r = r.split(" (it holds").next().unwrap_or(r));
+    let mut unique = reasons.clone();
+    unique.sort_unstable();
+    unique.dedup();
+    assert_eq!(unique.len(), reasons.len(), "a reason logged twice: {refused:#?}");
+    assert!(!log.contains("Hint: increase the system open file limit"), "Zenoh's per-attempt warnings:\n{log}");
+    let counted = robot_health.counter("refused_handshakes").unwrap_or(0);
+    assert!(counted >= refused.len() as u64, "refused_handshakes {counted} for {} reasons", refused.len());
     let _ = console.close().wait();
 }
 

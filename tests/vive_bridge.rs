@@ -341,3 +341,63 @@ fn through_openvr_the_bridge_reports_tracked_lost_and_missing_trackers_and_survi
     assert_eq!(pauses.len(), 2, "pauses before poses {pauses:?}");
     assert!(pauses.iter().all(|&i| poses[i].tracked) && !poses[pauses[0] - 1].tracked, "{pauses:?}");
 }
+
+/// On a paired rig the bridge joins with the tracker's bundle (`--rig-dir`): TLS with mutual authentication and the
+/// rig's policy. A Rust peer with the console's bundle receives its poses; a bundle of another role is refused by the
+/// bridge before it connects (the wrist pose is the tracker's alone to publish).
+#[test]
+fn on_a_paired_rig_the_bridge_joins_with_the_trackers_bundle() {
+    let dir = TempDir::new("vive-paired");
+    let d = dir.path();
+    let pair = |args: &[&str]| {
+        let out = common::dexmouse().arg("pair").args(args).output().unwrap();
+        assert!(out.status.success(), "pair {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    };
+    let authority = d.join("authority").display().to_string();
+    pair(&["init", "--rig", "vivelab", "--dir", &authority]);
+    let bundle = |role: &str| d.join(role).display().to_string();
+    for role in ["tracker", "console"] {
+        pair(&["add", "--dir", &authority, "--role", role, "-o", &bundle(role)]);
+    }
+    let port = free_port();
+    let endpoint = format!("tls/127.0.0.1:{port}");
+    let session = dexmouse_net::ZenohArgs {
+        listen: vec![endpoint.clone()],
+        no_multicast_scouting: true,
+        rig_dir: Some(PathBuf::from(bundle("console"))),
+        ..Default::default()
+    }
+    .open()
+    .unwrap();
+    let keys = RigKeys::new("vivelab").unwrap();
+    let poses = Arc::new(Mutex::new(0u64));
+    let sink = poses.clone();
+    let (_sub, _) =
+        subscribe::<WristPose, _>(&session, &keys.wrist_pose(), move |_| *sink.lock().unwrap() += 1).unwrap();
+
+    // Another role's bundle: refused at once, with the reason.
+    let wrong = Command::new(python())
+        .args([BRIDGE, "--simulate", "--connect", &endpoint, "--rig-dir", &bundle("console")])
+        .output()
+        .unwrap_or_else(|e| panic!("{e}; {HINT}"));
+    assert_eq!(wrong.status.code(), Some(2), "{}", String::from_utf8_lossy(&wrong.stderr));
+    assert!(String::from_utf8_lossy(&wrong.stderr).contains("the wrist pose is the tracker's"));
+
+    // The tracker's bundle: the rig's name comes from it.
+    let args = ["--simulate", "--connect", &endpoint, "--rig-dir", &bundle("tracker"), "--duration-s", "30"];
+    let mut b = bridge(&dir, &args);
+    wait_for(Duration::from_secs(30), "100 wrist poses over TLS", || {
+        if let Ok(Some(status)) = b.child.try_wait() {
+            panic!("the bridge exited with {status}: {}\n{HINT}", text(&b.log));
+        }
+        (*poses.lock().unwrap() >= 100).then_some(())
+    });
+    // And what it sent went over the rig's TLS link, authenticated as the tracker.
+    let links: Vec<_> = session.info().links().wait().collect();
+    assert!(
+        links.iter().any(|l| l.src().protocol().as_str() == "tls" && l.auth_identifier() == Some("tracker.vivelab")),
+        "{links:?}"
+    );
+    b.child.kill().unwrap();
+    let _ = b.child.wait();
+}

@@ -12,6 +12,7 @@ import json
 import math
 import os
 import platform
+import re
 import signal
 import struct
 import sys
@@ -326,11 +327,49 @@ def list_devices():
 
 # ---- Zenoh -----------------------------------------------------------------------------------------------------
 
+def read_bundle(bundle_dir):
+    """A machine's bundle from `dexmouse pair add` (bundle.toml, ca.pem, machine.pem, machine.key, policy.json5):
+    its rig and role, and the Zenoh settings it implies, as `dexmouse_rig::Bundle::zenoh_settings` makes them (TLS
+    or QUIC only, mutual authentication under the rig's authority, the rig's access policy). Raises ValueError."""
+    path = os.path.join(bundle_dir, "bundle.toml")
+    try:
+        with open(path, encoding="utf-8") as f:
+            text = f.read()
+    except OSError as e:
+        raise ValueError("%s: %s (a bundle from `dexmouse pair add --role tracker`)" % (path, e.strerror))
+    fields = dict(re.findall(r'^\s*(\w+)\s*=\s*"([^"]*)"\s*$', text, re.M))
+    if "rig" not in fields or "role" not in fields:
+        raise ValueError("%s: not a dexmouse bundle (no rig and role)" % path)
+    files = {}
+    for name in ("ca.pem", "machine.pem", "machine.key", "policy.json5"):
+        p = os.path.realpath(os.path.join(bundle_dir, name))
+        if not os.path.isfile(p):
+            raise ValueError("%s: missing from the bundle" % p)
+        files[name] = p
+    if os.stat(files["machine.key"]).st_mode & 0o077 and os.name == "posix":
+        raise ValueError("%s: readable by others: chmod 600 it" % files["machine.key"])
+    with open(files["policy.json5"], encoding="utf-8") as f:
+        policy = f.read()
+    settings = [
+        ("transport/link/protocols", '["tls", "quic"]'),
+        ("transport/link/tls/root_ca_certificate", json.dumps(files["ca.pem"])),
+        ("transport/link/tls/enable_mtls", "true"),
+        ("transport/link/tls/verify_name_on_connect", "false"),
+    ]
+    for side in ("listen", "connect"):
+        settings.append(("transport/link/tls/%s_certificate" % side, json.dumps(files["machine.pem"])))
+        settings.append(("transport/link/tls/%s_private_key" % side, json.dumps(files["machine.key"])))
+    settings.append(("access_control", policy))
+    return fields["rig"], fields["role"], settings
+
+
 def zenoh_config(zenoh, args):
     config = zenoh.Config.from_file(args.zenoh_config) if args.zenoh_config else zenoh.Config()
     if not args.zenoh_config:
         for key, value in ZENOH_DEFAULTS:
             config.insert_json5(key, value)
+    for key, value in args.bundle_settings:
+        config.insert_json5(key, value)
     if args.multicast_scouting or not args.zenoh_config:
         config.insert_json5("scouting/multicast/enabled", json.dumps(bool(args.multicast_scouting)))
     if args.mode or not args.zenoh_config:
@@ -495,7 +534,11 @@ def self_test():
 
 def parse_args(argv):
     p = argparse.ArgumentParser(description="Publish a VIVE tracker's pose (OpenVR) to a DEX-Mouse rig over Zenoh.")
-    p.add_argument("--rig", default="rig1", help="the rig: keys live under dexmouse/<rig>/ (default rig1)")
+    p.add_argument("--rig", help="the rig: keys live under dexmouse/<rig>/ (default rig1, or the bundle's)")
+    p.add_argument("--rig-dir", metavar="BUNDLE_DIR",
+                   help="the tracker's bundle from `dexmouse pair add --role tracker`: speak only TLS (or QUIC) with "
+                        "mutual authentication under the rig's authority, with its access policy; the rig's name "
+                        "comes from it")
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="Zenoh endpoint to connect to, e.g. tcp/192.168.1.20:7447 (repeatable)")
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT", help="Zenoh endpoint to listen on")
@@ -510,6 +553,19 @@ def parse_args(argv):
     p.add_argument("--list", action="store_true", help="list SteamVR's tracked devices and serials, and exit")
     p.add_argument("--self-test", action="store_true", help="check the encoding and rotation code, and exit")
     args = p.parse_args(argv)
+    args.bundle_settings = []
+    if args.rig_dir:
+        try:
+            rig, role, args.bundle_settings = read_bundle(args.rig_dir)
+        except ValueError as e:
+            p.error(str(e))
+        if role != "tracker":
+            p.error("--rig-dir %s is a %s's bundle: the wrist pose is the tracker's to publish "
+                    "(`dexmouse pair add --role tracker`)" % (args.rig_dir, role))
+        if args.rig and args.rig != rig:
+            p.error("--rig %s, but the bundle is of rig %s" % (args.rig, rig))
+        args.rig = rig
+    args.rig = args.rig or "rig1"
     if not 0 < args.rate_hz <= 1000:
         p.error("--rate-hz must be in (0, 1000]")
     if not args.rig or not all(c.isascii() and (c.isalnum() or c in "-_") for c in args.rig):

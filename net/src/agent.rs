@@ -63,9 +63,25 @@ impl AgentScaffold {
         self.name
     }
 
-    /// Publishes a health report if one is due (once a second); `counters` is only called then.
+    /// Publishes a health report if one is due (once a second); `counters` is only called then. With it, handshakes
+    /// refused since the last report are logged, once per new reason, and from the first on the report carries
+    /// their count as `refused_handshakes` ([`crate::refusals`]).
     pub fn health(&mut self, now: Instant, link: LinkState, counters: impl FnOnce() -> Vec<(String, u64)>) -> bool {
-        self.health.tick(now, link, counters)
+        let agent = self.name;
+        self.health.tick(now, link, || {
+            let (new, total) = crate::refusals::take_unlogged();
+            for reason in new {
+                tracing::warn!(
+                    "{agent}: refused a machine at the TLS/QUIC handshake: {reason} (it holds no certificate of this \
+                     rig's authority; logged once per reason, every attempt counted in refused_handshakes, {total} so far)"
+                );
+            }
+            let mut c = counters();
+            if total > 0 {
+                c.push(("refused_handshakes".to_owned(), total));
+            }
+            c
+        })
     }
 
     /// Adds what the scaffold published to `stats` and undeclares everything.
@@ -79,7 +95,7 @@ impl AgentScaffold {
 /// protocol (a stream link, or a datagram link that the best-effort streams take) and, on a paired rig, the common
 /// name of its certificate (`<role>.<rig>`), so a machine that connected with a role the policy does not allow what
 /// it tries is named in the log (what it is denied, Zenoh drops without a word). A peer refused at the TLS handshake
-/// (no certificate of the rig's authority) never becomes a link; Zenoh's TLS layer logs those attempts itself.
+/// (no certificate of the rig's authority) never becomes a link: [`crate::refusals`] counts those.
 fn log_links(
     session: &zenoh::Session,
     agent: &'static str,

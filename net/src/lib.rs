@@ -22,6 +22,7 @@ pub mod clock;
 pub mod contracts;
 pub mod keys;
 pub mod presence;
+pub mod refusals;
 pub mod session;
 pub mod status;
 pub mod telemetry;
