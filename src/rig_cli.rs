@@ -197,7 +197,10 @@ pub fn router(mut args: RouterArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     };
     tracing::info!("zenoh router {} listening: {serving}", session.zid());
     println!("router listening: {serving}");
-    while !shutdown.sleep(Duration::from_secs(3600)) {}
+    // Handshakes refused at its listeners: each reason logged once, as the agents do.
+    while !shutdown.sleep(Duration::from_secs(1)) {
+        dexmouse_net::refusals::log_new("router");
+    }
     let _ = session.close().wait();
     Ok(())
 }

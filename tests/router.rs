@@ -210,6 +210,11 @@ fn one_router_serves_two_rigs_that_never_see_each_other() {
     assert_eq!(marked.load(Ordering::Relaxed), 0, "the router let a lab1 machine command lab2's hand");
     let log = router.log_text();
     assert!(log.contains("rig lab1 on") && log.contains("rig lab2 on"), "the router says what it serves:\n{log}");
+    // The intruder redialled lab2's listener all along: the router logged the refusal, once per reason.
+    wait_for(WAIT, "the router to log the refused intruder", || {
+        router.log_text().contains("router: refused a machine at the TLS/QUIC handshake").then_some(())
+    });
+    assert!(!router.log_text().contains("Hint: increase the system open file limit"), "Zenoh's per-attempt lines");
     let _ = c1.close().wait();
     let _ = c2.close().wait();
 }

@@ -69,13 +69,7 @@ impl AgentScaffold {
     pub fn health(&mut self, now: Instant, link: LinkState, counters: impl FnOnce() -> Vec<(String, u64)>) -> bool {
         let agent = self.name;
         self.health.tick(now, link, || {
-            let (new, total) = crate::refusals::take_unlogged();
-            for reason in new {
-                tracing::warn!(
-                    "{agent}: refused a machine at the TLS/QUIC handshake: {reason} (it holds no certificate of this \
-                     rig's authority; logged once per reason, every attempt counted in refused_handshakes, {total} so far)"
-                );
-            }
+            let total = crate::refusals::log_new(agent);
             let mut c = counters();
             if total > 0 {
                 c.push(("refused_handshakes".to_owned(), total));

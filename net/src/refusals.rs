@@ -36,13 +36,26 @@ pub fn note(message: &str) -> bool {
     true
 }
 
+/// Logs each reason not logged yet, once, as `who`'s (an agent's scaffold calls it with each health report, the
+/// router once a second), and returns the count so far.
+pub fn log_new(who: &str) -> u64 {
+    let (new, total) = take_unlogged();
+    for reason in new {
+        tracing::warn!(
+            "{who}: refused a machine at the TLS/QUIC handshake: {reason} (it holds no certificate of this rig's \
+             authority; logged once per reason, every attempt counted in refused_handshakes, {total} so far)"
+        );
+    }
+    total
+}
+
 /// Handshakes refused so far.
 pub fn total() -> u64 {
     REFUSALS.lock().unwrap_or_else(|p| p.into_inner()).total
 }
 
 /// The reasons not logged yet (each is returned once), and the total so far.
-pub(crate) fn take_unlogged() -> (Vec<String>, u64) {
+fn take_unlogged() -> (Vec<String>, u64) {
     let mut r = REFUSALS.lock().unwrap_or_else(|p| p.into_inner());
     let new = r.reasons.iter_mut().filter(|(_, logged)| !*logged).map(|(reason, logged)| {
         *logged = true;
