@@ -65,9 +65,9 @@ const HOLD_SLACK_MS: f64 = 50.0;
 /// After a partition heals, the datagram path carries fresh samples again within this (measured 20 to 70 ms, also
 /// beside two CPU-bound processes; TCP alone took about 0.7 s, its retransmission backing off).
 const RESUME_BOUND_MS: f64 = 2_000.0;
-/// The same over QUIC (a paired rig): 1.4 to 1.7 s measured. QUIC sends its datagrams under its loss recovery, and
-/// its probe timeout doubles with every unanswered probe through the partition, so its first probe after the heal
-/// can come up to about the partition's length later; Zenoh 1.10 exposes no setting of quinn's for it.
+/// The same over QUIC (a paired rig): 1.4 to 2.0 s measured, most likely because QUIC sends its datagrams under its
+/// loss recovery, whose probe timeout doubles with every unanswered probe through the partition, so its first probe
+/// after the heal can come up to about the partition's length later; Zenoh 1.10 exposes no setting of quinn's for it.
 const QUIC_RESUME_BOUND_MS: f64 = 2.0 * PARTITION.as_secs_f64() * 1e3;
 /// Zenoh's link lease (its default; `TUNING` keeps it): a link that hears nothing for this long is closed.
 const LEASE: Duration = Duration::from_secs(10);
