@@ -8,7 +8,8 @@
 //! The edge listens on `tcp/IP:P,udp/IP:P` and the robot dials both (the datagram path for the real-time streams),
 //! or `tcp/` alone to compare, or, on a rig paired for the test, `tls/IP:P,quic/IP:P?rel=0` ([`Link`]). Every link
 //! across the network is dialled by the robot alone: it listens only on its own loopback, and reaches the recorder
-//! and the observer, which listen on the root side's address, by gossip. So each link has one dialling side (zenoh issue #2806), and a restarted robot redials them all.
+//! and the observer, which listen on the root side's address, by gossip. So each link has one dialling side (zenoh
+//! issue #2806), and a restarted robot redials them all.
 //!
 //! Figures come from the processes themselves: health reports (counters, taken inside the fault's window), the
 //! hand commands this test's session receives (each carries its glove frame's stamp: glove-to-hand latency), the
