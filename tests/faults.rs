@@ -425,6 +425,9 @@ fn partition(name: &str, link: Link) {
         g.iter().any(|(_, g)| g.header.stamp_ns > heal_ns && !g.state.feedback.stale)
     });
     rig.wait_loop("after the heal");
+    // And the recorder records the robot again: its links to the robot recover on their own (over QUIC, each
+    // connection's loss recovery on its own schedule, so later than the edge's in some runs).
+    rig.wait_recorder_takes_robot(heal_ns);
     let robot = rig.robot.as_mut().unwrap();
     for p in [robot, &mut rig.edge, &mut rig.glove, &mut rig.recorder] {
         assert!(p.is_running(), "the {} runs on through the partition: {}", p.name, p.log_text());
