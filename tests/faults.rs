@@ -75,6 +75,17 @@ const LEASE: Duration = Duration::from_secs(10);
 /// A restarted robot (process start included) is back in the loop, and in the recording, within this.
 const RESTART_BOUND_MS: f64 = 10_000.0;
 
+/// Prints how long the edge's glove put took (its receive stamp to the put returned) over the whole run: what the
+/// queue settings trade (`TUNING`: a put waits up to 20 ms for a free batch before it drops).
+fn print_put(put: &LatencySummary) {
+    println!(
+        "  the edge's glove put (receive -> put returned, whole run): p50 {:.3} / p99 {:.3} / max {:.2} ms",
+        us(put.p50_us),
+        us(put.p99_us),
+        us(put.max_us)
+    );
+}
+
 /// Random loss of `p` each way for [`LOSS`] on an established session.
 fn loss(name: &str, link: Link, p: f64) {
     let _alone = alone();
@@ -123,15 +134,7 @@ fn loss(name: &str, link: Link, p: f64) {
         us(edge_l.force_loop.p50_us),
         us(edge_l.force_loop.p99_us)
     );
-    // What the queue settings trade (`TUNING`: a put waits up to 20 ms for a free batch before it drops): how long
-    // the edge's put of a glove frame took, over the whole run.
-    let put = &edge_l.receive_to_put;
-    println!(
-        "  the edge's glove put (receive -> put returned, whole run): p50 {:.3} / p99 {:.3} / max {:.2} ms",
-        us(put.p50_us),
-        us(put.p99_us),
-        us(put.max_us)
-    );
+    print_put(&edge_l.receive_to_put);
     let (releases, streaming, holds) =
         (edge.delta("releases"), edge.delta("releases_while_streaming"), robot.delta("holds"));
     let (pauses, longest_pause_ms) = source_pauses(&rig.gloves, on_ns, off_ns, STALE_MS as f64);
@@ -465,7 +468,7 @@ fn partition(name: &str, link: Link) {
     let resumed_ms = ms(hand_back_ns.max(feedback_back_ns) - heal_ns);
     let edge_c = EdgeCounters::from_stats(&run.edge).unwrap();
     let robot_c = RobotCounters::from_stats(&robot_stats).unwrap();
-    let put = EdgeLatency::from_stats(&run.edge).unwrap().receive_to_put;
+    let put = &EdgeLatency::from_stats(&run.edge).unwrap().receive_to_put;
 
     let hand_state = run.recording.messages(&rig.topic(&rig.keys.hand_state()));
     let hand_gap = figures::longest_gap(hand_state);
@@ -506,12 +509,7 @@ fn partition(name: &str, link: Link) {
         "  counts: edge releases {} ({} while streaming), robot departures {}; robot holds {}",
         edge_c.releases, edge_c.releases_while_streaming, edge_c.robot_departures, robot_c.holds
     );
-    println!(
-        "  the edge's glove put (receive -> put returned, whole run): p50 {:.3} / p99 {:.3} / max {:.2} ms",
-        us(put.p50_us),
-        us(put.p99_us),
-        us(put.max_us)
-    );
+    print_put(put);
     println!(
         "  recording: hand/state longest arrival gap {:.0} ms, {} messages after the heal; {}",
         hand_gap,

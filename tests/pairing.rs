@@ -116,17 +116,11 @@ fn a_paired_rig_works_for_its_roles_and_refuses_strangers_other_rigs_and_wrong_r
 
     // Three strangers: no certificate (plain TCP cannot even reach a TLS-only agent; it connects to nothing), a
     // machine of another rig's authority, and a machine of this rig with the wrong role (the tracker's).
-    let no_cert =
-        ZenohArgs { connect: vec![format!("tcp/127.0.0.1:{port}")], no_multicast_scouting: true, ..Default::default() }
-            .open()
-            .unwrap();
+    let no_cert = session(None, &format!("tcp/127.0.0.1:{port}"));
     let other_rig = session(Some(bundle(d, "lab2", "edge")), &robot_at);
     let wrong_role = session(Some(bundle(d, "lab1", "tracker")), &robot_at);
     // The same three at the robot's QUIC endpoint alone, against a console that receives glove state over it.
-    let no_cert_udp =
-        ZenohArgs { connect: vec![format!("udp/127.0.0.1:{port}")], no_multicast_scouting: true, ..Default::default() }
-            .open()
-            .unwrap();
+    let no_cert_udp = session(None, &format!("udp/127.0.0.1:{port}"));
     let other_rig_quic = session(Some(bundle(d, "lab2", "edge")), &quic_at);
     let wrong_role_quic = session(Some(bundle(d, "lab1", "tracker")), &quic_at);
     let console_quic = session(Some(bundle(d, "lab1", "console")), &quic_at);
