@@ -300,36 +300,18 @@ fn the_demo_runs_whole_over_a_paired_rig() {
     assert_eq!(s["transport"], "tls");
     let glove = s["glove_frames"].as_u64().unwrap();
     assert!(glove >= 150, "{s}");
-    // Over TLS a few of the best-effort streams' samples can be lost while the rig's links come up: seen up to 9
-    // glove frames at the start (edge to robot, edge to recorder) and 9 hand states when a link opened, in CI and on
-    // a quiet machine (an open defect, in the stop's note of issue 11). They are counted; this bounds them.
-    const STARTUP_LOSS: u64 = 15;
+    // As exact as over plain TCP (tests/demo.rs): every glove frame commanded the hand, and the recording holds
+    // everything that was published. Until the TLS link was patched (third_party/zenoh-link-tls, tests/tls_links.rs)
+    // links failed under traffic both ways, and a few best-effort samples were lost each time.
     let commands = s["hand_commands"].as_u64().unwrap();
-    let robot_gaps = s["drops"]["robot_glove_seq_gaps"].as_u64().unwrap();
-    assert_eq!(
-        commands + robot_gaps,
-        glove,
-        "every glove frame the robot got commanded the hand, the rest counted: {s}"
-    );
-    assert!(robot_gaps <= STARTUP_LOSS, "glove frames lost to the robot: {s}");
+    assert_eq!(commands, glove, "the robot commanded the hand once per glove frame: {s}");
     // The glove stops first: the feedback to its last frame or two may find the port gone.
     assert!(s["feedback_written"].as_u64().unwrap() + 2 >= commands, "and its feedback reached the glove: {s}");
     assert!(s["feedback_engaged_frames"].as_u64().unwrap() > 0, "{s}");
-    // The control streams are recorded but for that loss; the hand's 200 Hz state also drops on congestion (a busy
-    // machine stalling the TLS links for over 28 ms): what each lost is counted, as published minus recorded.
+    assert!(s["drops"].as_object().unwrap().values().all(|v| v == 0), "nothing lost anywhere: {s}");
     let (published, recorded) = (&s["published_messages"], &s["recorded_messages"]);
-    for (topic, sent) in [("glove/state", glove), ("glove/feedback", commands), ("hand/command", commands)] {
-        let key = format!("/dexmouse/demo/{topic}");
-        assert_eq!(published[&key].as_u64(), Some(sent), "{topic}: {s}");
-        assert!(recorded[&key].as_u64().unwrap() + STARTUP_LOSS >= sent, "{topic}: {s}");
+    assert_eq!(published["/dexmouse/demo/glove/state"].as_u64(), Some(glove), "{s}");
+    for (topic, n) in published.as_object().unwrap() {
+        assert_eq!(recorded.get(topic), Some(n), "{topic} recorded as published: {s}");
     }
-    let gaps: u64 = published
-        .as_object()
-        .unwrap()
-        .iter()
-        .map(|(k, n)| n.as_u64().unwrap() - recorded[k].as_u64().unwrap_or(0))
-        .sum();
-    assert_eq!(s["drops"]["recording_gaps"].as_u64(), Some(gaps), "the gaps are what the recording lacks: {s}");
-    let states = published["/dexmouse/demo/hand/state"].as_u64().unwrap();
-    assert!(gaps * 20 <= states, "more than 5 % of the hand's states lost: {s}");
 }
