@@ -136,6 +136,10 @@ fn main() {
                     header: cam.next_header(now_ns),
                     camera: format!("cam{k}"),
                     format: "jpeg".into(),
+                    width: 640,
+                    height: 480,
+                    received_ns: now_ns,
+                    device_sequence: 0,
                     data: jpeg.clone(),
                 };
                 let _ = cam.put(&f);

@@ -68,7 +68,16 @@ pub struct DemoArgs {
     /// IK solves per second in teleop mode (20 as in the paper, up to 1000).
     #[arg(long, default_value_t = 20.0)]
     ik_rate_hz: f64,
+    /// Leave out the simulated camera (by default `dexmouse sim-camera --name wrist` draws the hand at 30 Hz,
+    /// 320x240, and the recording holds its frames).
+    #[arg(long)]
+    no_camera: bool,
 }
+
+/// The demo's camera: its name, and so its agent's.
+pub const CAMERA: &str = "wrist";
+/// The camera agent's name, as its health reports and stats carry it.
+pub const CAMERA_AGENT: &str = "camera-wrist";
 
 /// The demo's two configurations (the paper's two).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -154,7 +163,7 @@ fn endpoints(port: u16, tls: bool, datagram: bool) -> Vec<String> {
 fn pair_rig(work: &Path, rig: &str) -> anyhow::Result<()> {
     use dexmouse_rig::{RigDir, Role};
     let mut r = RigDir::init(&work.join("rig"), rig)?;
-    for role in [Role::Recorder, Role::Robot, Role::Edge, Role::Tracker, Role::Console] {
+    for role in [Role::Recorder, Role::Robot, Role::Edge, Role::Tracker, Role::Camera, Role::Console] {
         r.add(role, None, &["127.0.0.1".to_owned()], &work.join(role.name()))?;
     }
     Ok(())
@@ -312,6 +321,27 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     }
     let mut robot = spawn("robot", &[&robot_args[..], &common("robot", p_robot, &[p_rec])].concat(), &work)?;
     wait_healthy(&mut robot, &seen, startup, shutdown)?;
+    // The camera watches the hand (its state, from the robot) before the glove starts moving it.
+    let camera = if args.no_camera {
+        None
+    } else {
+        let camera_args = [
+            "sim-camera".into(),
+            "--rig".into(),
+            rig.clone(),
+            "--name".into(),
+            CAMERA.into(),
+            "--size".into(),
+            "320x240".into(),
+            "--fps".into(),
+            "30".into(),
+        ];
+        let p_camera = free_port()?;
+        let mut camera =
+            spawn(CAMERA_AGENT, &[&camera_args[..], &common("camera", p_camera, &[p_rec, p_robot])].concat(), &work)?;
+        wait_healthy(&mut camera, &seen, startup, shutdown)?;
+        Some(camera)
+    };
     let mut glove_args = vec![
         "sim-glove".into(),
         "--link".into(),
@@ -357,9 +387,9 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
 
     // Stop in the data's direction, the recorder last so it sees everything the others sent.
     let stop = Duration::from_secs(10);
-    if let Some(mut tracker) = tracker {
-        interrupt(&mut tracker, stop)?;
-        agents.push(tracker);
+    for mut agent in [tracker, camera].into_iter().flatten() {
+        interrupt(&mut agent, stop)?;
+        agents.push(agent);
     }
     // The glove first: the source of the loop. Then the pipeline drains before any agent stops: the robot has taken
     // every glove frame the edge published and the edge every feedback message the robot published, as their

@@ -5,8 +5,8 @@ use std::path::Path;
 
 use anyhow::Context;
 use dexmouse_net::contracts::{
-    ArmCounters, ArmValues, EdgeCounters, EdgeLatency, RECORDING_NOTE, RecorderCounters, RobotCounters, RobotLatency,
-    RobotValues, SimGloveCounters,
+    ArmCounters, ArmValues, CameraCounters, EdgeCounters, EdgeLatency, RECORDING_NOTE, RecorderCounters, RobotCounters,
+    RobotLatency, RobotValues, SimGloveCounters,
 };
 use dexmouse_net::telemetry::AgentStats;
 use serde::Serialize;
@@ -83,6 +83,10 @@ pub struct Summary {
     pub arm_cycles: Option<u64>,
     /// Teleop: cycles that started after their time.
     pub arm_late_cycles: Option<u64>,
+    /// The simulated camera's frames published (none with `--no-camera`).
+    pub camera_frames: Option<u64>,
+    /// Its frames dropped at the "device" (slots the simulated camera missed on a busy machine).
+    pub camera_device_drops: Option<u64>,
 }
 
 pub(super) fn summarise(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> anyhow::Result<Summary> {
@@ -102,6 +106,10 @@ pub(super) fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentSt
     let glove_c = SimGloveCounters::from_stats(glove)?;
     let recorder_c = RecorderCounters::from_stats(recorder)?;
     let recording = recorder.note(RECORDING_NOTE)?.to_owned();
+    let camera = match args.no_camera {
+        false => Some(CameraCounters::from_stats(get(super::CAMERA_AGENT)?)?),
+        true => None,
+    };
     // The arm's entries exist only in teleop mode (the robot agent drives an arm), and must then.
     let arm = match args.mode {
         DemoMode::Teleop => Some((ArmCounters::from_stats(robot)?, ArmValues::from_stats(robot)?)),
@@ -176,6 +184,8 @@ pub(super) fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentSt
         ik_failures: arm.map(|(c, _)| c.ik_failures),
         arm_cycles: arm.map(|(c, _)| c.arm_cycles),
         arm_late_cycles: arm.map(|(c, _)| c.arm_late_cycles),
+        camera_frames: camera.map(|c| c.frames),
+        camera_device_drops: camera.map(|c| c.device_drops),
     })
 }
 
@@ -236,6 +246,9 @@ pub(super) fn print_summary(s: &Summary) {
             f(s.arm_tracking_error_mm_p99)
         );
         println!("                 {} arm cycles, {} late", s.arm_cycles.unwrap_or(0), s.arm_late_cycles.unwrap_or(0));
+    }
+    if let (Some(frames), Some(drops)) = (s.camera_frames, s.camera_device_drops) {
+        println!("  camera         {frames} frames published, {drops} slots missed at the simulated camera");
     }
     println!("  recording      {}", s.recording);
     for (topic, n) in &s.recorded_messages {

@@ -3,8 +3,8 @@
 use super::*;
 use clap::Parser;
 use dexmouse_net::contracts::{
-    ArmCounters, ArmValues, EdgeCounters, EdgeLatency, RECORDING_NOTE, RecorderCounters, RobotCounters, RobotLatency,
-    RobotValues, SimGloveCounters,
+    ArmCounters, ArmValues, CameraCounters, EdgeCounters, EdgeLatency, RECORDING_NOTE, RecorderCounters, RobotCounters,
+    RobotLatency, RobotValues, SimGloveCounters,
 };
 
 #[derive(Parser)]
@@ -35,7 +35,15 @@ fn complete(teleop: bool) -> BTreeMap<&'static str, AgentStats> {
     let mut recorder = AgentStats::new("recorder");
     RecorderCounters::default().write_into(&mut recorder);
     recorder.notes.insert(RECORDING_NOTE.into(), "recordings/episode-000001.mcap".into());
-    BTreeMap::from([("edge", edge), ("robot", robot), ("sim-glove", glove), ("recorder", recorder)])
+    let mut camera = AgentStats::new(CAMERA_AGENT);
+    CameraCounters { frames: 120, ..Default::default() }.write_into(&mut camera);
+    BTreeMap::from([
+        ("edge", edge),
+        ("robot", robot),
+        ("sim-glove", glove),
+        ("recorder", recorder),
+        (CAMERA_AGENT, camera),
+    ])
 }
 
 #[test]
@@ -45,6 +53,7 @@ fn the_summary_reads_every_agents_stats() {
     assert_eq!((s.feedback_written, s.max_penetration_ticks), (390, 12.0));
     assert_eq!(s.recording, "recordings/episode-000001.mcap");
     assert_eq!(s.ik_solves, None, "no arm in attached mode");
+    assert_eq!((s.camera_frames, s.camera_device_drops), (Some(120), Some(0)));
     let s = summary_from_stats(&args("teleop"), &complete(true)).unwrap();
     assert_eq!((s.ik_solves, s.arm_tracking_error_mm_p99), (Some(200), Some(4.5)));
 }
@@ -78,4 +87,12 @@ fn a_missing_counter_value_or_latency_fails_the_summary_naming_the_agent_and_the
     stats.remove("sim-glove");
     let e = summary_from_stats(&args("attached"), &stats).unwrap_err();
     assert_eq!(e.to_string(), "the demo has no stats from the sim-glove");
+
+    // The camera's, unless the demo ran without one.
+    let mut stats = complete(false);
+    stats.remove(CAMERA_AGENT);
+    let e = summary_from_stats(&args("attached"), &stats).unwrap_err();
+    assert_eq!(e.to_string(), "the demo has no stats from the camera-wrist");
+    let no_camera = Cli::parse_from(["demo", "--no-camera"]).demo;
+    assert_eq!(summary_from_stats(&no_camera, &stats).unwrap().camera_frames, None);
 }

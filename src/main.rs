@@ -4,6 +4,7 @@
 //! signal, opens the devices and the Zenoh session, and maps the result to an exit code.
 
 mod arm_cli;
+mod camera_cli;
 mod demo;
 mod pair_cli;
 mod rig_cli;
@@ -60,6 +61,10 @@ enum Command {
     Router(rig_cli::RouterArgs),
     /// Run the simulated wrist tracker (the rig's `tracker` agent without a VIVE tracker).
     SimTracker(arm_cli::SimTrackerArgs),
+    /// Run a camera agent on a V4L2 device (MJPEG): frames with their capture and receive times.
+    Camera(camera_cli::CameraArgs),
+    /// Run a simulated camera that draws the rig's robot hand (from its published state) and the object.
+    SimCamera(camera_cli::SimCameraArgs),
     /// Print an arm's end-effector pose for given joints.
     Fk(arm_cli::FkArgs),
     /// Solve an arm's joints for an end-effector pose.
@@ -358,6 +363,8 @@ fn main() -> ExitCode {
         Command::Router(args) => rig_cli::router(args, &shutdown),
         Command::Pair(args) => pair_cli::pair(args),
         Command::SimTracker(args) => arm_cli::sim_tracker(args, &shutdown),
+        Command::Camera(args) => camera_cli::camera(args, &shutdown),
+        Command::SimCamera(args) => camera_cli::sim_camera(args, &shutdown),
         Command::Fk(args) => arm_cli::fk(args),
         Command::Ik(args) => arm_cli::ik(args),
         Command::Inspect(args) => {

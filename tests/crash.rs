@@ -130,6 +130,10 @@ fn a_full_disk_is_a_clear_error_and_earlier_episodes_stay_intact() {
         header: camera.next_header(now_ns()),
         camera: "c".into(),
         format: "jpeg".into(),
+        width: 640,
+        height: 480,
+        received_ns: now_ns(),
+        device_sequence: 0,
         data: (0..size).map(|_| rng.u8(..)).collect(),
     };
     // A small first episode, finished properly.

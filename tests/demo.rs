@@ -58,7 +58,9 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     }
     assert_eq!(recorded["/dexmouse/demo/glove/joints"], published["/dexmouse/demo/glove/state"]);
     assert!(recorded["/dexmouse/demo/recorder/clock"] >= 3, "clock estimates for edge, robot, recorder");
-    assert_eq!(recorded.len(), published.len() + 2, "{recorded:?}");
+    // ... and the camera's frame timing beside its images.
+    assert_eq!(recorded.len(), published.len() + 3, "{recorded:?}");
+    assert_eq!(recorded["/dexmouse/demo/camera/wrist/timing"], published["/dexmouse/demo/camera/wrist"]);
     for topic in ["glove/state", "glove/feedback", "hand/command", "hand/state", "health/edge", "health/robot"] {
         assert!(recorded.contains_key(&format!("/dexmouse/demo/{topic}")), "{topic} missing: {recorded:?}");
     }
@@ -88,6 +90,7 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     assert_eq!(meta["hand"]["profile"], "blue-robin");
     assert!(meta["config/robot"]["json"].as_str().unwrap().contains("blue-robin"), "{meta}");
     assert!(meta["config/edge"]["json"].as_str().unwrap().contains("feedback_timeout_ms"), "{meta}");
+    check_camera(&s, &py);
 
     // The hand follows the glove: command k is the profile's retargeting of glove frame k (the robot answers
     // every frame, in order), and the measured index finger travels from open to the object.
@@ -180,14 +183,14 @@ fn force_feedback_limits_penetration() {
     let _alone = rig_alone();
     let dir = TempDir::new("penetration");
     // 4.5 s covers a whole grasp (rest, close, hold) of the script.
-    let on = run_demo(dir.path(), "on", &["--seconds", "4.5"]);
-    let off = run_demo(dir.path(), "off", &["--seconds", "4.5", "--no-feedback"]);
+    let on = run_demo(dir.path(), "on", &["--seconds", "4.5", "--no-camera"]);
+    let off = run_demo(dir.path(), "off", &["--seconds", "4.5", "--no-feedback", "--no-camera"]);
     let (p_on, p_off) = (on["max_penetration_ticks"].as_f64().unwrap(), off["max_penetration_ticks"].as_f64().unwrap());
     assert!(p_off > 600.0, "without feedback the operator closes far past the object: {p_off}");
     // Idle, feedback stops the finger at 421 ticks against 919 without (0.46); how soon it stops depends on the
     // force loop's latency, which a busy machine stretches (572 against 919, 0.62, measured beside two CPU-bound
     // processes and the rest of the suite). Feedback that works takes at least 30 % off; none or broken takes none.
-    assert!(p_on < 0.7 * p_off, "feedback must limit penetration: {p_on} with vs {p_off} without");
+    assert!(p_on < 0.7 * p_off, "feedback must limit penetration: {p_on} with vs {p_off} without:\n{on}\n{off}");
     assert!(on["feedback_engaged_frames"].as_u64().unwrap() > 0);
     assert_eq!(off["feedback_engaged_frames"].as_u64().unwrap(), 0);
     assert_eq!(off["feedback_frames"].as_u64().unwrap(), 0);
@@ -197,7 +200,7 @@ fn force_feedback_limits_penetration() {
 fn garbage_on_the_serial_link_is_skipped_without_losing_the_stream() {
     let _alone = rig_alone();
     let dir = TempDir::new("garbage");
-    let s = run_demo(dir.path(), "garbage", &["--seconds", "3", "--garbage-every", "7"]);
+    let s = run_demo(dir.path(), "garbage", &["--seconds", "3", "--garbage-every", "7", "--no-camera"]);
     let glove = s["glove_frames"].as_u64().unwrap();
     assert!(s["link_errors"].as_u64().unwrap() >= 20, "garbage was seen and counted: {s}");
     assert_eq!(s["drops"]["edge_glove_seq_gaps"], 0, "no good frame was lost: {s}");
@@ -210,7 +213,7 @@ fn the_loop_runs_through_a_virtual_dynamixel_leap_hand() {
     let _alone = rig_alone();
     let dir = TempDir::new("demo-dxl");
     // The LEAP Hand's profile and Dynamixel driver on 16 virtual XC330s holding the object.
-    let on = run_demo(dir.path(), "leap", &["--seconds", "4.5", "--hand", "leap", "--dynamixel-hand"]);
+    let on = run_demo(dir.path(), "leap", &["--seconds", "4.5", "--hand", "leap", "--dynamixel-hand", "--no-camera"]);
     let glove = on["glove_frames"].as_u64().unwrap();
     assert!(glove + on["glove_missed_deadlines"].as_u64().unwrap() >= 400 && glove >= 200, "{on}");
     assert_eq!(on["hand_commands"].as_u64().unwrap(), glove, "{on}");
@@ -223,4 +226,50 @@ fn the_loop_runs_through_a_virtual_dynamixel_leap_hand() {
     let faults = on["drops"]["robot_hand_joint_faults"].as_u64().unwrap();
     assert!(faults <= 16 * 20, "a late reply on a loaded machine is a counted fault, not a habit: {faults}");
     assert!(on["peak_rss_mb"]["sim-servos"].as_f64().unwrap() > 1.0);
+}
+
+/// The demo's simulated camera: ~30 frames a second over the run, each a JPEG of 320x240 (decoded here with
+/// zune-jpeg, a decoder independent of the encoder), stamped at capture before the agent received it and the
+/// recorder logged it, with a timing record each; its description (with the latency correction) in the episode.
+fn check_camera(s: &Value, py: &Value) {
+    let frames = s["camera_frames"].as_u64().unwrap();
+    let seconds = s["seconds"].as_f64().unwrap();
+    // The camera starts before the glove and stops with it: the run's length at least, at 30 Hz, less slots a
+    // busy machine made it miss (counted).
+    let missed = s["camera_device_drops"].as_u64().unwrap();
+    assert!(frames + missed >= (seconds * 30.0 * 0.9) as u64, "{frames} frames and {missed} missed in {seconds} s");
+    let images = py["decoded"]["/dexmouse/demo/camera/wrist"].as_array().unwrap();
+    let timing = py["decoded"]["/dexmouse/demo/camera/wrist/timing"].as_array().unwrap();
+    assert_eq!((images.len() as u64, timing.len() as u64), (frames, frames));
+    for (image, t) in images.iter().zip(timing) {
+        assert_eq!((image["format"].as_str(), image["frame_id"].as_str()), (Some("jpeg"), Some("wrist")));
+        assert_eq!(image["jpeg_markers"], true, "a whole JPEG");
+        assert_eq!((t["width"].as_u64(), t["height"].as_u64()), (Some(320), Some(240)));
+        assert_eq!(image["stamp_ns"], t["stamp_ns"], "one capture stamp for both");
+        let (capture, received) = (t["stamp_ns"].as_u64().unwrap(), t["received_ns"].as_u64().unwrap());
+        assert!(
+            capture <= received && received - capture < 100_000_000,
+            "drawn and encoded in {} ns",
+            received - capture
+        );
+        assert!(t["log_time"].as_u64().unwrap() >= t["publish_time"].as_u64().unwrap(), "logged after its capture");
+    }
+    let seqs: Vec<u64> = timing.iter().map(|t| t["seq"].as_u64().unwrap()).collect();
+    assert!(seqs.windows(2).all(|w| w[1] == w[0] + 1), "no frame lost after the camera: {seqs:?}");
+    let device: Vec<u64> = timing.iter().map(|t| t["device_sequence"].as_u64().unwrap()).collect();
+    let gaps: u64 = device.windows(2).map(|w| w[1] - w[0] - 1).sum();
+    assert!(gaps <= missed, "the device counter's gaps ({gaps}) are the slots the camera counted as missed ({missed})");
+    for image in [&images[0], &images[images.len() - 1]] {
+        let hex = image["data_hex"].as_str().unwrap();
+        let bytes: Vec<u8> =
+            (0..hex.len()).step_by(2).map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap()).collect();
+        let mut d = zune_jpeg::JpegDecoder::new(zune_jpeg::zune_core::bytestream::ZCursor::new(&bytes[..]));
+        let pixels = d.decode().unwrap();
+        let info = d.info().unwrap();
+        assert_eq!((info.width, info.height, pixels.len()), (320, 240, 320 * 240 * 3));
+    }
+    let description = py["metadata"]["config/camera-wrist"]["json"].as_str().unwrap();
+    for field in [r#""source":"sim""#, r#""latency_correction_ns":0"#, r#""width":320"#, r#""stamp":"sim: "#] {
+        assert!(description.contains(field), "{field} in {description}");
+    }
 }

@@ -10,7 +10,19 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 
+def stamp_ns(header):
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
 def fields(topic, msg):
+    if hasattr(msg, "format") and hasattr(msg, "data"):
+        data = bytes(msg.data)
+        return {"format": msg.format, "frame_id": msg.header.frame_id, "stamp_ns": stamp_ns(msg.header),
+                "size": len(data), "jpeg_markers": data[:2] == b"\xff\xd8" and data[-2:] == b"\xff\xd9",
+                "data_hex": data.hex() if topic.endswith("/camera/wrist") else None}
+    if hasattr(msg, "received_ns") and hasattr(msg, "device_sequence"):
+        return {"seq": msg.seq, "stamp_ns": stamp_ns(msg.header), "received_ns": msg.received_ns,
+                "device_sequence": msg.device_sequence, "width": msg.width, "height": msg.height}
     if topic.endswith("/glove/state"):
         return {"seq": msg.seq, "position_ticks": list(msg.position_ticks),
                 "thumb_abduction_ticks": msg.thumb_abduction_ticks}

@@ -369,7 +369,16 @@ fn a_stale_or_lost_pose_stops_the_arm_and_it_resumes_without_a_jump() {
     let lost_run: Vec<ArmState> =
         r.arm.lock().unwrap().iter().filter(|(at, _)| *at >= lost && *at <= back).map(|(_, s)| s.clone()).collect();
     let held = longest_hold(&lost_run);
-    assert!(held >= 20, "the arm held still for only {held} of the {} states while tracking was lost", lost_run.len());
+    // If not: whether the clutch stayed engaged, or the command kept moving, says which part failed.
+    let engaged = lost_run.iter().filter(|s| s.engaged).count();
+    let moving = lost_run.windows(2).filter(|w| w[1].commanded_rad != w[0].commanded_rad).count();
+    assert!(
+        held >= 20,
+        "the arm held still for only {held} of the {} states while tracking was lost ({engaged} of them engaged, \
+         the command moved between {moving} pairs; untracked poses arrived over {:?})",
+        lost_run.len(),
+        back - lost
+    );
     let back = Instant::now();
     wait_for(WAIT, "100 arm states after tracking came back", || (r.arm_since(back).len() >= 100).then_some(()));
     assert_arm_never_jumps(&r.arm_since(t0));

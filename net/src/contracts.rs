@@ -142,6 +142,35 @@ pub struct RecorderDescription {
     pub version: String,
 }
 
+/// A camera agent's answer on `dexmouse/<rig>/config/camera-<name>`: what the recording needs to interpret its
+/// frames' stamps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CameraDescription {
+    /// The agent's name: `camera-<name>`.
+    pub agent: String,
+    /// The camera's name (its key `camera/<name>`).
+    pub camera: String,
+    /// `v4l2` or `sim`.
+    pub source: String,
+    /// The device (`/dev/video0`, `sim:hand`).
+    pub device: String,
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Frames per second.
+    pub fps: f64,
+    /// The frames' compression: `jpeg`.
+    pub format: String,
+    /// What a frame's capture stamp means.
+    pub stamp: String,
+    /// The camera's calibrated latency, ns: how long before its capture stamp the exposure's middle was. Not
+    /// applied to the stamps: an exporter subtracts it.
+    pub latency_correction_ns: i64,
+    /// The software's version.
+    pub version: String,
+}
+
 /// An answer on `dexmouse/<rig>/config/<agent>`, decoded by the agent's name ([`AgentDescription::decode`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
@@ -152,14 +181,16 @@ pub enum AgentDescription {
     Robot(RobotDescription),
     /// `config/tracker` with `"source": "sim"`.
     SimTracker(SimTrackerDescription),
+    /// `config/camera-<name>`.
+    Camera(CameraDescription),
     /// Any other agent's description (the VIVE bridge, programs other than this one): a JSON object.
     Other(serde_json::Map<String, serde_json::Value>),
 }
 
 impl AgentDescription {
     /// Decodes `agent`'s description: `edge` and `robot` must be an [`EdgeDescription`] and a
-    /// [`RobotDescription`], `tracker` with `"source": "sim"` a [`SimTrackerDescription`]; anything else must be a
-    /// JSON object.
+    /// [`RobotDescription`], `tracker` with `"source": "sim"` a [`SimTrackerDescription`], `camera-<name>` a
+    /// [`CameraDescription`]; anything else must be a JSON object.
     pub fn decode(agent: &str, json: &[u8]) -> Result<Self, serde_json::Error> {
         let object: serde_json::Map<String, serde_json::Value> = serde_json::from_slice(json)?;
         let sim = object.get("source").and_then(|s| s.as_str()) == Some("sim");
@@ -168,6 +199,7 @@ impl AgentDescription {
             "edge" => Self::Edge(serde_json::from_value(typed(object))?),
             "robot" => Self::Robot(serde_json::from_value(typed(object))?),
             "tracker" if sim => Self::SimTracker(serde_json::from_value(typed(object))?),
+            a if a.starts_with("camera-") => Self::Camera(serde_json::from_value(typed(object))?),
             _ => Self::Other(object),
         })
     }
@@ -473,6 +505,20 @@ stat_names! { values, value, f64,
         arm_tracking_error_mm_p99,
         /// The same, largest, mm.
         arm_tracking_error_mm_max,
+    }
+}
+
+stat_names! { counters, counter, u64,
+    /// A camera agent's counters (its health reports and stats).
+    CameraCounters {
+        /// Frames published.
+        frames,
+        /// Frames the device or its driver dropped (gaps in its frame counter).
+        device_drops,
+        /// Frames the device marked as corrupted (not published).
+        corrupted,
+        /// Puts that failed.
+        publish_errors,
     }
 }
 

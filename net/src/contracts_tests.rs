@@ -63,6 +63,25 @@ fn every_reply_and_description_round_trips_as_json() {
         version: "0.1.0".into(),
     };
     round_trip(&tracker);
+    let camera = CameraDescription {
+        agent: "camera-wrist".into(),
+        camera: "wrist".into(),
+        source: "v4l2".into(),
+        device: "/dev/video0".into(),
+        width: 640,
+        height: 480,
+        fps: 30.0,
+        format: "jpeg".into(),
+        stamp: "v4l2: ...".into(),
+        latency_correction_ns: -12_000_000,
+        version: "0.1.0".into(),
+    };
+    let json = round_trip(&camera);
+    assert!(matches!(
+        AgentDescription::decode("camera-wrist", json.as_bytes()).unwrap(),
+        AgentDescription::Camera(c) if c.latency_correction_ns == -12_000_000
+    ));
+    assert!(AgentDescription::decode("camera-wrist", br#"{"agent":"camera-wrist"}"#).is_err());
     for (mode, previous) in [(Mode::Teleop, Mode::Attached), (Mode::Hold, Mode::Hold)] {
         round_trip(&ModeReply { mode, previous });
     }

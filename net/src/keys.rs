@@ -10,7 +10,7 @@
 //! | `dexmouse/<rig>/arm/state` | `ArmState` | robot, at its state rate (100 Hz) |
 //! | `dexmouse/<rig>/robot/mode` | `RobotMode` | robot, on change and once a second |
 //! | `dexmouse/<rig>/robot/set-mode` | queryable: `?to=attached\|teleop\|hold` → JSON | robot |
-//! | `dexmouse/<rig>/camera/<name>` | `CameraFrame` | a `camera` agent (none ships yet; the recorder records the key) |
+//! | `dexmouse/<rig>/camera/<name>` | `CameraFrame` | the camera's agent `camera-<name>` (`dexmouse camera`, `dexmouse sim-camera`) |
 //! | `dexmouse/<rig>/health/<agent>` | `Health` | every agent, once a second |
 //! | `dexmouse/<rig>/presence/<agent>` | liveliness token, held while the agent is up | every agent |
 //! | `dexmouse/<rig>/clock/<agent>` | queryable: `ClockRequest` → `ClockReply` | every agent |
@@ -148,15 +148,26 @@ impl RigKeys {
     }
 }
 
-/// Which agent publishes `stream` (whose clock its stamps are on), for the streams this stack defines.
-pub fn publisher_of(stream: &str) -> Option<&str> {
+/// Which agent publishes `stream` (whose clock its stamps are on), for the streams this stack defines. A camera's
+/// frames come from its own agent, [`camera_agent`] (`camera/wrist` from `camera-wrist`).
+pub fn publisher_of(stream: &str) -> Option<std::borrow::Cow<'_, str>> {
+    use std::borrow::Cow;
     match stream {
-        "glove/state" => Some("edge"),
-        "wrist/pose" => Some("tracker"),
-        s if s.starts_with("camera/") => Some("camera"),
-        "glove/feedback" | "hand/command" | "hand/state" | "arm/state" | "robot/mode" => Some("robot"),
-        _ => stream.strip_prefix("health/"),
+        "glove/state" => Some(Cow::Borrowed("edge")),
+        "wrist/pose" => Some(Cow::Borrowed("tracker")),
+        s if s.starts_with("camera/") => {
+            let name = s["camera/".len()..].split('/').next().filter(|n| !n.is_empty())?;
+            Some(Cow::Owned(camera_agent(name)))
+        }
+        "glove/feedback" | "hand/command" | "hand/state" | "arm/state" | "robot/mode" => Some(Cow::Borrowed("robot")),
+        _ => stream.strip_prefix("health/").map(Cow::Borrowed),
     }
+}
+
+/// The agent's name of camera `name` (its health, clock, config and presence keys): `camera-<name>`, which the
+/// rig's access policy gives the camera role.
+pub fn camera_agent(name: &str) -> String {
+    format!("camera-{name}")
 }
 
 #[cfg(test)]
@@ -171,9 +182,10 @@ mod tests {
         assert_eq!(k.all(), "dexmouse/lab-1/**");
         assert_eq!(k.stream("dexmouse/lab-1/hand/state"), Some("hand/state"));
         assert_eq!(k.stream("dexmouse/lab-2/hand/state"), None);
-        assert_eq!(publisher_of("glove/state"), Some("edge"));
-        assert_eq!(publisher_of("health/recorder"), Some("recorder"));
-        assert_eq!(publisher_of("camera/left"), Some("camera"));
+        assert_eq!(publisher_of("glove/state").as_deref(), Some("edge"));
+        assert_eq!(publisher_of("health/recorder").as_deref(), Some("recorder"));
+        assert_eq!(publisher_of("camera/left").as_deref(), Some("camera-left"));
+        assert_eq!(publisher_of("camera/").as_deref(), None);
         assert_eq!(publisher_of("other/stream"), None);
         for bad in ["", "a/b", "a*", "with space", "x?y"] {
             assert!(RigKeys::new(bad).is_err(), "{bad:?}");

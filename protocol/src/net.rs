@@ -135,15 +135,26 @@ pub struct WristPose {
 }
 net_message!(WristPose, "dexmouse.WristPose");
 
-/// One compressed camera frame.
+/// One compressed camera frame, published by a `camera` agent.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CameraFrame {
-    /// Sequence and capture time.
+    /// The agent's sequence (a gap: frames lost after the agent) and the capture time on the agent's clock. For a
+    /// V4L2 camera that is the driver's timestamp (for UVC: when the driver began receiving the frame), brought from
+    /// `CLOCK_MONOTONIC` to the Unix clock; no latency correction is applied (the agent's configuration carries one,
+    /// which the recording keeps).
     pub header: Header,
     /// The camera's name (its frame id).
     pub camera: String,
     /// The compression (`jpeg`, `png`).
     pub format: String,
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// When the agent received the frame from the device (dequeued it), ns since the Unix epoch on its clock.
+    pub received_ns: u64,
+    /// The device's own frame counter (V4L2's `sequence`): a gap is frames the device or its driver dropped.
+    pub device_sequence: u64,
     /// The compressed image.
     pub data: Vec<u8>,
 }

@@ -1,9 +1,10 @@
-//! The recorder's own ROS 2 types beyond [`crate::ros2`]: agent health and the clock estimates it makes.
+//! The recorder's own ROS 2 types beyond [`crate::ros2`]: agent health, the clock estimates it makes, the robot's
+//! mode, and each camera frame's timing.
 
 use std::sync::LazyLock;
 
 use dexmouse_net::clock::ClockEstimate;
-use dexmouse_protocol::net::{Header, Health, LinkState, RobotMode};
+use dexmouse_protocol::net::{CameraFrame, Header, Health, LinkState, RobotMode};
 
 use crate::ros2::{CdrWriter, FORCE_FEEDBACK, write_header};
 
@@ -74,6 +75,40 @@ string reason
         )
     }),
 };
+
+/// `dexmouse_msgs/msg/CameraFrameTiming`: what a camera frame's `CompressedImage` has no field for, on the
+/// image's topic plus `/timing`.
+pub static CAMERA_FRAME_TIMING: OwnedSchema = OwnedSchema {
+    name: "dexmouse_msgs/msg/CameraFrameTiming",
+    text: LazyLock::new(|| {
+        with_header_deps(
+            "# A camera frame's times and counters, beside its sensor_msgs/CompressedImage on <topic>/timing.
+# stamp: the capture time, as the image's (for a V4L2 camera: the driver's timestamp; no latency correction).
+std_msgs/Header header
+# The camera agent's sequence number (a gap: frames lost after the agent).
+uint64 seq
+# When the camera agent received the frame from the device, ns since the Unix epoch on the agent's clock.
+uint64 received_ns
+# The device's own frame counter (V4L2 sequence): a gap is frames the device or its driver dropped.
+uint64 device_sequence
+uint32 width
+uint32 height
+",
+        )
+    }),
+};
+
+/// Encodes a camera frame's timing as [`CAMERA_FRAME_TIMING`].
+pub fn camera_frame_timing(f: &CameraFrame) -> Vec<u8> {
+    let mut w = CdrWriter::new();
+    write_header(&mut w, &f.header, &f.camera);
+    w.u64(f.header.seq);
+    w.u64(f.received_ns);
+    w.u64(f.device_sequence);
+    w.u32(f.width);
+    w.u32(f.height);
+    w.finish()
+}
 
 /// Encodes a [`RobotMode`] as [`ROBOT_MODE`].
 pub fn robot_mode(m: &RobotMode) -> Vec<u8> {

@@ -105,7 +105,7 @@ impl Translator {
     /// The records for one sample.
     pub fn translate(&self, s: &Sample) -> Vec<Record> {
         let stream = self.keys.stream(&s.key);
-        let source = stream.and_then(publisher_of).map(str::to_owned);
+        let source = stream.and_then(publisher_of).map(std::borrow::Cow::into_owned);
         let type_name =
             s.encoding.strip_prefix(dexmouse_protocol::net::ENCODING_PREFIX).and_then(|rest| rest.strip_prefix(';'));
         let topic = format!("/{}", s.key);
@@ -146,7 +146,16 @@ impl Translator {
             }),
             Some(CameraFrame::TYPE_NAME) => decode::<CameraFrame>(&s.payload).ok().map(|f| {
                 let data = ros2::compressed_image(&f.header, &f.camera, &f.format, &f.data);
-                vec![ros(ros2::COMPRESSED_IMAGE.into(), data, f.header, topic.clone())]
+                let timing = crate::dexmouse_msgs::camera_frame_timing(&f);
+                vec![
+                    ros(ros2::COMPRESSED_IMAGE.into(), data, f.header, topic.clone()),
+                    ros(
+                        SchemaRef::from(&crate::dexmouse_msgs::CAMERA_FRAME_TIMING),
+                        timing,
+                        f.header,
+                        format!("{topic}/timing"),
+                    ),
+                ]
             }),
             Some(ArmState::TYPE_NAME) => decode::<ArmState>(&s.payload).ok().map(|a| {
                 let names: Vec<&str> = a.joint_names.iter().map(String::as_str).collect();
