@@ -6,6 +6,7 @@
 mod arm_cli;
 mod camera_cli;
 mod demo;
+mod export_cli;
 mod pair_cli;
 mod rig_cli;
 
@@ -47,6 +48,8 @@ enum Command {
     Episode(EpisodeArgs),
     /// Recover a recording whose recorder died: a complete, indexed copy of everything readable.
     Recover(RecoverArgs),
+    /// Export a dataset for training: every stream resampled onto one timeline from its recorded times.
+    Export(export_cli::ExportArgs),
     /// Run the whole loop on this machine (simulated glove and hand) and print a summary.
     Demo(demo::DemoArgs),
     /// Switch the robot agent between attached, teleop and hold (or print its mode).
@@ -356,6 +359,7 @@ fn main() -> ExitCode {
         Command::Robot(args) => robot(args, &shutdown),
         Command::Record(args) => record(args, &shutdown),
         Command::Recover(args) => recover(args),
+        Command::Export(args) => export_cli::export(args),
         Command::Episode(args) => episode(args),
         Command::Mode(args) => arm_cli::mode(args),
         Command::Status(args) => rig_cli::status(args),

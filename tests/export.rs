@@ -1,0 +1,147 @@
+//! `dexmouse export --format zarr`: three demo episodes in one dataset (the second marked a failure, the third
+//! without a camera), exported and read back as diffusion policy reads a replay buffer (zarr 2, numcodecs,
+//! imagecodecs' JPEG codec), and checked row by row against the dataset's own MCAP files by an independent reader
+//! (`tests/read_zarr.py`): each row's action and hand state are the latest recorded at or before its time, its
+//! image the latest camera frame. Failures are exported only on request, an episode whose streams differ from the
+//! others' is skipped with the reason, the grid is exact, and an export never overwrites or leaves half a folder.
+
+mod common;
+
+use std::path::Path;
+
+use common::{TempDir, dexmouse, python, rig_alone};
+use serde_json::Value;
+
+fn export(dataset: &Path, out: &Path, extra: &[&str]) -> (bool, Value, String) {
+    let summary = out.with_extension("summary.json");
+    let o = dexmouse()
+        .arg("export")
+        .arg(dataset)
+        .args(["--format", "zarr", "-o"])
+        .arg(out)
+        .arg("--summary")
+        .arg(&summary)
+        .args(extra)
+        .output()
+        .unwrap();
+    let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    let json = std::fs::read(&summary).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or(Value::Null);
+    (o.status.success(), json, text)
+}
+
+fn read_zarr(out: &Path, dataset: &Path) -> Value {
+    let o = std::process::Command::new(python())
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_zarr.py"))
+        .arg(out)
+        .arg(dataset)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "the zarr reader failed (scripts/test.sh installs it): {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn mark_failure(dataset: &Path, episode: u64) {
+    let index = dataset.join("index.jsonl");
+    let lines: Vec<String> = std::fs::read_to_string(&index)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut e: Value = serde_json::from_str(l).unwrap();
+            if e["id"] == episode {
+                e["outcome"] = "failure".into();
+            }
+            e.to_string()
+        })
+        .collect();
+    std::fs::write(&index, lines.join("\n") + "\n").unwrap();
+}
+
+#[test]
+fn demo_episodes_export_to_a_replay_buffer_that_diffusion_policy_reads() {
+    let _alone = rig_alone();
+    let dir = TempDir::new("export");
+    let data = dir.path().join("data");
+    // Three runs of the demo into one dataset: episodes 1, 2 and 3.
+    for extra in [&[][..], &[][..], &["--no-camera"][..]] {
+        let o = dexmouse().args(["demo", "--seconds", "3", "--out"]).arg(&data).args(extra).output().unwrap();
+        assert!(o.status.success(), "demo failed: {}", String::from_utf8_lossy(&o.stderr));
+    }
+    mark_failure(&data, 2);
+
+    // By default failures stay out, and so does the episode without a camera (other streams than the first's).
+    let out = dir.path().join("default.zarr");
+    let (ok, s, text) = export(&data, &out, &[]);
+    assert!(ok, "{text}");
+    assert_eq!(s["exported"].as_array().unwrap().len(), 1, "{s}");
+    let skipped = s["skipped"].as_array().unwrap();
+    assert_eq!(skipped.len(), 1, "{s}");
+    assert_eq!(skipped[0][0], 3);
+    assert!(skipped[0][1].as_str().unwrap().contains("differ"), "{s}");
+    assert!(text.contains("skipped episode 3"), "{text}");
+
+    // With failures: episodes 1 and 2, read back and checked row by row.
+    let all = dir.path().join("all.zarr");
+    let (ok, s, text) = export(&data, &all, &["--outcome", "any", "--fps", "20"]);
+    assert!(ok, "{text}");
+    let exported = s["exported"].as_array().unwrap();
+    assert_eq!(exported.iter().map(|e| e["episode"].as_u64().unwrap()).collect::<Vec<_>>(), [1, 2]);
+    assert_eq!(exported[1]["outcome"], "failure");
+    for e in exported {
+        // 3 s of demo at 20 rows a second, less the edges where a stream had not started or had already stopped.
+        let rows = e["rows"].as_u64().unwrap();
+        assert!((40..=70).contains(&rows), "{e}");
+        let err = &e["resampling_error"];
+        // The latest sample at or before each row: at most one period of the stream behind (hand state 200 Hz,
+        // the camera 30 Hz), plus scheduling on a busy machine.
+        assert!(err["robot_hand_joint"]["p99_ms"].as_f64().unwrap() <= 20.0, "{e}");
+        assert!(err["camera_wrist"]["max_ms"].as_f64().unwrap() <= 150.0, "{e}");
+    }
+    let py = read_zarr(&all, &data);
+    let ends: Vec<u64> = py["episode_ends"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
+    let rows: Vec<u64> = exported.iter().map(|e| e["rows"].as_u64().unwrap()).collect();
+    assert_eq!(ends, [rows[0], rows[0] + rows[1]]);
+    let arrays = &py["arrays"];
+    assert_eq!(arrays["camera_wrist"]["shape"], serde_json::json!([ends[1], 240, 320, 3]), "{arrays}");
+    assert_eq!(arrays["camera_wrist"]["dtype"], "uint8");
+    assert_eq!(arrays["camera_wrist"]["compressor"], "imagecodecs_jpeg");
+    assert_eq!(arrays["action"]["shape"], serde_json::json!([ends[1], 8]), "blue-robin's 8 joints: {arrays}");
+    assert_eq!(arrays["robot_hand_joint"]["dtype"], "float32");
+    assert_eq!(arrays["timestamp"]["dtype"], "float64");
+    assert!(arrays["glove_joint"]["shape"][0] == ends[1], "{arrays}");
+    let checked = &py["checked"];
+    assert_eq!(checked["rows"], ends[1]);
+    assert_eq!(checked["action_mismatches"], 0, "{checked}");
+    assert_eq!(checked["state_mismatches"], 0, "{checked}");
+    assert!(checked["frames"].as_u64().unwrap() >= ends[1] / 5, "{checked}");
+    assert_eq!(checked["frame_mismatches"], 0, "{checked}");
+    // Rows 1/20 s apart within each episode (float64 seconds since the epoch: to a microsecond).
+    let step = &py["step_s"];
+    assert!(
+        (step["min"].as_f64().unwrap() - 0.05).abs() < 1e-6 && (step["max"].as_f64().unwrap() - 0.05).abs() < 1e-6,
+        "{step}"
+    );
+    let attrs = &py["attrs"];
+    assert_eq!(attrs["fps"], 20.0);
+    assert_eq!(attrs["episodes"][0]["task"], "demo");
+    assert_eq!(attrs["names"]["action"].as_array().unwrap().len(), 8, "{attrs}");
+
+    // Never over an existing folder; nothing half-written beside it; clear errors for a bad selection.
+    let (ok, _, text) = export(&data, &all, &["--outcome", "any"]);
+    assert!(!ok && text.contains("exists"), "{text}");
+    let (ok, _, text) = export(&data, &dir.path().join("none.zarr"), &["--episodes", "7"]);
+    assert!(!ok && text.contains("no episode 7"), "{text}");
+    let (ok, _, text) = export(&data, &dir.path().join("only-failures.zarr"), &["--outcome", "success"]);
+    assert!(!ok && text.contains("no episode of the dataset matches"), "{text}");
+    let (ok, _, text) = export(dir.path(), &dir.path().join("x.zarr"), &[]);
+    assert!(!ok && text.contains("not a dataset"), "{text}");
+    let leftovers: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().into_string().ok())
+        .filter(|n| n.contains("partial") || n == "none.zarr" || n == "only-failures.zarr" || n == "x.zarr")
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
