@@ -47,7 +47,7 @@ pub struct ExportArgs {
     #[arg(long, value_enum, default_value_t = OutcomeArg::NotFailed)]
     outcome: OutcomeArg,
     /// The longest any stream may go without a sample inside an episode (else the episode is skipped, with the
-    /// reason); by default three rows' time, or five of the stream's own periods if it is slower.
+    /// reason); by default the largest of three rows' time, five of the stream's median periods, and 50 ms.
     #[arg(long, value_name = "MS")]
     max_gap_ms: Option<f64>,
     /// Also write the summary as JSON here.

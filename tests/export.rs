@@ -90,10 +90,19 @@ fn demo_episodes_export_to_a_replay_buffer_that_diffusion_policy_reads() {
     let exported = s["exported"].as_array().unwrap();
     assert_eq!(exported.iter().map(|e| e["episode"].as_u64().unwrap()).collect::<Vec<_>>(), [1, 2]);
     assert_eq!(exported[1]["outcome"], "failure");
+    let durations: Vec<f64> = std::fs::read_to_string(data.join("index.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap()["duration_s"].as_f64().unwrap())
+        .collect();
     for e in exported {
-        // 3 s of demo at 20 rows a second, less the edges where a stream had not started or had already stopped.
-        let rows = e["rows"].as_u64().unwrap();
-        assert!((40..=70).contains(&rows), "{e}");
+        // The glove streams for the demo's 3 s at least (longer on a slow machine: it starts before the demo's
+        // timer and stops after the pipeline drains); the rows span where every stream has samples, within the
+        // episode.
+        let (rows, seconds) = (e["rows"].as_u64().unwrap(), e["seconds"].as_f64().unwrap());
+        let episode_s = durations[e["episode"].as_u64().unwrap() as usize - 1];
+        assert!(rows >= 55 && seconds <= episode_s, "{rows} rows over {seconds} s of a {episode_s} s episode: {e}");
+        assert_eq!(rows, (seconds * 20.0).round() as u64 + 1, "one row every 1/20 s: {e}");
         let err = &e["resampling_error"];
         // The latest sample at or before each row: at most one period of the stream behind (hand state 200 Hz,
         // the camera 30 Hz), plus scheduling on a busy machine.

@@ -6,7 +6,8 @@
 //! - its capture time on the agent's clock: for V4L2 the driver's timestamp (`CLOCK_MONOTONIC`; for UVC when the
 //!   driver started receiving the frame, not the exposure), brought to the Unix clock; **no latency correction is
 //!   applied**: the configured one ([`CameraConfig::latency_correction_ns`]) is part of the agent's description,
-//!   which the recorder writes into every episode, for the exporter to apply;
+//!   which the recorder writes into every episode (`config/camera-<name>`), for whoever uses the frames to apply
+//!   (`dexmouse export` takes the stamps as recorded);
 //! - its receive time (when the agent dequeued it) and the device's frame counter, whose gaps count the frames the
 //!   device or its driver dropped ([`DeviceGaps`]).
 //!
@@ -214,8 +215,9 @@ pub fn run(
                 }
             }
         }
-        counters.device_drops = gaps.dropped;
+        // A frame the device flagged as corrupted is a gap in the counter too: counted once, as corrupted.
         counters.corrupted = source.corrupted();
+        counters.device_drops = gaps.dropped.saturating_sub(counters.corrupted);
         scaffold.health(Instant::now(), LinkState::Up, || counters.to_pairs());
     };
     let mut stats = AgentStats::new(agent);

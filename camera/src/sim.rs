@@ -235,12 +235,12 @@ pub fn draw_scene(rgb: &mut [u8], width: u32, height: u32, joints: &[f32], slot:
             fill(rgb, w, h, bbox, [40, 50, 60], |x, y| distance_to_segment(x, y, (x0, y0, x1, y1)) <= half);
         }
     }
-    let block = (w / 40).max(1);
+    let block = (w / 40).clamp(1, h.max(1));
     for bit in 0..16 {
         let on = slot >> bit & 1 == 1;
         let x0 = (bit * block * 2) as f32;
         let colour = if on { [250, 250, 250] } else { [20, 20, 20] };
-        fill(rgb, w, h, (x0, (h - block) as f32, x0 + block as f32, h as f32), colour, |_, _| true);
+        fill(rgb, w, h, (x0, h.saturating_sub(block) as f32, x0 + block as f32, h as f32), colour, |_, _| true);
     }
 }
 

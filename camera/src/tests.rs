@@ -172,6 +172,15 @@ fn the_sim_camera_draws_the_object_and_the_fingers_close_toward_it() {
 }
 
 #[test]
+fn any_size_the_configuration_allows_draws() {
+    for (w, h) in [(1000u32, 16u32), (16, 1000), (16, 16), (4096, 16)] {
+        let mut rgb = vec![0; (w * h * 3) as usize];
+        draw_scene(&mut rgb, w, h, &[2.0; 20], u64::MAX);
+        assert!(encode_jpeg(&rgb, w, h, 50).is_ok(), "{w}x{h}");
+    }
+}
+
+#[test]
 fn bad_configurations_are_refused() {
     let keys = RigKeys::new("t").unwrap();
     assert!(CameraConfig { name: "wrist cam".into(), ..CameraConfig::new(keys.clone(), "x") }.validate().is_err());

@@ -169,6 +169,9 @@ impl V4l2Camera {
     /// Opens the device, sets MJPEG at the size and rate asked for, maps its buffers and starts streaming.
     pub fn open(config: &V4l2Config) -> Result<Self, CameraError> {
         let device = config.device.display().to_string();
+        if !(1..=240).contains(&config.fps) || config.width == 0 || config.height == 0 {
+            return Err(CameraError::Config(format!("{device}: a size of at least 1x1 and 1..=240 fps")));
+        }
         let fail =
             |what: &str, e: nix::Error| CameraError::Device { device: device.clone(), reason: format!("{what}: {e}") };
         let file =
@@ -216,8 +219,11 @@ impl V4l2Camera {
         };
         let count = sys::request_buffers(fd, config.buffers.max(2)).map_err(|e| fail("VIDIOC_REQBUFS", e))?;
         let mut buffers = Vec::with_capacity(count as usize);
+        // What the driver's stamps mean, as it says in each buffer's flags (timestamp type and source).
+        let mut flags_seen = 0;
         for index in 0..count {
             let b = sys::query_buffer(fd, index).map_err(|e| fail("VIDIOC_QUERYBUF", e))?;
+            flags_seen = b.flags & (BUF_FLAG_TIMESTAMP_MASK | BUF_FLAG_TSTAMP_SRC_MASK);
             buffers.push(sys::Mapped::new(fd, b.length as usize, b.offset()).map_err(|e| fail("mmap", e))?);
             sys::queue_buffer(fd, index).map_err(|e| fail("VIDIOC_QBUF", e))?;
         }
@@ -229,7 +235,7 @@ impl V4l2Camera {
             width: got.width,
             height: got.height,
             fps,
-            flags_seen: BUF_FLAG_TIMESTAMP_MONOTONIC | BUF_FLAG_TSTAMP_SRC_SOE,
+            flags_seen,
             corrupted: 0,
             odd_clock_logged: false,
         })
@@ -270,7 +276,7 @@ impl CameraSource for V4l2Camera {
                 timestamp_us: b.timestamp.tv_usec,
                 sequence: b.sequence,
             };
-            self.flags_seen = b.flags;
+            self.flags_seen = b.flags & (BUF_FLAG_TIMESTAMP_MASK | BUF_FLAG_TSTAMP_SRC_MASK);
             let converted = match self.buffers.get(b.index as usize) {
                 Some(mapped) => {
                     frame_from_buffer(meta, mapped.bytes(b.bytesused as usize), self.width, self.height, clocks)

@@ -156,7 +156,7 @@ pub fn jpeg_size(data: &[u8]) -> Option<(u32, u32)> {
         if (0xC0..=0xCF).contains(&marker) && !matches!(marker, 0xC4 | 0xC8 | 0xCC) {
             let h = u16::from_be_bytes([*data.get(i + 5)?, *data.get(i + 6)?]);
             let w = u16::from_be_bytes([*data.get(i + 7)?, *data.get(i + 8)?]);
-            return Some((u32::from(w), u32::from(h)));
+            return (w > 0 && h > 0).then_some((u32::from(w), u32::from(h)));
         }
         i += 2 + len;
     }

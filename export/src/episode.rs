@@ -62,7 +62,7 @@ impl Series {
         Ok(())
     }
 
-    /// Sorts by time, keeping the later of two samples of one time.
+    /// Sorts by time; samples of one time keep their order (so the latest-at-or-before pick takes the later).
     fn sort(&mut self) {
         let mut order: Vec<usize> = (0..self.times_ns.len()).collect();
         order.sort_by_key(|&i| (self.times_ns[i], i));
@@ -70,6 +70,11 @@ impl Series {
             order.into_iter().map(|i| (self.times_ns[i], std::mem::take(&mut self.values[i]))).unzip();
         (self.times_ns, self.values) = (t, v);
     }
+}
+
+/// Whether `name` is a camera's name as the camera agent accepts it: letters, digits, `-` and `_`.
+pub fn is_camera_name(name: &str) -> bool {
+    !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
 }
 
 /// Reads the episode in `path` of rig `rig`.
@@ -99,7 +104,9 @@ pub fn read(path: &Path, rig: &str) -> Result<Episode, ExportError> {
                 let names = ["x", "y", "z", "qx", "qy", "qz", "qw"].map(str::to_owned);
                 e.arm_tip.push(t, pose.to_vec(), &names).map_err(bad)?;
             }
-            s if s.starts_with("camera/") && !s.ends_with("/timing") => {
+            // `camera/<name>` with a name as the camera agent allows (`[A-Za-z0-9_-]+`, so nothing of it can leave
+            // the export's folder); `camera/<name>/timing` and anything else under `camera/` are not images.
+            s if s.strip_prefix("camera/").is_some_and(is_camera_name) => {
                 let name = &s["camera/".len()..];
                 let (format, jpeg) = cdr::compressed_image(&msg.data).map_err(|e| bad(e.to_string()))?;
                 if format != "jpeg" {

@@ -187,6 +187,9 @@ fn rows(
         }
     }
     let series = streams(e);
+    if let Some((key, _)) = series.iter().find(|(_, s)| s.values.first().is_some_and(Vec::is_empty)) {
+        return Err(format!("{key} has no values"));
+    }
     let mut all: Vec<(String, &[u64])> = series.iter().map(|(k, s)| ((*k).to_owned(), &s.times_ns[..])).collect();
     all.extend(e.cameras.iter().map(|(name, f)| (format!("camera_{name}"), &f.times_ns[..])));
     if let Some((key, _)) = all.iter().find(|(_, t)| t.is_empty()) {
@@ -291,7 +294,20 @@ pub fn export(config: &ExportConfig, mut progress: impl FnMut(Progress)) -> Resu
         let mut writer = ZarrWriter::create(&partial)?;
         let (mut exported, mut skipped) = (Vec::new(), Vec::new());
         for (k, entry) in chosen.iter().enumerate() {
-            let e = episode::read(&config.dataset.join(&entry.file), &entry.rig)?;
+            // An episode that does not read (a corrupt file, an image that is no JPEG) is skipped with the reason.
+            let e = match episode::read(&config.dataset.join(&entry.file), &entry.rig) {
+                Ok(e) => e,
+                Err(why) => {
+                    skipped.push((entry.id, why.to_string()));
+                    progress(Progress {
+                        done: k + 1,
+                        total: chosen.len(),
+                        rows: writer.rows(),
+                        elapsed_s: started.elapsed().as_secs_f64(),
+                    });
+                    continue;
+                }
+            };
             match rows(&e, config.fps, config.max_gap_ns) {
                 Ok((r, resampling_error, seconds)) => match writer.mismatch(&r) {
                     Some(why) => skipped.push((entry.id, why)),
@@ -336,8 +352,15 @@ pub fn export(config: &ExportConfig, mut progress: impl FnMut(Progress)) -> Resu
             return Err(e);
         }
     };
-    std::fs::rename(&partial, &config.out)
-        .map_err(|e| ExportError::Write { path: config.out.display().to_string(), reason: e.to_string() })?;
+    // Renamed only if nothing has appeared at `OUT` meanwhile (a plain rename would replace an empty folder).
+    use nix::fcntl::{AT_FDCWD, RenameFlags, renameat2};
+    if let Err(e) = renameat2(AT_FDCWD, &partial, AT_FDCWD, &config.out, RenameFlags::RENAME_NOREPLACE) {
+        let _ = std::fs::remove_dir_all(&partial);
+        return Err(ExportError::Write {
+            path: config.out.display().to_string(),
+            reason: format!("renaming the export into place: {e}"),
+        });
+    }
     let frames =
         exported.iter().map(|e| e.rows * e.resampling_error.keys().filter(|k| k.starts_with("camera_")).count()).sum();
     Ok(ExportSummary {

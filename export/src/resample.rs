@@ -72,8 +72,8 @@ fn summarise(errors_ns: &mut [u64]) -> Error {
     Error { p50_ms: at(0.5), p99_ms: at(0.99), max_ms: at(1.0) }
 }
 
-/// The longest a stream may go without a sample inside an exported span: three grid periods, or five of its own
-/// median periods if it is slower than the grid (a 30 Hz camera in a 100 Hz export), and never under 50 ms.
+/// The longest a stream may go without a sample inside an exported span: the largest of three grid periods, five of
+/// its own median periods (a 30 Hz camera in a 100 Hz export) and 50 ms.
 pub fn max_gap_ns(times_ns: &[u64], fps: f64) -> u64 {
     let mut periods: Vec<u64> = times_ns.windows(2).map(|w| w[1] - w[0]).collect();
     periods.sort_unstable();

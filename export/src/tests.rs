@@ -53,6 +53,9 @@ fn a_jpegs_size_is_read_from_its_frame_header() {
     j[27] = 0xC2; // progressive
     assert_eq!(jpeg_size(&j), Some((320, 240)));
     assert_eq!(jpeg_size(&j[..10]), None);
+    let mut no_height = j.clone();
+    no_height[31..33].copy_from_slice(&[0, 0]);
+    assert_eq!(jpeg_size(&no_height), None, "a frame of height 0 is no image to export");
     assert_eq!(jpeg_size(b"not a jpeg"), None);
 }
 
@@ -143,4 +146,14 @@ fn an_episode_is_resampled_onto_one_grid_or_refused_for_a_gap() {
 
     let empty = episode::Episode { hand_state: episode(1.0, (0.0, 0.0)).hand_state, ..Default::default() };
     assert_eq!(rows(&empty, 10.0, None).err().unwrap(), "it has no hand/command");
+}
+
+#[test]
+fn only_names_a_camera_agent_accepts_are_cameras() {
+    use super::episode::is_camera_name;
+    assert!(is_camera_name("wrist") && is_camera_name("cam_2-left"));
+    // Nothing that could leave the export's folder or split a zarr key, and not a camera's timing topic.
+    for bad in ["", "../x", "a/b", "wrist/timing", "..", "a b"] {
+        assert!(!is_camera_name(bad), "{bad:?}");
+    }
 }

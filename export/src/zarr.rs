@@ -9,8 +9,8 @@
 //! OUT/meta/episode_ends/.zarray  0          (E,) int64: each episode's end row (exclusive)
 //! ```
 //!
-//! Image chunks are written as episodes come, so memory holds one episode's low-dimensional rows, not the
-//! dataset's images; the low-dimensional arrays are written at [`ZarrWriter::finish`].
+//! Image chunks are written as episodes come, so memory holds the dataset's low-dimensional rows (a few hundred
+//! bytes a row) but no images; the low-dimensional arrays are written at [`ZarrWriter::finish`].
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

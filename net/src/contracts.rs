@@ -165,7 +165,8 @@ pub struct CameraDescription {
     /// What a frame's capture stamp means.
     pub stamp: String,
     /// The camera's calibrated latency, ns: how long before its capture stamp the exposure's middle was. Not
-    /// applied to the stamps: an exporter subtracts it.
+    /// applied to any stamp: it is recorded for whoever uses the frames (`dexmouse export` takes the stamps as
+    /// recorded).
     pub latency_correction_ns: i64,
     /// The software's version.
     pub version: String,
@@ -513,7 +514,7 @@ stat_names! { counters, counter, u64,
     CameraCounters {
         /// Frames published.
         frames,
-        /// Frames the device or its driver dropped (gaps in its frame counter).
+        /// Frames the device or its driver dropped (gaps in its frame counter, less the corrupted frames).
         device_drops,
         /// Frames the device marked as corrupted (not published).
         corrupted,

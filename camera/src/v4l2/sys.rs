@@ -1,7 +1,8 @@
 //! The kernel's V4L2 interface, as little of it as a streaming MJPEG capture needs: the structures of
 //! `linux/videodev2.h` (64-bit layout), the ioctls, and memory-mapped buffers, behind safe functions. The only
-//! unsafe code of the crate is here. The ioctl numbers encode the structures' sizes, so a wrong layout is refused by
-//! the kernel (`ENOTTY`); the unit tests pin the numbers to the kernel's.
+//! unsafe code of the crate is here. The ioctl numbers encode the structures' sizes, so a structure of the wrong size
+//! is refused by the kernel (`ENOTTY`); the unit tests pin the numbers to the kernel's, and the fields follow the
+//! header's order (a review checked each offset against `videodev2.h`).
 #![allow(unsafe_code)]
 
 use std::num::NonZeroUsize;
