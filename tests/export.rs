@@ -74,7 +74,9 @@ fn demo_episodes_export_to_a_replay_buffer_that_diffusion_policy_reads() {
 
     // By default failures stay out, and so does the episode without a camera (other streams than the first's).
     let out = dir.path().join("default.zarr");
-    let (ok, s, text) = export(&data, &out, &[]);
+    // The gap rule is unit-tested (export/src/tests.rs); here a busy machine's pauses (a camera slot or a glove
+    // frame late by a tenth of a second) must not change which episodes are exported.
+    let (ok, s, text) = export(&data, &out, &["--max-gap-ms", "2000"]);
     assert!(ok, "{text}");
     assert_eq!(s["exported"].as_array().unwrap().len(), 1, "{s}");
     let skipped = s["skipped"].as_array().unwrap();
@@ -85,7 +87,7 @@ fn demo_episodes_export_to_a_replay_buffer_that_diffusion_policy_reads() {
 
     // With failures: episodes 1 and 2, read back and checked row by row.
     let all = dir.path().join("all.zarr");
-    let (ok, s, text) = export(&data, &all, &["--outcome", "any", "--fps", "20"]);
+    let (ok, s, text) = export(&data, &all, &["--outcome", "any", "--fps", "20", "--max-gap-ms", "2000"]);
     assert!(ok, "{text}");
     let exported = s["exported"].as_array().unwrap();
     assert_eq!(exported.iter().map(|e| e["episode"].as_u64().unwrap()).collect::<Vec<_>>(), [1, 2]);

@@ -52,12 +52,14 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, RecorderError> 
     // Top-level records first: metadata (chunks are read below, message by message).
     let reader = LinearReader::new_with_options(&bytes, Options::IgnoreEndMagic.into())
         .map_err(|e| err(input, format!("not an MCAP file: {e}")))?;
+    let mut footer = false;
     for record in reader {
         match record {
             Ok(Record::Metadata(m)) => {
                 writer.write_metadata(&m).map_err(|e| err(output, e.to_string()))?;
                 out.metadata += 1;
             }
+            Ok(Record::Footer(_)) => footer = true,
             Ok(_) => {}
             Err(_) => break,
         }
@@ -77,6 +79,49 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, RecorderError> 
             }
         }
     }
+    // A writer killed between two writes leaves whole records and no footer: cut off all the same.
+    if out.stopped_at.is_none() && !footer {
+        out.stopped_at = Some("the end of the file, which has no footer (its writer never finished it)".into());
+    }
     writer.finish().map_err(|e| err(output, e.to_string()))?;
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::translate::Record;
+    use crate::writer::McapSink;
+
+    #[test]
+    fn a_file_that_ends_between_records_without_its_footer_is_reported_cut_off() {
+        let dir = std::env::temp_dir().join(format!("dexmouse-recover-unit-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (path, out) = (dir.join("e.mcap"), dir.join("r.mcap"));
+        let mut sink = McapSink::create(&path).unwrap();
+        let rec = |k: u64| Record {
+            topic: "/raw".into(),
+            schema: None,
+            message_encoding: "application/octet-stream".into(),
+            data: vec![k as u8; 16],
+            seq: Some(k),
+            stamp_ns: Some(k),
+            source: None,
+        };
+        for k in 0..10 {
+            sink.write(&rec(k), k, k).unwrap();
+        }
+        // Flushed whole: what a recorder killed between two flushes leaves.
+        sink.flush().unwrap();
+        let cut = std::fs::read(&path).unwrap();
+        sink.finish().unwrap();
+        let complete = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &cut).unwrap();
+        let r = recover(&path, &out).unwrap();
+        assert_eq!(r.messages, 10);
+        assert!(r.stopped_at.as_deref().is_some_and(|w| w.contains("no footer")), "{:?}", r.stopped_at);
+        std::fs::write(&path, &complete).unwrap();
+        assert_eq!(recover(&path, &out).unwrap().stopped_at, None, "a finished file is complete");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
