@@ -172,9 +172,11 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     let clocks = py["decoded"]["/dexmouse/demo/recorder/clock"].as_array().unwrap();
     let edge_rtt_ns = clocks.iter().filter(|c| c["agent"] == "edge").map(|c| c["rtt_ns"].as_i64().unwrap()).max();
     let error_ns = edge_rtt_ns.expect("the recorder recorded the edge's clock") / 2 + 100_000;
+    // The upper bound catches a correction gone wrong by far (a clock taken for another's), not a slow delivery: on
+    // a busy machine a sample reached the recorder 57 ms after its stamp (two CPU-bound processes beside the suite).
     for m in gloves {
         let lead_ns = m["log_time"].as_i64().unwrap() - m["publish_time"].as_i64().unwrap();
-        assert!((-error_ns..50_000_000).contains(&lead_ns), "publish time {lead_ns} ns before arrival (±{error_ns})");
+        assert!((-error_ns..500_000_000).contains(&lead_ns), "publish time {lead_ns} ns before arrival (±{error_ns})");
     }
 }
 
