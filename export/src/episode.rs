@@ -61,15 +61,15 @@ impl Series {
         self.values.push(value);
         Ok(())
     }
+}
 
-    /// Sorts by time; samples of one time keep their order (so the latest-at-or-before pick takes the later).
-    fn sort(&mut self) {
-        let mut order: Vec<usize> = (0..self.times_ns.len()).collect();
-        order.sort_by_key(|&i| (self.times_ns[i], i));
-        let (t, v): (Vec<u64>, Vec<Vec<f64>>) =
-            order.into_iter().map(|i| (self.times_ns[i], std::mem::take(&mut self.values[i]))).unzip();
-        (self.times_ns, self.values) = (t, v);
-    }
+/// Sorts `times_ns` and `values` (one per time) by time; samples of one time keep their order (so the
+/// latest-at-or-before pick takes the later).
+fn sort_by_time<T: Default>(times_ns: &mut Vec<u64>, values: &mut Vec<T>) {
+    let mut order: Vec<usize> = (0..times_ns.len()).collect();
+    order.sort_by_key(|&i| (times_ns[i], i));
+    let (t, v): (Vec<u64>, Vec<T>) = order.into_iter().map(|i| (times_ns[i], std::mem::take(&mut values[i]))).unzip();
+    (*times_ns, *values) = (t, v);
 }
 
 /// Whether `name` is a camera's name as the camera agent accepts it: letters, digits, `-` and `_`.
@@ -131,14 +131,10 @@ pub fn read(path: &Path, rig: &str) -> Result<Episode, ExportError> {
     for s in
         [&mut e.hand_state, &mut e.hand_command, &mut e.glove, &mut e.arm_state, &mut e.arm_command, &mut e.arm_tip]
     {
-        s.sort();
+        sort_by_time(&mut s.times_ns, &mut s.values);
     }
     for f in e.cameras.values_mut() {
-        let mut order: Vec<usize> = (0..f.times_ns.len()).collect();
-        order.sort_by_key(|&i| (f.times_ns[i], i));
-        let (t, j): (Vec<u64>, Vec<Vec<u8>>) =
-            order.into_iter().map(|i| (f.times_ns[i], std::mem::take(&mut f.jpegs[i]))).unzip();
-        (f.times_ns, f.jpegs) = (t, j);
+        sort_by_time(&mut f.times_ns, &mut f.jpegs);
     }
     Ok(e)
 }
