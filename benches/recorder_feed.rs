@@ -118,7 +118,7 @@ fn main() {
             faults: vec![],
         };
         let _ = hand_pub.put(&h);
-        if tick % 5 == 0 {
+        if tick.is_multiple_of(5) {
             let w = WristPose {
                 header: wrist_pub.next_header(now_ns),
                 frame_id: "vive_world".into(),

@@ -50,6 +50,8 @@ pub enum ModeArg {
     Teleop,
     /// Nothing follows.
     Hold,
+    /// The hand follows replayed commands (`dexmouse replay` switches to it itself).
+    Replay,
 }
 
 impl From<ModeArg> for dexmouse_protocol::net::Mode {
@@ -58,6 +60,7 @@ impl From<ModeArg> for dexmouse_protocol::net::Mode {
             ModeArg::Attached => Self::Attached,
             ModeArg::Teleop => Self::Teleop,
             ModeArg::Hold => Self::Hold,
+            ModeArg::Replay => Self::Replay,
         }
     }
 }

@@ -72,6 +72,12 @@ pub struct DemoArgs {
     /// 320x240, and the recording holds its frames).
     #[arg(long)]
     no_camera: bool,
+    /// The simulated cameras' size.
+    #[arg(long, value_name = "WxH", default_value = "320x240")]
+    camera_size: String,
+    /// Another simulated camera by this name (repeatable), recorded beside the first: for multi-camera datasets.
+    #[arg(long, value_name = "NAME")]
+    extra_camera: Vec<String>,
 }
 
 /// The demo's camera: its name, and so its agent's.
@@ -280,10 +286,10 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
             let entry = l.entry(rx.msg.agent.clone()).or_default();
             *entry = (entry.0 + 1, rx.msg.counters.clone(), rx.msg.header.stamp_ns);
         }
-        if let Ok(mut s) = seen_cb.lock() {
-            if !s.contains(&rx.msg.agent) {
-                s.push(rx.msg.agent);
-            }
+        if let Ok(mut s) = seen_cb.lock()
+            && !s.contains(&rx.msg.agent)
+        {
+            s.push(rx.msg.agent);
         }
     })?;
     let counter = |agent: &str, name: &str| {
@@ -322,26 +328,33 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let mut robot = spawn("robot", &[&robot_args[..], &common("robot", p_robot, &[p_rec])].concat(), &work)?;
     wait_healthy(&mut robot, &seen, startup, shutdown)?;
     // The camera watches the hand (its state, from the robot) before the glove starts moving it.
-    let camera = if args.no_camera {
-        None
+    let mut cameras = Vec::new();
+    let names = if args.no_camera {
+        Vec::new()
     } else {
+        [CAMERA.to_owned()].into_iter().chain(args.extra_camera.clone()).collect()
+    };
+    for name in names {
         let camera_args = [
             "sim-camera".into(),
             "--rig".into(),
             rig.clone(),
             "--name".into(),
-            CAMERA.into(),
+            name.clone(),
             "--size".into(),
-            "320x240".into(),
+            args.camera_size.clone(),
             "--fps".into(),
             "30".into(),
         ];
+        // An agent's name lives as long as the demo; the extra cameras' are few.
+        let agent: &'static str =
+            if name == CAMERA { CAMERA_AGENT } else { Box::leak(format!("camera-{name}").into_boxed_str()) };
         let p_camera = free_port()?;
         let mut camera =
-            spawn(CAMERA_AGENT, &[&camera_args[..], &common("camera", p_camera, &[p_rec, p_robot])].concat(), &work)?;
+            spawn(agent, &[&camera_args[..], &common("camera", p_camera, &[p_rec, p_robot])].concat(), &work)?;
         wait_healthy(&mut camera, &seen, startup, shutdown)?;
-        Some(camera)
-    };
+        cameras.push(camera);
+    }
     let mut glove_args = vec![
         "sim-glove".into(),
         "--link".into(),
@@ -387,7 +400,7 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
 
     // Stop in the data's direction, the recorder last so it sees everything the others sent.
     let stop = Duration::from_secs(10);
-    for mut agent in [tracker, camera].into_iter().flatten() {
+    for mut agent in tracker.into_iter().chain(cameras) {
         interrupt(&mut agent, stop)?;
         agents.push(agent);
     }

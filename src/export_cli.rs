@@ -9,6 +9,8 @@ use dexmouse_export::{ExportConfig, ExportSummary, OutcomeFilter};
 /// The formats an export writes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Format {
+    /// LeRobot's dataset v3.0: parquet tables, H.264 videos, meta/info.json and stats.json.
+    Lerobot,
     /// Diffusion policy's (and UMI's) zarr v2 replay buffer: `data/<key>` arrays, `meta/episode_ends`.
     Zarr,
 }
@@ -50,6 +52,12 @@ pub struct ExportArgs {
     /// reason); by default the largest of three rows' time, five of the stream's median periods, and 50 ms.
     #[arg(long, value_name = "MS")]
     max_gap_ms: Option<f64>,
+    /// LeRobot's videos: a keyframe every N frames (LeRobot's `g`; each episode also starts with one).
+    #[arg(long, value_name = "N", default_value_t = 2)]
+    video_gop: u32,
+    /// LeRobot's videos: H.264's quantiser for every frame, 0 (best) to 51 (about x264's CRF of the same number).
+    #[arg(long, value_name = "QP", default_value_t = 23)]
+    video_qp: u8,
     /// Also write the summary as JSON here.
     #[arg(long, value_name = "FILE")]
     summary: Option<PathBuf>,
@@ -101,8 +109,11 @@ fn print_summary(s: &ExportSummary) {
 
 /// `dexmouse export`.
 pub fn export(args: ExportArgs) -> anyhow::Result<()> {
-    let Format::Zarr = args.format;
     let config = ExportConfig {
+        format: match args.format {
+            Format::Lerobot => dexmouse_export::Format::LeRobot,
+            Format::Zarr => dexmouse_export::Format::Zarr,
+        },
         dataset: args.dataset.clone(),
         out: args.out.clone(),
         fps: args.fps,
@@ -114,16 +125,19 @@ pub fn export(args: ExportArgs) -> anyhow::Result<()> {
             OutcomeArg::Any => OutcomeFilter::Any,
         },
         max_gap_ns: args.max_gap_ms.map(|ms| (ms.max(0.0) * 1e6) as u64),
+        video_gop: args.video_gop,
+        video_qp: args.video_qp,
     };
     let terminal = std::io::stderr().is_terminal();
     let summary = dexmouse_export::export(&config, |p| {
         if terminal {
             let left = p.left_s();
             eprint!(
-                "\rexport: episode {} of {}, {} rows, {:.0} s left   ",
+                "\rexport: episode {} of {}, {} rows, {} frames, {:.0} s left   ",
                 p.done,
                 p.total,
                 p.rows,
+                p.frames,
                 if left.is_finite() { left } else { 0.0 }
             );
             if p.done == p.total {

@@ -8,6 +8,8 @@ mod camera_cli;
 mod demo;
 mod export_cli;
 mod pair_cli;
+mod plot_cli;
+mod replay_cli;
 mod rig_cli;
 
 use std::path::PathBuf;
@@ -50,6 +52,11 @@ enum Command {
     Recover(RecoverArgs),
     /// Export a dataset for training: every stream resampled onto one timeline from its recorded times.
     Export(export_cli::ExportArgs),
+    /// Plot an episode: each finger's operator and robot positions, force feedback, latency, camera frame times.
+    Plot(plot_cli::PlotArgs),
+    /// Send an episode's recorded hand commands back to a robot (replay mode: limits apply, from where it is; holds
+    /// at the end).
+    Replay(replay_cli::ReplayArgs),
     /// Run the whole loop on this machine (simulated glove and hand) and print a summary.
     Demo(demo::DemoArgs),
     /// Switch the robot agent between attached, teleop and hold (or print its mode).
@@ -360,6 +367,8 @@ fn main() -> ExitCode {
         Command::Record(args) => record(args, &shutdown),
         Command::Recover(args) => recover(args),
         Command::Export(args) => export_cli::export(args),
+        Command::Plot(args) => plot_cli::plot(args),
+        Command::Replay(args) => replay_cli::replay(args, &shutdown),
         Command::Episode(args) => episode(args),
         Command::Mode(args) => arm_cli::mode(args),
         Command::Status(args) => rig_cli::status(args),
@@ -371,9 +380,15 @@ fn main() -> ExitCode {
         Command::SimCamera(args) => camera_cli::sim_camera(args, &shutdown),
         Command::Fk(args) => arm_cli::fk(args),
         Command::Ik(args) => arm_cli::ik(args),
-        Command::Inspect(args) => {
-            dexmouse_recorder::inspect::inspect(&args.path).map(|r| print!("{r}")).map_err(anyhow::Error::from)
-        }
+        Command::Inspect(args) => dexmouse_recorder::inspect::inspect(&args.path)
+            .map(|r| print!("{r}"))
+            .map_err(anyhow::Error::from)
+            .map(|()| {
+                if args.path.is_file() {
+                    let png = args.path.with_extension("png");
+                    println!("plot it: dexmouse plot {} -o {}", args.path.display(), png.display());
+                }
+            }),
         Command::Demo(args) => demo::run(args, &shutdown),
     };
     match result {

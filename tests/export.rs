@@ -1,9 +1,15 @@
-//! `dexmouse export --format zarr`: three demo episodes in one dataset (the second marked a failure, the third
-//! without a camera), exported and read back as diffusion policy reads a replay buffer (zarr 2, numcodecs,
-//! imagecodecs' JPEG codec), and checked row by row against the dataset's own MCAP files by an independent reader
-//! (`tests/read_zarr.py`): each row's action and hand state are the latest recorded at or before its time, its
-//! image the latest camera frame. Failures are exported only on request, an episode whose streams differ from the
-//! others' is skipped with the reason, the grid is exact, and an export never overwrites or leaves half a folder.
+//! `dexmouse export`: three demo episodes in one dataset (the second marked a failure, the third without a
+//! camera), exported in both formats.
+//! - `--format zarr`, read back as diffusion policy reads a replay buffer (zarr 2, numcodecs, imagecodecs' JPEG
+//!   codec), and checked row by row against the dataset's own MCAP files by an independent reader
+//!   (`tests/read_zarr.py`): each row's action and hand state are the latest recorded at or before its time, its
+//!   image the latest camera frame.
+//! - `--format lerobot`, read back by `tests/read_lerobot.py` (pyarrow, pandas, PyAV) with LeRobot's loader checks:
+//!   types, indices, task text, every video frame decodable at from_timestamp + i/fps within 1e-4 s, statistics,
+//!   and each frame's PSNR against the recorded JPEG it encodes.
+//!
+//! Failures are exported only on request, an episode whose streams differ from the others' is skipped with the
+//! reason, the grid is exact, and an export never overwrites or leaves half a folder.
 
 mod common;
 
@@ -13,11 +19,15 @@ use common::{TempDir, dexmouse, python, rig_alone};
 use serde_json::Value;
 
 fn export(dataset: &Path, out: &Path, extra: &[&str]) -> (bool, Value, String) {
+    export_as("zarr", dataset, out, extra)
+}
+
+fn export_as(format: &str, dataset: &Path, out: &Path, extra: &[&str]) -> (bool, Value, String) {
     let summary = out.with_extension("summary.json");
     let o = dexmouse()
         .arg("export")
         .arg(dataset)
-        .args(["--format", "zarr", "-o"])
+        .args(["--format", format, "-o"])
         .arg(out)
         .arg("--summary")
         .arg(&summary)
@@ -27,6 +37,21 @@ fn export(dataset: &Path, out: &Path, extra: &[&str]) -> (bool, Value, String) {
     let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     let json = std::fs::read(&summary).ok().and_then(|b| serde_json::from_slice(&b).ok()).unwrap_or(Value::Null);
     (o.status.success(), json, text)
+}
+
+fn read_lerobot(out: &Path, zarr: &Path) -> Value {
+    let o = std::process::Command::new(python())
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_lerobot.py"))
+        .arg(out)
+        .arg(zarr)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "the LeRobot checks failed (scripts/test.sh installs pyarrow, pandas and av): {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
 }
 
 fn read_zarr(out: &Path, dataset: &Path) -> Value {
@@ -61,7 +86,7 @@ fn mark_failure(dataset: &Path, episode: u64) {
 }
 
 #[test]
-fn demo_episodes_export_to_a_replay_buffer_that_diffusion_policy_reads() {
+fn demo_episodes_export_to_a_replay_buffer_and_a_lerobot_dataset() {
     let _alone = rig_alone();
     let dir = TempDir::new("export");
     let data = dir.path().join("data");
@@ -140,6 +165,35 @@ fn demo_episodes_export_to_a_replay_buffer_that_diffusion_policy_reads() {
     assert_eq!(attrs["episodes"][0]["task"], "demo");
     assert_eq!(attrs["names"]["action"].as_array().unwrap().len(), 8, "{attrs}");
 
+    // The same episodes as a LeRobot dataset, at the same rate: the same rows, and video frames that are the
+    // replay buffer's (the recorded JPEGs) re-encoded.
+    let lerobot = dir.path().join("all-lerobot");
+    let (ok, ls, text) =
+        export_as("lerobot", &data, &lerobot, &["--outcome", "any", "--fps", "20", "--max-gap-ms", "2000"]);
+    assert!(ok, "{text}");
+    assert_eq!(ls["exported"], s["exported"], "both formats take the same episodes and rows");
+    assert_eq!(ls["frames"], ends[1], "one frame a row for the one camera: {ls}");
+    let py = read_lerobot(&lerobot, &all);
+    assert_eq!(py["info"]["total_episodes"], 2);
+    assert_eq!(py["info"]["total_frames"], ends[1]);
+    assert_eq!(py["info"]["fps"], 20);
+    assert_eq!(py["tasks"], serde_json::json!(["demo"]));
+    let episodes = py["episodes"].as_array().unwrap();
+    assert_eq!(episodes.iter().map(|e| e["length"].as_u64().unwrap()).collect::<Vec<_>>(), rows);
+    assert_eq!(episodes.iter().map(|e| e["source_episode"].as_u64().unwrap()).collect::<Vec<_>>(), [1, 2]);
+    assert_eq!(episodes[1]["outcome"], "failure");
+    let state = &py["info"]["features"]["observation.state"];
+    // The hand's 8 joints, then the glove's.
+    assert!(state["shape"][0].as_u64().unwrap() > 8, "{state}");
+    assert!(state["names"][0].as_str().unwrap().starts_with("hand."), "{state}");
+    let video = &py["videos"]["observation.images.wrist"];
+    assert_eq!(video["frames"], ends[1], "{video}");
+    assert_eq!(video["checked"], ends[1], "{video}");
+    let psnr = video["psnr_db"]["min"].as_f64().unwrap();
+    assert!(psnr > 30.0, "the video frames are the recorded ones: PSNR {psnr:.1} dB: {video}");
+    let (ok, _, text) = export_as("lerobot", &data, &dir.path().join("odd-rate"), &["--fps", "20.5"]);
+    assert!(!ok && text.contains("whole number"), "{text}");
+
     // Never over an existing folder; nothing half-written beside it; clear errors for a bad selection.
     let (ok, _, text) = export(&data, &all, &["--outcome", "any"]);
     assert!(!ok && text.contains("exists"), "{text}");
@@ -152,7 +206,9 @@ fn demo_episodes_export_to_a_replay_buffer_that_diffusion_policy_reads() {
     let leftovers: Vec<String> = std::fs::read_dir(dir.path())
         .unwrap()
         .filter_map(|e| e.ok()?.file_name().into_string().ok())
-        .filter(|n| n.contains("partial") || n == "none.zarr" || n == "only-failures.zarr" || n == "x.zarr")
+        .filter(|n| {
+            n.contains("partial") || ["none.zarr", "only-failures.zarr", "x.zarr", "odd-rate"].contains(&n.as_str())
+        })
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
 }

@@ -269,12 +269,12 @@ impl<P: Port> Bus<P> {
             }
             let now = Instant::now();
             if now >= deadline {
-                if let Some(Ok(p)) = self.decoder.poll_or_skip() {
-                    if let Some((err, params)) = p.status() {
-                        let n = params.len().min(data.len());
-                        data[..n].copy_from_slice(&params[..n]);
-                        return Ok((p.id, err, params.len()));
-                    }
+                if let Some(Ok(p)) = self.decoder.poll_or_skip()
+                    && let Some((err, params)) = p.status()
+                {
+                    let n = params.len().min(data.len());
+                    data[..n].copy_from_slice(&params[..n]);
+                    return Ok((p.id, err, params.len()));
                 }
                 return Err(BusError::Timeout { id: expect, waited: Duration::ZERO });
             }

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::ExportError;
-use crate::cdr;
+use dexmouse_recorder::cdr;
 
 /// A stream of vectors: one per sample, all of one length.
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -1,4 +1,4 @@
-//! From a recorded dataset to one a policy trains on: `dexmouse export DATASET --format zarr -o OUT`.
+//! From a recorded dataset to one a policy trains on: `dexmouse export DATASET --format lerobot|zarr -o OUT`.
 //!
 //! Each episode's streams are resampled onto one timeline at the export's rate from their recorded, clock-corrected
 //! times, never from a frame index ([`resample`]); an episode whose streams leave a gap in it is skipped, with the
@@ -8,11 +8,15 @@
 //!
 //! Keys: `robot_hand_joint` (the hand's measured joints), `glove_joint` (the operator's, from the glove), in
 //! teleoperation `arm_joint` and `arm_tip_pose`; `action` (the hand's command, then the arm's); `timestamp`;
-//! `camera_<name>` (T, H, W, 3). The format today is diffusion policy's zarr replay buffer ([`zarr`]).
+//! `camera_<name>` (T, H, W, 3). Two formats: LeRobot's dataset v3.0 ([`lerobot`]: `observation.state` is the
+//! measured hand's, the glove's and in teleoperation the arm's joints and tip, `action` the commands, each camera
+//! an H.264 video) and diffusion policy's zarr replay buffer ([`zarr`]).
 
-pub mod cdr;
+pub use dexmouse_recorder::cdr;
 pub mod episode;
+pub mod lerobot;
 pub mod resample;
+pub mod shape;
 pub mod zarr;
 
 use std::collections::BTreeMap;
@@ -23,8 +27,11 @@ use dexmouse_recorder::episode::{Dataset, EpisodeEntry, Outcome};
 use serde::Serialize;
 
 use episode::{Episode, Series};
+use lerobot::video::VideoConfig;
+use lerobot::{EpisodeInfo, LeRobotWriter};
 use resample::{Error, Grid, latest_at_or_before, longest_gap, max_gap_ns};
-use zarr::{EpisodeRows, ZarrWriter};
+use shape::{EpisodeRows, Shape};
+use zarr::ZarrWriter;
 
 /// Why an export failed.
 #[derive(Debug, thiserror::Error)]
@@ -83,9 +90,21 @@ impl OutcomeFilter {
     }
 }
 
+/// The dataset format written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Format {
+    /// LeRobot's dataset v3.0: parquet tables and H.264 videos.
+    #[default]
+    LeRobot,
+    /// Diffusion policy's zarr v2 replay buffer.
+    Zarr,
+}
+
 /// What to export.
 #[derive(Debug, Clone)]
 pub struct ExportConfig {
+    /// The format.
+    pub format: Format,
     /// The dataset folder (the recorder's `--out`).
     pub dataset: PathBuf,
     /// The export's folder, which must not exist.
@@ -99,6 +118,10 @@ pub struct ExportConfig {
     /// The longest a stream may go without a sample inside an episode's span (else the episode is skipped);
     /// `None`: [`resample::max_gap_ns`] of each stream.
     pub max_gap_ns: Option<u64>,
+    /// LeRobot's videos: a keyframe every this many frames (LeRobot's `g`, 2 by default).
+    pub video_gop: u32,
+    /// LeRobot's videos: H.264's quantiser for every frame, 0 (best) to 51.
+    pub video_qp: u8,
 }
 
 /// How an export is going, after each episode.
@@ -108,8 +131,10 @@ pub struct Progress {
     pub done: usize,
     /// See `done`.
     pub total: usize,
-    /// Rows (and frames per camera) written so far.
+    /// Rows written so far.
     pub rows: usize,
+    /// Camera frames written so far (all cameras; for LeRobot, decoded and encoded).
+    pub frames: usize,
     /// Seconds since the export started.
     pub elapsed_s: f64,
 }
@@ -248,6 +273,51 @@ fn rows(
     Ok((EpisodeRows { low_dim, times_ns, images }, errors, seconds))
 }
 
+/// The format's writer.
+enum Sink {
+    LeRobot(Box<LeRobotWriter>),
+    Zarr(ZarrWriter),
+}
+
+impl Sink {
+    fn rows(&self) -> usize {
+        match self {
+            Self::LeRobot(w) => w.rows(),
+            Self::Zarr(w) => w.rows(),
+        }
+    }
+
+    fn frames(&self) -> usize {
+        match self {
+            Self::LeRobot(w) => w.frames(),
+            Self::Zarr(w) => w.frames(),
+        }
+    }
+
+    /// Why `ep` cannot join the episodes before it, if it cannot.
+    fn refuse(&self, shape: Option<&Shape>, ep: &EpisodeRows<'_>) -> Option<String> {
+        let format = match self {
+            Self::LeRobot(_) => LeRobotWriter::refuse(ep),
+            Self::Zarr(_) => None,
+        };
+        format.or_else(|| shape.and_then(|s| s.mismatch(ep)))
+    }
+
+    fn add(&mut self, ep: EpisodeRows<'_>, info: EpisodeInfo<'_>) -> Result<(), ExportError> {
+        match self {
+            Self::LeRobot(w) => w.add(ep, info),
+            Self::Zarr(w) => w.add(ep),
+        }
+    }
+
+    fn finish(self, provenance: serde_json::Value) -> Result<(), ExportError> {
+        match self {
+            Self::LeRobot(w) => w.finish(provenance),
+            Self::Zarr(w) => w.finish(provenance),
+        }
+    }
+}
+
 fn size_on_disk(path: &Path) -> u64 {
     let Ok(entries) = std::fs::read_dir(path) else { return 0 };
     entries
@@ -265,6 +335,15 @@ pub fn export(config: &ExportConfig, mut progress: impl FnMut(Progress)) -> Resu
     if !(config.fps.is_finite() && (0.5..=1000.0).contains(&config.fps)) {
         return Err(ExportError::Refused(format!("--fps {} is not within 0.5..=1000", config.fps)));
     }
+    if config.format == Format::LeRobot && (config.fps.fract() != 0.0 || config.fps < 1.0) {
+        return Err(ExportError::Refused(format!("--fps {}: a LeRobot dataset's rate is a whole number", config.fps)));
+    }
+    if config.video_qp > 51 {
+        return Err(ExportError::Refused(format!("--video-qp {}: H.264's quantiser is 0 to 51", config.video_qp)));
+    }
+    if config.video_gop == 0 {
+        return Err(ExportError::Refused("--video-gop 0: a keyframe every 0 frames".into()));
+    }
     let dataset_err = |reason: String| ExportError::Dataset { path: config.dataset.display().to_string(), reason };
     if !config.dataset.join("index.jsonl").is_file() {
         return Err(dataset_err("not a dataset: it has no index.jsonl (the recorder's --out folder has one)".into()));
@@ -279,10 +358,10 @@ pub fn export(config: &ExportConfig, mut progress: impl FnMut(Progress)) -> Resu
         .filter(|e| config.episodes.as_ref().is_none_or(|ids| ids.contains(&e.id)))
         .filter(|e| config.outcome.admits(e.outcome))
         .collect();
-    if let Some(ids) = &config.episodes {
-        if let Some(missing) = ids.iter().find(|id| !dataset.entries().iter().any(|e| e.id == **id)) {
-            return Err(dataset_err(format!("it has no episode {missing}")));
-        }
+    if let Some(ids) = &config.episodes
+        && let Some(missing) = ids.iter().find(|id| !dataset.entries().iter().any(|e| e.id == **id))
+    {
+        return Err(dataset_err(format!("it has no episode {missing}")));
     }
     if chosen.is_empty() {
         return Err(ExportError::Refused("no episode of the dataset matches the selection".into()));
@@ -291,7 +370,14 @@ pub fn export(config: &ExportConfig, mut progress: impl FnMut(Progress)) -> Resu
     let partial = config.out.with_file_name(format!(".{name}.partial-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&partial);
     let result = (|| {
-        let mut writer = ZarrWriter::create(&partial)?;
+        let mut writer = match config.format {
+            Format::LeRobot => {
+                let video = VideoConfig { fps: config.fps as u32, gop: config.video_gop, qp: config.video_qp };
+                Sink::LeRobot(Box::new(LeRobotWriter::create(&partial, video)?))
+            }
+            Format::Zarr => Sink::Zarr(ZarrWriter::create(&partial)?),
+        };
+        let mut shape: Option<Shape> = None;
         let (mut exported, mut skipped) = (Vec::new(), Vec::new());
         for (k, entry) in chosen.iter().enumerate() {
             // An episode that does not read (a corrupt file, an image that is no JPEG) is skipped with the reason.
@@ -303,17 +389,24 @@ pub fn export(config: &ExportConfig, mut progress: impl FnMut(Progress)) -> Resu
                         done: k + 1,
                         total: chosen.len(),
                         rows: writer.rows(),
+                        frames: writer.frames(),
                         elapsed_s: started.elapsed().as_secs_f64(),
                     });
                     continue;
                 }
             };
             match rows(&e, config.fps, config.max_gap_ns) {
-                Ok((r, resampling_error, seconds)) => match writer.mismatch(&r) {
+                Ok((r, resampling_error, seconds)) => match writer.refuse(shape.as_ref(), &r) {
                     Some(why) => skipped.push((entry.id, why)),
                     None => {
                         let n = r.times_ns.len();
-                        writer.add(r)?;
+                        shape.get_or_insert_with(|| Shape::of(&r));
+                        let outcome = match entry.outcome {
+                            Some(Outcome::Success) => "success",
+                            Some(Outcome::Failure) => "failure",
+                            None => "",
+                        };
+                        writer.add(r, EpisodeInfo { task: &entry.task, outcome, source_episode: entry.id })?;
                         let (task, outcome) = (entry.task.clone(), entry.outcome);
                         exported.push(Exported {
                             episode: entry.id,
@@ -328,24 +421,26 @@ pub fn export(config: &ExportConfig, mut progress: impl FnMut(Progress)) -> Resu
                 Err(why) => skipped.push((entry.id, why)),
             }
             let elapsed_s = started.elapsed().as_secs_f64();
-            progress(Progress { done: k + 1, total: chosen.len(), rows: writer.rows(), elapsed_s });
+            let (rows, frames) = (writer.rows(), writer.frames());
+            progress(Progress { done: k + 1, total: chosen.len(), rows, frames, elapsed_s });
         }
         if exported.is_empty() {
             return Err(ExportError::Refused(format!("every episode was skipped: {skipped:?}")));
         }
-        let rows = writer.rows();
+        let (rows, frames) = (writer.rows(), writer.frames());
         let attrs = serde_json::json!({
             "source": concat!("dexmouse ", env!("CARGO_PKG_VERSION")),
             "dataset": config.dataset.display().to_string(),
             "fps": config.fps,
             "episodes": exported.iter().map(|e| serde_json::json!({
                 "episode": e.episode, "task": e.task, "outcome": e.outcome, "rows": e.rows,
+                "resampling_error": e.resampling_error,
             })).collect::<Vec<_>>(),
         });
         writer.finish(attrs)?;
-        Ok((exported, skipped, rows))
+        Ok((exported, skipped, rows, frames))
     })();
-    let (exported, skipped, rows) = match result {
+    let (exported, skipped, rows, frames) = match result {
         Ok(r) => r,
         Err(e) => {
             let _ = std::fs::remove_dir_all(&partial);
@@ -361,8 +456,6 @@ pub fn export(config: &ExportConfig, mut progress: impl FnMut(Progress)) -> Resu
             reason: format!("renaming the export into place: {e}"),
         });
     }
-    let frames =
-        exported.iter().map(|e| e.rows * e.resampling_error.keys().filter(|k| k.starts_with("camera_")).count()).sum();
     Ok(ExportSummary {
         out: config.out.display().to_string(),
         fps: config.fps,

@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 use serde_json::json;
 
 use crate::ExportError;
+use crate::shape::EpisodeRows;
 
 /// Rows of a low-dimensional chunk: about 1 MiB of float32 per chunk.
 fn chunk_rows(width: usize) -> usize {
@@ -42,20 +43,6 @@ pub struct ZarrWriter {
     timestamps: Vec<f64>,
     images: BTreeMap<String, Images>,
     episode_ends: Vec<i64>,
-}
-
-/// A camera's frames in row order: their width and height, and one JPEG per row.
-pub type CameraRows<'a> = ((u32, u32), Vec<&'a [u8]>);
-
-/// One episode's rows: for each low-dimensional key its rows (all of one width) and names, the grid's times (ns),
-/// and for each camera key its frames' JPEGs in row order with their size.
-pub struct EpisodeRows<'a> {
-    /// Low-dimensional arrays: key → (names, rows).
-    pub low_dim: BTreeMap<String, (Vec<String>, Vec<Vec<f64>>)>,
-    /// Each row's time, ns since the Unix epoch.
-    pub times_ns: Vec<u64>,
-    /// Cameras: key → (width and height, one JPEG per row).
-    pub images: BTreeMap<String, CameraRows<'a>>,
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), ExportError> {
@@ -114,38 +101,14 @@ impl ZarrWriter {
         self.timestamps.len()
     }
 
-    /// Why `ep` cannot join the episodes before it (other keys, widths or image sizes), if it cannot.
-    pub fn mismatch(&self, ep: &EpisodeRows<'_>) -> Option<String> {
-        if self.episode_ends.is_empty() {
-            return None;
-        }
-        let keys: Vec<&String> = ep.low_dim.keys().chain(ep.images.keys()).collect();
-        let mine: Vec<&String> = self.low_dim.keys().chain(self.images.keys()).collect();
-        if keys != mine {
-            return Some(format!("its streams {keys:?} differ from the earlier episodes' {mine:?}"));
-        }
-        for (k, (_, rows)) in &ep.low_dim {
-            let width = rows.first().map_or(0, Vec::len);
-            if self.low_dim[k].width != width {
-                return Some(format!("{k} has {width} values, the earlier episodes' {}", self.low_dim[k].width));
-            }
-        }
-        for (k, (size, _)) in &ep.images {
-            if self.images[k].size != *size {
-                return Some(format!(
-                    "{k} is {}x{}, the earlier episodes' {}x{}",
-                    size.0, size.1, self.images[k].size.0, self.images[k].size.1
-                ));
-            }
-        }
-        None
+    /// Camera frames so far (all cameras).
+    pub fn frames(&self) -> usize {
+        self.images.values().map(|i| i.frames).sum()
     }
 
-    /// Appends an episode (check [`ZarrWriter::mismatch`] first); its frames are written now.
+    /// Appends an episode (of the first one's [`Shape`](crate::shape::Shape): the caller checks); its frames
+    /// are written now.
     pub fn add(&mut self, ep: EpisodeRows<'_>) -> Result<(), ExportError> {
-        if let Some(why) = self.mismatch(&ep) {
-            return Err(ExportError::Write { path: self.root.display().to_string(), reason: why });
-        }
         let first_row = self.rows();
         for (key, (size, jpegs)) in &ep.images {
             let dir = self.root.join("data").join(key);

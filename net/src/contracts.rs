@@ -405,7 +405,7 @@ stat_names! { latency, latency_summary, LatencySummary,
 }
 
 stat_names! { counters, counter, u64,
-    /// The robot agent's hand-loop counters (stats file; the first nine are also its health report's).
+    /// The robot agent's hand-loop counters (stats file and health report).
     RobotCounters {
         /// Glove samples taken from the queue.
         glove_samples,
@@ -425,7 +425,11 @@ stat_names! { counters, counter, u64,
         holds,
         /// Joint faults the hand reported.
         joint_faults,
-        /// Glove samples that did not decode.
+        /// Replayed commands sent to the hand (replay mode).
+        replay_commands,
+        /// Replayed commands ignored (outside replay mode, or of the wrong length).
+        replay_ignored,
+        /// Glove samples (and replayed commands) that did not decode.
         glove_decode_errors,
         /// Targets clamped to the joint limits.
         targets_clamped,

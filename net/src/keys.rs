@@ -122,6 +122,11 @@ impl RigKeys {
         self.key("arm/state")
     }
 
+    /// Recorded hand commands sent back by `dexmouse replay`.
+    pub fn replay_command(&self) -> String {
+        self.key("replay/command")
+    }
+
     /// The robot agent's mode, published on change and once a second.
     pub fn robot_mode(&self) -> String {
         self.key("robot/mode")

@@ -181,18 +181,22 @@ pub enum Mode {
     Teleop,
     /// Nothing follows: the hand holds its last targets, the arm decelerates to a stop and holds.
     Hold,
+    /// The hand follows recorded commands ([`ReplayCommand`], from `dexmouse replay`) through its limits instead of
+    /// the glove, blending from where it is; it holds when they stop. The arm holds; the glove renders no force.
+    Replay,
 }
 
 impl Mode {
     /// Every mode.
-    pub const ALL: [Mode; 3] = [Mode::Attached, Mode::Teleop, Mode::Hold];
+    pub const ALL: [Mode; 4] = [Mode::Attached, Mode::Teleop, Mode::Hold, Mode::Replay];
 
-    /// The mode's name on the command line and in replies (`attached`, `teleop`, `hold`).
+    /// The mode's name on the command line and in replies (`attached`, `teleop`, `hold`, `replay`).
     pub fn name(self) -> &'static str {
         match self {
             Mode::Attached => "attached",
             Mode::Teleop => "teleop",
             Mode::Hold => "hold",
+            Mode::Replay => "replay",
         }
     }
 
@@ -202,6 +206,7 @@ impl Mode {
             "attached" => Some(Mode::Attached),
             "teleop" | "teleoperation" => Some(Mode::Teleop),
             "hold" => Some(Mode::Hold),
+            "replay" => Some(Mode::Replay),
             _ => None,
         }
     }
@@ -218,6 +223,19 @@ pub struct RobotMode {
     pub reason: String,
 }
 net_message!(RobotMode, "dexmouse.RobotMode");
+
+/// One recorded hand command sent back to the robot by `dexmouse replay`; the robot agent follows it in
+/// [`Mode::Replay`] only, through the hand's safety limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplayCommand {
+    /// Sequence and the time it was sent.
+    pub header: Header,
+    /// The recorded command's time, ns since the Unix epoch (the recording's publish time).
+    pub recorded_ns: u64,
+    /// Joint targets in the hand profile's joint order, in radians.
+    pub targets_rad: Vec<f32>,
+}
+net_message!(ReplayCommand, "dexmouse.ReplayCommand");
 
 /// The arm's state at the agent's state rate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -63,10 +63,10 @@ impl Pty {
 
 impl Drop for Pty {
     fn drop(&mut self) {
-        if let Some(link) = &self.link {
-            if std::fs::read_link(link).is_ok_and(|target| target == self.slave_path) {
-                let _ = std::fs::remove_file(link);
-            }
+        if let Some(link) = &self.link
+            && std::fs::read_link(link).is_ok_and(|target| target == self.slave_path)
+        {
+            let _ = std::fs::remove_file(link);
         }
     }
 }

@@ -20,6 +20,7 @@
 //! - [`writer`]: one MCAP file. [`episode`]: the dataset folder and its index.
 //! - [`control`]: episode commands. [`read`], [`recover`], [`inspect`]: reading recordings back.
 
+pub mod cdr;
 pub mod control;
 pub mod dexmouse_msgs;
 pub mod episode;
@@ -168,10 +169,11 @@ pub fn run(
         std::thread::spawn(move || {
             let mut have_names = false;
             loop {
-                if let Ok(e) = probe_all(&session, &keys, 5, Duration::from_millis(200)) {
-                    if !e.is_empty() && probe_tx.send(Probe::Clocks(e)).is_err() {
-                        break;
-                    }
+                if let Ok(e) = probe_all(&session, &keys, 5, Duration::from_millis(200))
+                    && !e.is_empty()
+                    && probe_tx.send(Probe::Clocks(e)).is_err()
+                {
+                    break;
                 }
                 if !have_names {
                     let info = query_all(&session, &keys.hand_info(), Duration::from_millis(200)).unwrap_or_default();

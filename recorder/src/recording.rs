@@ -253,10 +253,10 @@ impl Recorder<'_> {
         for (key, json) in configs {
             let agent = key.strip_prefix(&prefix).unwrap_or(&key).to_owned();
             if c.described.insert(agent.clone()) {
-                if let Err(e) = AgentDescription::decode(&agent, &json) {
-                    if self.misdescribed.insert(agent.clone()) {
-                        tracing::warn!("{key} is not a description of the {agent} (recorded as it is): {e}");
-                    }
+                if let Err(e) = AgentDescription::decode(&agent, &json)
+                    && self.misdescribed.insert(agent.clone())
+                {
+                    tracing::warn!("{key} is not a description of the {agent} (recorded as it is): {e}");
                 }
                 let entry = BTreeMap::from([("json".to_owned(), String::from_utf8_lossy(&json).into_owned())]);
                 c.sink.metadata(&format!("config/{agent}"), entry)?;
@@ -286,6 +286,7 @@ impl Recorder<'_> {
                 match m.mode {
                     Mode::Attached => self.live_mode = Some("attached".into()),
                     Mode::Teleop => self.live_mode = Some("teleoperation".into()),
+                    Mode::Replay => self.live_mode = Some("replay".into()),
                     // Holding says nothing about how the data is being collected.
                     Mode::Hold => {}
                 }
@@ -296,18 +297,18 @@ impl Recorder<'_> {
             return Ok(());
         }
         // An agent seen for the first time in this episode: record how it is configured.
-        if let Some(agent) = self.config.keys.stream(&s.key).and_then(|st| st.strip_prefix("health/")) {
-            if self.current.as_ref().is_some_and(|c| !c.described.contains(agent)) {
-                let answers = query_all(self.session, &self.config.keys.config(agent), Duration::from_millis(300))
-                    .unwrap_or_default();
-                if answers.is_empty() {
-                    // Not every publisher describes itself; do not ask again in this episode.
-                    if let Some(c) = self.current.as_mut() {
-                        c.described.insert(agent.to_owned());
-                    }
+        if let Some(agent) = self.config.keys.stream(&s.key).and_then(|st| st.strip_prefix("health/"))
+            && self.current.as_ref().is_some_and(|c| !c.described.contains(agent))
+        {
+            let answers = query_all(self.session, &self.config.keys.config(agent), Duration::from_millis(300))
+                .unwrap_or_default();
+            if answers.is_empty() {
+                // Not every publisher describes itself; do not ask again in this episode.
+                if let Some(c) = self.current.as_mut() {
+                    c.described.insert(agent.to_owned());
                 }
-                self.describe(answers)?;
             }
+            self.describe(answers)?;
         }
         // The hand's joint names are needed before its first JointState: ask the robot (at most once a second).
         let is_hand = self.config.keys.stream(&s.key).is_some_and(|st| st.starts_with("hand/"));

@@ -144,11 +144,11 @@ impl McapSink {
         let channel_id = ch.id;
         let stream = self.streams.entry(rec.topic.clone()).or_default();
         stream.count += 1;
-        if let Some(seq) = rec.seq {
-            if let Some(last) = self.last_seq.insert(rec.topic.clone(), seq) {
-                // A source that restarted counts from 0 again: not a gap.
-                stream.gaps += seq.saturating_sub(last).saturating_sub(1);
-            }
+        if let Some(seq) = rec.seq
+            && let Some(last) = self.last_seq.insert(rec.topic.clone(), seq)
+        {
+            // A source that restarted counts from 0 again: not a gap.
+            stream.gaps += seq.saturating_sub(last).saturating_sub(1);
         }
         let mh = MessageHeader { channel_id, sequence, log_time: log_time_ns, publish_time: publish_time_ns };
         self.writer.write_to_known_channel(&mh, &rec.data).map_err(|e| self.err("writing", e))?;

@@ -6,12 +6,12 @@
 //!
 //! | role | publishes | subscribes to | answers | may ask |
 //! |---|---|---|---|---|
-//! | edge | glove state | glove feedback | | mode switch and stop, episode control |
-//! | robot | glove feedback, hand command and state, arm state, mode | glove state, wrist pose | mode switch, hand info | |
+//! | edge | glove state, replayed commands | glove feedback | | mode switch and stop, episode control |
+//! | robot | glove feedback, hand command and state, arm state, mode | glove state, wrist pose, replayed commands | mode switch, hand info | |
 //! | tracker | wrist pose | | | |
 //! | recorder | | everything of the rig | episode control | hand info |
 //! | camera | camera frames | hand state | | |
-//! | console | | everything of the rig | | mode switch and stop, episode control, hand info |
+//! | console | replayed commands | everything of the rig | | mode switch and stop, episode control, hand info |
 //! | router | everything (it relays for the others, which its own policy filters) | | | |
 //!
 //! Besides, every role publishes its own health and answers its own clock and configuration queries
@@ -88,11 +88,12 @@ impl Role {
     /// The streams (relative to `dexmouse/<rig>/`) this role publishes.
     fn publishes(self) -> &'static [&'static str] {
         match self {
-            Role::Edge => &["glove/state"],
+            Role::Edge => &["glove/state", "replay/command"],
             Role::Robot => &["glove/feedback", "hand/command", "hand/state", "arm/state", "robot/mode"],
             Role::Tracker => &["wrist/pose"],
             Role::Camera => &["camera/*"],
-            Role::Recorder | Role::Console => &[],
+            Role::Console => &["replay/command"],
+            Role::Recorder => &[],
             Role::Router => &["**"],
         }
     }
@@ -101,7 +102,7 @@ impl Role {
     fn subscribes(self) -> &'static [&'static str] {
         match self {
             Role::Edge => &["glove/feedback"],
-            Role::Robot => &["glove/state", "wrist/pose"],
+            Role::Robot => &["glove/state", "wrist/pose", "replay/command"],
             Role::Camera => &["hand/state"],
             Role::Recorder | Role::Console | Role::Router => &["**"],
             Role::Tracker => &[],
@@ -261,6 +262,12 @@ mod tests {
             }
             assert_eq!(can("wrist/pose"), matches!(role, Role::Tracker | Role::Router), "{role:?}");
             assert_eq!(can("camera/wrist"), matches!(role, Role::Camera | Role::Router), "{role:?}");
+            // Recorded commands are sent back from the operator's machines; only the robot takes them.
+            let operator = matches!(role, Role::Edge | Role::Console | Role::Router);
+            assert_eq!(can("replay/command"), operator, "{role:?}");
+            let takes = allows(&p, role, "egress", "put", &k("replay/command"));
+            let should = matches!(role, Role::Robot | Role::Recorder | Role::Console | Role::Router);
+            assert_eq!(takes, should, "{role:?} is sent replayed commands");
             // Its own health only.
             if role != Role::Router {
                 assert!(can(&format!("health/{}", role.agent_keys()[0].trim_end_matches("$*"))), "{role:?}");

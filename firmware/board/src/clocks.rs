@@ -87,7 +87,7 @@ impl ClockTree {
 
     /// Checks the factors' ranges and every frequency against the chip's limits.
     pub const fn validate(&self) -> Result<(), ClockError> {
-        if self.pllm < 2 || self.pllm > 63 || self.source_hz % self.pllm != 0 {
+        if self.pllm < 2 || self.pllm > 63 || !self.source_hz.is_multiple_of(self.pllm) {
             return Err(ClockError::Factor("PLLM"));
         }
         if self.plln < 50 || self.plln > 432 {

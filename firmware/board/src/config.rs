@@ -95,7 +95,7 @@ pub const fn link_fits(rate_hz: u16, baud_hz: u32) -> bool {
 /// The time driver's prescaler for [`TICK_HZ`] from a timer clock, if it divides exactly (embassy-stm32 0.4's
 /// time driver writes `timer_clock / tick − 1` into PSC and would run slow or fast otherwise).
 pub const fn tick_prescaler(timer_clock_hz: u32) -> Option<u16> {
-    if timer_clock_hz % TICK_HZ != 0 || timer_clock_hz / TICK_HZ == 0 || timer_clock_hz / TICK_HZ > 0x1_0000 {
+    if !timer_clock_hz.is_multiple_of(TICK_HZ) || timer_clock_hz / TICK_HZ == 0 || timer_clock_hz / TICK_HZ > 0x1_0000 {
         return None;
     }
     Some((timer_clock_hz / TICK_HZ - 1) as u16)

@@ -299,10 +299,11 @@ impl SimGlove {
             }
             push_frame(&GloveMessage::State(state), out);
             self.stats.state_frames += 1;
-            if let Some(n) = self.cfg.garbage_every_frames {
-                if n > 0 && self.stats.state_frames % u64::from(n) == 0 {
-                    self.inject_garbage(out);
-                }
+            if let Some(n) = self.cfg.garbage_every_frames
+                && n > 0
+                && self.stats.state_frames.is_multiple_of(u64::from(n))
+            {
+                self.inject_garbage(out);
             }
         }
     }

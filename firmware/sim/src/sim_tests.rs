@@ -20,10 +20,10 @@ fn states(bytes: &[u8], dec: &mut FrameDecoder) -> Vec<GloveState> {
     while !rest.is_empty() {
         let (used, frame) = dec.push(rest);
         rest = &rest[used..];
-        if let Some(Ok(p)) = frame {
-            if let Ok(GloveMessage::State(s)) = decode::<GloveMessage>(p) {
-                out.push(s);
-            }
+        if let Some(Ok(p)) = frame
+            && let Ok(GloveMessage::State(s)) = decode::<GloveMessage>(p)
+        {
+            out.push(s);
         }
     }
     out

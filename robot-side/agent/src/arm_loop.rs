@@ -169,7 +169,7 @@ impl<D: ArmDriver> ArmLoop<D> {
                 self.teleop.resync(&q, &v);
             }
         }
-        if self.counters.cycles % self.state_every == 0 {
+        if self.counters.cycles.is_multiple_of(self.state_every) {
             out.arm_state(self.report());
         }
     }

@@ -56,11 +56,11 @@ fn run<D: ArmDriver>(
 ) -> Duration {
     let mut now = from;
     for _ in 0..cycles {
-        if let Some((x0, speed)) = tracker {
-            if now.as_millis() % 10 == 0 {
-                let seq = now.as_millis() as u64 / 10;
-                *latest = Some((now, pose(seq, x0 + speed * now.as_secs_f64())));
-            }
+        if let Some((x0, speed)) = tracker
+            && now.as_millis().is_multiple_of(10)
+        {
+            let seq = now.as_millis() as u64 / 10;
+            *latest = Some((now, pose(seq, x0 + speed * now.as_secs_f64())));
         }
         l.step(now, latest.as_ref().map(|(at, p)| (*at, p)), out);
         now += ms(1);

@@ -1,5 +1,5 @@
-//! The hand loop as a state machine: glove frames, mode changes and ticks go in with `now`; hand commands,
-//! force feedback, hand states and log-once notices come out through [`HandOutputs`].
+//! The hand loop as a state machine: glove frames, replayed commands, mode changes and ticks go in with `now`; hand
+//! commands, force feedback, hand states and log-once notices come out through [`HandOutputs`].
 //!
 //! It owns the hand (behind [`SafetyLimits`]) because the [`HandDriver`] trait already takes time as an input, so
 //! a simulated hand makes the whole loop deterministic. It reads no clock and does no network I/O: the runner in
@@ -27,10 +27,22 @@ pub struct HandLoopConfig {
     pub period: Duration,
 }
 
+/// What a hand command follows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CommandSource<'a> {
+    /// A glove frame (attached and teleop).
+    Glove(&'a GloveSample),
+    /// A replayed command (replay), recorded at this time, ns since the Unix epoch.
+    Replay {
+        /// The recorded command's time.
+        recorded_ns: u64,
+    },
+}
+
 /// Where the loop's results go. The runner publishes them; tests collect them.
 pub trait HandOutputs {
-    /// The targets sent to the hand for `glove`'s frame (after the safety limits accepted the command).
-    fn hand_command(&mut self, glove: &GloveSample, targets_rad: &[f32]);
+    /// The targets sent to the hand for `source` (after the safety limits accepted the command).
+    fn hand_command(&mut self, source: CommandSource<'_>, targets_rad: &[f32]);
     /// Force feedback for `glove`'s frame: where the robot's fingers are, in the glove's ticks.
     fn feedback(&mut self, glove: &GloveSample, robot_position_ticks: [Option<i32>; ACTUATOR_COUNT]);
     /// A reading of the hand at the tick's rate; `holding` while the hand does not follow the glove.
@@ -61,6 +73,20 @@ pub enum Notice {
     },
     /// The first reading with faulted joints (later ones are only counted).
     HandFaults(Vec<JointFault>),
+    /// In replay, no replayed command for `after`: the hand holds where it is.
+    ReplayStale {
+        /// The stale threshold.
+        after: Duration,
+    },
+    /// The first replayed command outside replay mode (later ones are only counted): ignored.
+    ReplayIgnored(Mode),
+    /// A replayed command whose length is not the hand's joint count (later ones are only counted): ignored.
+    ReplayWrongLength {
+        /// Its targets.
+        got: usize,
+        /// The hand's joints.
+        want: usize,
+    },
 }
 
 impl std::fmt::Display for Notice {
@@ -73,6 +99,20 @@ impl std::fmt::Display for Notice {
             Notice::GloveBack => f.write_str("glove state is back: following the glove again"),
             Notice::HandFailed { during, error } => {
                 write!(f, "hand {during} failed: {error} (further failures are only counted)")
+            }
+            Notice::ReplayStale { after } => {
+                write!(f, "no replayed command for {} ms: holding the hand where it is", after.as_millis())
+            }
+            Notice::ReplayIgnored(mode) => write!(
+                f,
+                "a replayed command in {} mode: ignored (replay needs `dexmouse mode replay`; further ones only counted)",
+                mode.name()
+            ),
+            Notice::ReplayWrongLength { got, want } => {
+                write!(
+                    f,
+                    "a replayed command of {got} joints for a hand of {want}: ignored (further ones only counted)"
+                )
             }
             Notice::HandFaults(faults) => {
                 let list: Vec<String> = faults.iter().map(|j| format!("joint {} ({})", j.joint, j.reason)).collect();
@@ -105,6 +145,10 @@ pub struct HandCounters {
     pub holds: u64,
     /// Faulted joints, summed over readings.
     pub joint_faults: u64,
+    /// Replayed commands sent to the hand.
+    pub replay_commands: u64,
+    /// Replayed commands ignored (outside replay mode, or of the wrong length).
+    pub replay_ignored: u64,
 }
 
 /// The longest step one glove frame advances a blend: a pause in the glove's stream (a stalled process, a USB
@@ -152,6 +196,10 @@ pub struct HandLoop<H: HandDriver> {
     last_glove_at: Option<Duration>,
     last_glove_seq: Option<u32>,
     stale: bool,
+    last_replay_at: Option<Duration>,
+    /// In replay: no replayed command within the stale time (also before the first).
+    replay_stale: bool,
+    replay_ignored_logged: bool,
     /// The targets last sent (what the safety limits let through): blends start from there.
     commanded: Option<Vec<f32>>,
     blend: Option<Blend>,
@@ -198,6 +246,9 @@ impl<H: HandDriver> HandLoop<H> {
             last_glove_at: None,
             last_glove_seq: None,
             stale: true,
+            last_replay_at: None,
+            replay_stale: true,
+            replay_ignored_logged: false,
             commanded,
             blend: None,
             fresh: None,
@@ -210,12 +261,85 @@ impl<H: HandDriver> HandLoop<H> {
         })
     }
 
-    /// The mode changed (or was re-entered). Leaving hold blends the hand back to the glove.
+    /// The mode changed (or was re-entered). Leaving hold or replay blends the hand from where it was commanded
+    /// to what it follows next (the glove, or replayed commands); entering replay waits for its first command.
     pub fn on_mode(&mut self, _now: Duration, mode: Mode) {
-        if self.mode == Mode::Hold && mode != Mode::Hold {
+        let leaves = matches!(self.mode, Mode::Hold | Mode::Replay) && mode != self.mode;
+        if leaves || (mode == Mode::Replay && self.mode != Mode::Replay) {
             self.blend = self.commanded.clone().map(Blend::from);
         }
+        if mode == Mode::Replay && self.mode != Mode::Replay {
+            self.replay_stale = true;
+            self.last_replay_at = None;
+        }
         self.mode = mode;
+    }
+
+    /// A replayed command arrived at `now`: in replay mode the hand follows it through the safety limits,
+    /// blending from where it was; otherwise it is ignored (and reported once).
+    pub fn on_replay(&mut self, now: Duration, recorded_ns: u64, targets_rad: &[f32], out: &mut impl HandOutputs) {
+        if self.mode != Mode::Replay {
+            self.counters.replay_ignored += 1;
+            if !self.replay_ignored_logged {
+                self.replay_ignored_logged = true;
+                out.notice(Notice::ReplayIgnored(self.mode));
+            }
+            return;
+        }
+        if targets_rad.len() != self.targets.len() {
+            self.counters.replay_ignored += 1;
+            if !self.replay_ignored_logged {
+                self.replay_ignored_logged = true;
+                out.notice(Notice::ReplayWrongLength { got: targets_rad.len(), want: self.targets.len() });
+            }
+            return;
+        }
+        let previous = self.last_replay_at.replace(now);
+        if self.replay_stale {
+            if self.commanded.is_none() {
+                self.commanded = self.hand.read(now).ok().map(|r| r.positions_rad);
+            }
+            self.blend = self.commanded.clone().map(Blend::from);
+            self.replay_stale = false;
+        }
+        self.targets.copy_from_slice(targets_rad);
+        if self.blend_and_command(now, previous, CommandSource::Replay { recorded_ns }, out) {
+            self.counters.replay_commands += 1;
+        }
+    }
+
+    /// Blends `self.targets` from the blend's start (if one runs) and commands the hand; true if it took them.
+    fn blend_and_command(
+        &mut self,
+        now: Duration,
+        previous: Option<Duration>,
+        source: CommandSource<'_>,
+        out: &mut impl HandOutputs,
+    ) -> bool {
+        if let Some(blend) = &mut self.blend {
+            let alpha = blend.advance(now, previous, self.cfg.blend);
+            if alpha >= 1.0 {
+                self.blend = None;
+            } else {
+                for (t, f) in self.targets.iter_mut().zip(&blend.from) {
+                    *t = f + alpha * (*t - f);
+                }
+            }
+        }
+        if let Err(e) = self.hand.command(now, &self.targets) {
+            self.failed("command", &e, out);
+            return false;
+        }
+        self.counters.hand_commands += 1;
+        // What the safety limits let through is what the hand was told, what `hand/command` carries, and where a
+        // later blend starts.
+        let sent = self.hand.last_command_rad().unwrap_or(&self.targets);
+        out.hand_command(source, sent);
+        match &mut self.commanded {
+            Some(c) if c.len() == sent.len() => c.copy_from_slice(sent),
+            c => *c = Some(sent.to_vec()),
+        }
+        true
     }
 
     /// A glove frame arrived at `now`.
@@ -230,7 +354,8 @@ impl<H: HandDriver> HandLoop<H> {
         }
         self.last_glove_seq = Some(sample.state.seq);
         let previous_frame_at = self.last_glove_at.replace(now);
-        if self.stale {
+        // In replay the glove's coming and going changes nothing: the hand follows the replayed commands.
+        if self.stale && self.mode != Mode::Replay {
             if c.glove_samples > 1 {
                 out.notice(Notice::GloveBack);
             }
@@ -241,33 +366,15 @@ impl<H: HandDriver> HandLoop<H> {
             self.blend = self.commanded.clone().map(Blend::from);
             self.stale = false;
         }
-        if self.mode == Mode::Hold {
+        // In hold nothing follows; in replay the hand follows the replayed commands, and the glove gets no
+        // feedback, so it renders no force.
+        if matches!(self.mode, Mode::Hold | Mode::Replay) {
             return;
         }
 
         self.profile.retarget(&sample.state, &mut self.targets);
-        if let Some(blend) = &mut self.blend {
-            let alpha = blend.advance(now, previous_frame_at, self.cfg.blend);
-            if alpha >= 1.0 {
-                self.blend = None;
-            } else {
-                for (t, f) in self.targets.iter_mut().zip(&blend.from) {
-                    *t = f + alpha * (*t - f);
-                }
-            }
-        }
-        if let Err(e) = self.hand.command(now, &self.targets) {
-            self.failed("command", &e, out);
+        if !self.blend_and_command(now, previous_frame_at, CommandSource::Glove(sample), out) {
             return;
-        }
-        self.counters.hand_commands += 1;
-        // What the safety limits let through is what the hand was told, what `hand/command` carries, and where a
-        // later blend starts.
-        let sent = self.hand.last_command_rad().unwrap_or(&self.targets);
-        out.hand_command(sample, sent);
-        match &mut self.commanded {
-            Some(c) if c.len() == sent.len() => c.copy_from_slice(sent),
-            c => *c = Some(sent.to_vec()),
         }
 
         // Where the fingers are now, in the glove's ticks: the glove renders the difference.
@@ -314,10 +421,21 @@ impl<H: HandDriver> HandLoop<H> {
             // Far behind (the process was stopped): resume from now rather than in a burst.
             self.next_tick = now + period;
         }
-        if !self.stale && self.last_glove_at.is_none_or(|t| now.saturating_sub(t) > self.cfg.stale_after) {
+        if self.mode != Mode::Replay
+            && !self.stale
+            && self.last_glove_at.is_none_or(|t| now.saturating_sub(t) > self.cfg.stale_after)
+        {
             self.stale = true;
             self.counters.holds += 1;
             out.notice(Notice::GloveStale { after: self.cfg.stale_after });
+        }
+        if self.mode == Mode::Replay
+            && !self.replay_stale
+            && self.last_replay_at.is_none_or(|t| now.saturating_sub(t) > self.cfg.stale_after)
+        {
+            self.replay_stale = true;
+            self.counters.holds += 1;
+            out.notice(Notice::ReplayStale { after: self.cfg.stale_after });
         }
         // A reading taken for a glove frame within the last half period is reported as is: the bus is not read
         // twice for one period.
@@ -352,16 +470,23 @@ impl<H: HandDriver> HandLoop<H> {
         }
     }
 
-    /// True while the hand does not follow the glove (stale glove, or hold).
+    /// True while the hand follows nothing: hold, a stale glove (attached, teleop), or no replayed commands
+    /// (replay).
     pub fn is_holding(&self) -> bool {
-        self.stale || self.mode == Mode::Hold
+        match self.mode {
+            Mode::Hold => true,
+            Mode::Replay => self.replay_stale,
+            Mode::Attached | Mode::Teleop => self.stale,
+        }
     }
 
-    /// The link as health reports it: down when the hand faulted at the last tick, stale while the glove is.
+    /// The link as health reports it: down when the hand faulted at the last tick, stale while what the hand
+    /// follows is (the glove; in replay, the replayed commands).
     pub fn link_state(&self) -> LinkState {
+        let stale = if self.mode == Mode::Replay { self.replay_stale } else { self.stale };
         if self.faulted {
             LinkState::Down
-        } else if self.stale {
+        } else if stale {
             LinkState::Stale
         } else {
             LinkState::Up

@@ -1,4 +1,5 @@
-//! The hand loop's decisions with simulated time: stale glove, hold and blend, mode switches, failures logged once.
+//! The hand loop's decisions with simulated time: stale glove, hold and blend, mode switches, replay, failures
+//! logged once.
 
 use std::time::Duration;
 
@@ -13,14 +14,18 @@ use super::*;
 #[derive(Default)]
 struct Collected {
     commands: Vec<(u32, Vec<f32>)>,
+    replayed: Vec<(u64, Vec<f32>)>,
     feedback: Vec<(u32, [Option<i32>; ACTUATOR_COUNT])>,
     states: Vec<bool>,
     notices: Vec<Notice>,
 }
 
 impl HandOutputs for Collected {
-    fn hand_command(&mut self, glove: &GloveSample, targets_rad: &[f32]) {
-        self.commands.push((glove.state.seq, targets_rad.to_vec()));
+    fn hand_command(&mut self, source: CommandSource<'_>, targets_rad: &[f32]) {
+        match source {
+            CommandSource::Glove(glove) => self.commands.push((glove.state.seq, targets_rad.to_vec())),
+            CommandSource::Replay { recorded_ns } => self.replayed.push((recorded_ns, targets_rad.to_vec())),
+        }
     }
     fn feedback(&mut self, glove: &GloveSample, robot_position_ticks: [Option<i32>; ACTUATOR_COUNT]) {
         self.feedback.push((glove.state.seq, robot_position_ticks));
@@ -316,4 +321,74 @@ fn the_edge_leaving_after_the_stale_timeout_is_one_hold_with_both_reasons_said()
     l.on_edge_gone(now + ms(160), &mut out);
     assert_eq!(l.counters().holds, 1);
     assert_eq!(out.notices, vec![Notice::GloveStale { after: ms(100) }, Notice::EdgeGone]);
+}
+
+#[test]
+fn replay_follows_recorded_commands_from_where_the_hand_is_and_ignores_the_glove() {
+    let mut l = looped(Mode::Attached);
+    let mut out = Collected::default();
+    // Following the glove half closed, then switched to replay.
+    let mut now = stream(&mut l, &mut out, ms(0), 0, 80, 0.5);
+    let held = out.commands.last().unwrap().1.clone();
+    l.on_mode(now, Mode::Replay);
+    assert!(l.is_holding(), "replay holds until its first command");
+    // Glove frames go on: no command, no feedback (the glove renders no force).
+    let (commands, feedback) = (out.commands.len(), out.feedback.len());
+    now = stream(&mut l, &mut out, now, 80, 5, 1.0);
+    assert_eq!((out.commands.len(), out.feedback.len()), (commands, feedback));
+    // Recorded commands every 10 ms toward fully closed: the first is where the hand was held, the 50th the
+    // recording's.
+    let closed = targets_for(1.0);
+    for k in 0..60u64 {
+        l.on_replay(now, 1_000 + k, &closed, &mut out);
+        l.on_tick(now, &mut out);
+        now += ms(10);
+    }
+    assert_eq!(out.replayed.len(), 60);
+    assert_eq!(out.replayed[0].0, 1_000, "the recorded time travels with the command");
+    assert!(max_diff(&out.replayed[0].1, &held) < 1e-6, "{:?} vs {held:?}", out.replayed[0].1);
+    assert!(max_diff(&out.replayed[50].1, &closed) < 1e-6);
+    assert!(!l.is_holding());
+    assert_eq!(l.counters().replay_commands, 60);
+    // The commands stop: after the stale time the hand holds, once.
+    for _ in 0..30 {
+        l.on_tick(now, &mut out);
+        now += ms(5);
+    }
+    assert!(l.is_holding());
+    assert_eq!(l.link_state(), LinkState::Stale);
+    assert_eq!(out.notices.iter().filter(|n| matches!(n, Notice::ReplayStale { .. })).count(), 1, "{:?}", out.notices);
+    // Back to attached: from the replayed pose to the glove's, blended.
+    l.on_mode(now, Mode::Attached);
+    let before = out.commands.len();
+    stream(&mut l, &mut out, now, 85, 3, 0.0);
+    assert!(max_diff(&out.commands[before].1, &closed) < 1e-6, "the first glove command starts at the replayed pose");
+}
+
+#[test]
+fn replayed_commands_outside_replay_or_of_the_wrong_length_are_ignored_and_reported_once() {
+    let mut l = looped(Mode::Attached);
+    let mut out = Collected::default();
+    let closed = targets_for(1.0);
+    for k in 0..3 {
+        l.on_replay(ms(k), 0, &closed, &mut out);
+    }
+    assert!(out.replayed.is_empty());
+    assert_eq!(l.counters().replay_ignored, 3);
+    assert_eq!(out.notices, vec![Notice::ReplayIgnored(Mode::Attached)]);
+    let mut l = looped(Mode::Replay);
+    let mut out = Collected::default();
+    l.on_replay(ms(0), 0, &closed[..2], &mut out);
+    l.on_replay(ms(1), 0, &[], &mut out);
+    assert!(out.replayed.is_empty());
+    assert_eq!(out.notices, vec![Notice::ReplayWrongLength { got: 2, want: closed.len() }]);
+    // Within the hand's limits: a target past a joint's range is clamped.
+    let mut wild = closed.clone();
+    wild[0] = 100.0;
+    for k in 0..60 {
+        l.on_replay(ms(10 * k), 0, &wild, &mut out);
+    }
+    let max = profile().joints[0].max_rad;
+    assert!(out.replayed.iter().all(|(_, t)| t[0] <= max + 1e-6), "clamped to {max}");
+    assert!(l.safety_counters().clamped > 0);
 }

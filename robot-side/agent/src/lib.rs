@@ -55,10 +55,10 @@ use dexmouse_net::typed::Received;
 use dexmouse_net::{AgentScaffold, NetError, Qos, RigKeys, Shutdown, TypedPublisher, subscribe, unix_now_ns};
 use dexmouse_protocol::glove::{ACTUATOR_COUNT, GloveChannel};
 use dexmouse_protocol::net::{
-    FeedbackCommand, GloveSample, HandCommand, HandState, Header, JointFault, Mode, RobotMode,
+    FeedbackCommand, GloveSample, HandCommand, HandState, Header, JointFault, Mode, ReplayCommand, RobotMode,
 };
 use dexmouse_retarget::Profile;
-use hand_loop::{HandLoop, HandLoopConfig, HandOutputs, Notice};
+use hand_loop::{CommandSource, HandLoop, HandLoopConfig, HandOutputs, Notice};
 
 /// The agent's name in health reports.
 pub const AGENT: &str = dexmouse_net::keys::agents::ROBOT;
@@ -245,15 +245,22 @@ struct HandIo {
 }
 
 impl HandOutputs for HandIo {
-    fn hand_command(&mut self, glove: &GloveSample, targets_rad: &[f32]) {
+    fn hand_command(&mut self, source: CommandSource<'_>, targets_rad: &[f32]) {
         let written_ns = unix_now_ns();
-        self.glove_to_hand.record_span_ns(glove.header.stamp_ns, written_ns);
-        self.glove_to_robot.record_span_ns(glove.header.stamp_ns, self.received_ns);
-        self.robot_to_hand.record_span_ns(self.received_ns, written_ns);
+        // A replayed command answers no glove frame: glove seq and stamp 0, no latency measured.
+        let (glove_seq, glove_stamp_ns) = match source {
+            CommandSource::Glove(glove) => {
+                self.glove_to_hand.record_span_ns(glove.header.stamp_ns, written_ns);
+                self.glove_to_robot.record_span_ns(glove.header.stamp_ns, self.received_ns);
+                self.robot_to_hand.record_span_ns(self.received_ns, written_ns);
+                (glove.state.seq, glove.header.stamp_ns)
+            }
+            CommandSource::Replay { .. } => (0, 0),
+        };
         let cmd = HandCommand {
             header: self.command_pub.next_header(written_ns),
-            glove_seq: glove.state.seq,
-            glove_stamp_ns: glove.header.stamp_ns,
+            glove_seq,
+            glove_stamp_ns,
             targets_rad: targets_rad.to_vec(),
         };
         self.pending_command = Some(cmd);
@@ -311,15 +318,29 @@ impl<H: HandDriver> HandShared<H> {
         }
     }
 
-    fn on_glove(&mut self, cell: &mode::ModeCell, now: Duration, rx: &Received<GloveSample>) {
+    fn on_input(&mut self, cell: &mode::ModeCell, now: Duration, input: &Input) {
         self.sync_mode(cell, now);
         let Self { hand_loop, io, .. } = self;
-        io.received_ns = rx.received_ns;
-        hand_loop.on_glove(now, &rx.msg, io);
+        match input {
+            Input::Glove(rx) => {
+                io.received_ns = rx.received_ns;
+                hand_loop.on_glove(now, &rx.msg, io);
+            }
+            Input::Replay(rx) => {
+                io.received_ns = rx.received_ns;
+                hand_loop.on_replay(now, rx.msg.recorded_ns, &rx.msg.targets_rad, io);
+            }
+        }
         if let Some(cmd) = io.pending_command.take() {
             let _ = io.command_pub.put(&cmd);
         }
     }
+}
+
+/// What the hand loop takes from the network.
+enum Input {
+    Glove(Received<GloveSample>),
+    Replay(Received<ReplayCommand>),
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -397,17 +418,24 @@ fn run_hand<H: HandDriver + 'static>(
     // Glove frames: decided in the callback for an immediate hand (no hand-off, no wake-up of another thread), or
     // handed to this thread through a bounded queue.
     let queue_drops = Arc::new(AtomicU64::new(0));
-    let (tx, rx) = sync_channel::<Received<GloveSample>>(if in_callback { 0 } else { 256 });
-    let (_glove_sub, glove_decode_errors) = {
+    let (tx, rx) = sync_channel::<Input>(if in_callback { 0 } else { 256 });
+    let hand_off = {
         let (shared, cell, drops) = (shared.clone(), mode_cell.clone(), queue_drops.clone());
-        subscribe::<GloveSample, _>(session, &keys.glove_state(), move |rx| {
+        move |input: Input| {
             if in_callback {
-                lock(&shared).on_glove(&cell, start.elapsed(), &rx);
-            } else if let Err(TrySendError::Full(_)) = tx.try_send(rx) {
+                lock(&shared).on_input(&cell, start.elapsed(), &input);
+            } else if let Err(TrySendError::Full(_)) = tx.try_send(input) {
                 drops.fetch_add(1, Ordering::Relaxed);
             }
-        })?
+        }
     };
+    let (_glove_sub, glove_decode_errors) = {
+        let hand_off = hand_off.clone();
+        subscribe::<GloveSample, _>(session, &keys.glove_state(), move |rx| hand_off(Input::Glove(rx)))?
+    };
+    // Recorded commands from `dexmouse replay`: the loop follows them in replay mode only.
+    let (_replay_sub, replay_decode_errors) =
+        subscribe::<ReplayCommand, _>(session, &keys.replay_command(), move |rx| hand_off(Input::Replay(rx)))?;
     // The edge leaving (stopped, crashed, its connection closed) holds the hand at once, before the stale timeout.
     let _edge_presence = {
         let shared = shared.clone();
@@ -428,7 +456,8 @@ fn run_hand<H: HandDriver + 'static>(
     );
 
     let counters = |s: &HandShared<H>| {
-        stat_counters(&s.hand_loop, queue_drops.load(Ordering::Relaxed), glove_decode_errors.count())
+        let decode_errors = glove_decode_errors.count() + replay_decode_errors.count();
+        stat_counters(&s.hand_loop, queue_drops.load(Ordering::Relaxed), decode_errors)
     };
     let mut next_mode_report = Instant::now();
     let mut reported_version = u64::MAX;
@@ -465,9 +494,9 @@ fn run_hand<H: HandDriver + 'static>(
         match rx.recv_timeout(wait) {
             Ok(first) => {
                 let mut s = lock(&shared);
-                s.on_glove(mode_cell, start.elapsed(), &first);
+                s.on_input(mode_cell, start.elapsed(), &first);
                 while let Ok(more) = rx.try_recv() {
-                    s.on_glove(mode_cell, start.elapsed(), &more);
+                    s.on_input(mode_cell, start.elapsed(), &more);
                 }
             }
             Err(RecvTimeoutError::Timeout) => {}
@@ -510,6 +539,8 @@ fn stat_counters<H: HandDriver>(l: &HandLoop<H>, queue_drops: u64, glove_decode_
         hand_errors: c.hand_errors,
         holds: c.holds,
         joint_faults: c.joint_faults,
+        replay_commands: c.replay_commands,
+        replay_ignored: c.replay_ignored,
         glove_decode_errors,
         targets_clamped: safety.clamped,
         targets_rate_limited: safety.rate_limited,

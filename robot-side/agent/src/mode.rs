@@ -165,7 +165,7 @@ mod tests {
         assert!(ModeError::NoArm.to_string().contains("--arm"));
         assert_eq!(
             ModeError::Unknown("flying".into()).to_string(),
-            "unknown mode \"flying\": one of attached, teleop, hold"
+            "unknown mode \"flying\": one of attached, teleop, hold, replay"
         );
     }
 }

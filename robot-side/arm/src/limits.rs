@@ -131,10 +131,18 @@ impl<D: ArmDriver> ArmDriver for ArmLimits<D> {
                 q = q.clamp(lo, hi);
                 clamped = true;
             }
-            let mut v = (q - q0[i]) / dt;
+            let e = q - q0[i];
+            let mut v = e / dt;
             let mut limited = false;
-            if v.abs() > l.max_velocity_rad_s {
-                v = v.clamp(-l.max_velocity_rad_s, l.max_velocity_rad_s);
+            // Never faster than can still stop at the commanded position (plus the command's own velocity): a
+            // command the limits hold back is approached and settled on, not swung past and around at the
+            // acceleration limit.
+            // (The speed from which braking at `a` after this cycle's step stops at it: v·dt + v²/2a = |e|.)
+            let a = l.max_acceleration_rad_s2;
+            let stop_cap = ((a * dt).powi(2) + 2.0 * a * e.abs()).sqrt() - a * dt + command.velocities_rad_s[i].abs();
+            let cap = l.max_velocity_rad_s.min(stop_cap);
+            if v.abs() > cap {
+                v = v.clamp(-cap, cap);
                 vel = true;
                 limited = true;
             }

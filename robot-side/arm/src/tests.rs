@@ -463,3 +463,30 @@ fn commands_sent_in_a_burst_move_only_as_far_as_their_time_allows() {
     let q1 = arm.last_sent().unwrap().0[0];
     assert!(q1 - q0[0] <= model.joints[0].max_velocity_rad_s * 100e-6 * 1.001, "moved {} rad in 100 µs", q1 - q0[0]);
 }
+
+#[test]
+fn a_command_the_limits_hold_back_is_approached_without_overshoot_and_settles() {
+    // An upstream that jumps (a late cycle, another planner): the limits slow the arm down, and it comes to rest at
+    // the commanded position rather than swinging around it at the acceleration limit.
+    let model = gen3();
+    let limits = JointLimits::of(&model, 0.5);
+    let sim = SimArm::new(START.to_vec(), model.joints.iter().map(|j| j.max_velocity_rad_s).collect(), 60.0);
+    let mut arm = ArmLimits::new(sim, limits.clone(), MS).unwrap();
+    arm.read(Duration::ZERO).unwrap();
+    let mut target = START.to_vec();
+    target[0] += 0.3;
+    let cmd = ArmCommand { positions_rad: target.clone(), velocities_rad_s: vec![0.0; 7] };
+    let mut t = Duration::ZERO;
+    let mut sent = Vec::new();
+    for _ in 0..4000 {
+        t += MS;
+        arm.command(t, &cmd).unwrap();
+        sent.push(arm.last_sent().unwrap().0[0]);
+    }
+    let overshoot = sent.iter().map(|q| q - target[0]).fold(f64::NEG_INFINITY, f64::max);
+    assert!(overshoot <= 1e-4, "past the commanded position by {overshoot} rad");
+    let settled = sent.iter().rposition(|q| (q - target[0]).abs() > 1e-9).map_or(0, |k| k + 1);
+    // 0.3 rad at 0.35 rad/s and 4.3 rad/s²: under a second and a half.
+    assert!(settled < 1500, "still moving after {settled} ms");
+    assert!(sent[settled..].windows(2).all(|w| (w[1] - w[0]).abs() < 1e-9), "at rest on the command");
+}

@@ -203,7 +203,7 @@ impl DynamixelHandConfig {
         if !mode::is_position(self.operating_mode) {
             return fail(format!("operating_mode: {} is not a position mode (3, 4 or 5)", self.operating_mode));
         }
-        if self.return_delay_us > MAX_RETURN_DELAY_US || self.return_delay_us % 2 != 0 {
+        if self.return_delay_us > MAX_RETURN_DELAY_US || !self.return_delay_us.is_multiple_of(2) {
             let problem = format!("{} µs is not an even number in 0..={MAX_RETURN_DELAY_US}", self.return_delay_us);
             return fail(format!("return_delay_us: {problem}"));
         }

@@ -1,5 +1,5 @@
 //! Reading back the ROS 2 messages the recorder writes (`dexmouse_recorder::ros2`): a little-endian CDR reader and
-//! the three message types an export needs. Every read is bounds-checked: a short or corrupt message is an error,
+//! the message types the export and the plots read. Every read is bounds-checked: a short or corrupt message is an error,
 //! never a panic.
 
 /// Why a message did not decode.
@@ -39,6 +39,21 @@ impl<'a> CdrReader<'a> {
     fn array<const N: usize>(&mut self) -> Result<[u8; N], CdrError> {
         self.align(N)?;
         Ok(self.take(N)?.try_into().unwrap_or([0; N]))
+    }
+
+    /// A `uint8` (or a `bool`).
+    pub fn u8(&mut self) -> Result<u8, CdrError> {
+        self.array::<1>().map(|[b]| b)
+    }
+
+    /// A `uint16`.
+    pub fn u16(&mut self) -> Result<u16, CdrError> {
+        self.array::<2>().map(u16::from_le_bytes)
+    }
+
+    /// A `uint64`.
+    pub fn u64(&mut self) -> Result<u64, CdrError> {
+        self.array::<8>().map(u64::from_le_bytes)
     }
 
     /// A `uint32`.
@@ -161,4 +176,66 @@ pub fn jpeg_size(data: &[u8]) -> Option<(u32, u32)> {
         i += 2 + len;
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use dexmouse_protocol::net::Header;
+
+    use super::*;
+    use crate::ros2;
+
+    const H: Header = Header { seq: 7, stamp_ns: 1_800_000_000_123_456_789 };
+
+    #[test]
+    fn the_recorders_messages_decode_back() {
+        let js = ros2::joint_state(&H, "base", &["a", "bb"], &[0.5, -1.25], &[1.0, 2.0], &[]);
+        let back = joint_state(&js).unwrap();
+        assert_eq!((back.names, back.positions), (vec!["a".to_owned(), "bb".to_owned()], vec![0.5, -1.25]));
+        let image = ros2::compressed_image(&H, "wrist", "jpeg", &[0xFF, 0xD8, 1, 2, 3]);
+        assert_eq!(compressed_image(&image).unwrap(), ("jpeg".to_owned(), &[0xFF, 0xD8, 1, 2, 3][..]));
+        let pose = ros2::pose_stamped(&H, "base", [0.1, 0.2, 0.3], [0.0, 0.0, 0.6, 0.8]);
+        assert_eq!(pose_stamped(&pose).unwrap(), [0.1, 0.2, 0.3, 0.0, 0.0, 0.6, 0.8]);
+        let mut r = CdrReader::new(&js).unwrap();
+        assert_eq!(r.header().unwrap(), (H.stamp_ns, "base".to_owned()));
+    }
+
+    #[test]
+    fn short_or_corrupt_messages_are_errors_not_panics() {
+        let js = ros2::joint_state(&H, "base", &["a", "bb"], &[0.5, -1.25], &[], &[]);
+        // Cut anywhere before the positions end (the last 8 bytes are the empty velocity and effort counts, which the
+        // export does not read).
+        for n in 0..js.len() - 8 {
+            assert!(joint_state(&js[..n]).is_err(), "cut at {n}");
+        }
+        // A sequence count far beyond the message.
+        let mut huge = js.clone();
+        // The names' count: after the encapsulation (4), the stamp (8), frame_id's length (4) and "base\0" (5),
+        // aligned to 4.
+        huge[24..28].copy_from_slice(&u32::MAX.to_le_bytes());
+        assert!(joint_state(&huge).is_err());
+        assert!(compressed_image(&[0, 0, 0, 0]).is_err(), "big-endian CDR is not ours");
+        let mut rng = fastrand::Rng::with_seed(11);
+        for _ in 0..2000 {
+            let junk: Vec<u8> = (0..rng.usize(0..80)).map(|_| rng.u8(..)).collect();
+            let _ = (joint_state(&junk), compressed_image(&junk), pose_stamped(&junk), jpeg_size(&junk));
+        }
+    }
+
+    #[test]
+    fn a_jpegs_size_is_read_from_its_frame_header() {
+        // SOI, an APP0 of 16 bytes, a DQT of 4, then SOF0: precision 8, height 240, width 320.
+        let mut j = vec![0xFF, 0xD8, 0xFF, 0xE0, 0x00, 0x10];
+        j.extend([0u8; 14]);
+        j.extend([0xFF, 0xDB, 0x00, 0x04, 0, 0]);
+        j.extend([0xFF, 0xC0, 0x00, 0x11, 8, 0x00, 0xF0, 0x01, 0x40, 3]);
+        assert_eq!(jpeg_size(&j), Some((320, 240)));
+        j[27] = 0xC2; // progressive
+        assert_eq!(jpeg_size(&j), Some((320, 240)));
+        assert_eq!(jpeg_size(&j[..10]), None);
+        let mut no_height = j.clone();
+        no_height[31..33].copy_from_slice(&[0, 0]);
+        assert_eq!(jpeg_size(&no_height), None, "a frame of height 0 is no image to export");
+        assert_eq!(jpeg_size(b"not a jpeg"), None);
+    }
 }

@@ -1,0 +1,149 @@
+//! `dexmouse replay EPISODE.mcap --rig R`: sends an episode's recorded hand commands back to a robot agent, at
+//! their recorded pace, to check a recording on the robot or a robot on a recording.
+//!
+//! Hold-safe: it switches the robot to replay mode (the hand blends from where it is to the first command, and
+//! every command passes the hand's safety limits; the arm holds; the glove renders no force), sends the commands,
+//! and switches the robot to hold at the end, on Ctrl-C, or on any error. A robot that stops hearing commands
+//! holds by itself after its stale time.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use clap::Args;
+use dexmouse_net::contracts::HandInfo;
+use dexmouse_net::zenoh::Wait;
+use dexmouse_net::{Qos, Shutdown, TypedPublisher, ZenohArgs, subscribe, unix_now_ns};
+use dexmouse_protocol::net::{HandCommand, Mode, ReplayCommand};
+
+/// Flags of `replay`.
+#[derive(Args)]
+pub struct ReplayArgs {
+    /// The episode's MCAP file.
+    episode: PathBuf,
+    /// The rig whose robot to drive (default: the bundle's, with --rig-dir).
+    #[arg(long)]
+    rig: Option<String>,
+    /// Play faster (2) or slower (0.5) than recorded.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+/// The rig an episode was recorded on, from its topics (`/dexmouse/<rig>/...`).
+fn recorded_rig(path: &std::path::Path) -> anyhow::Result<String> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    mcap::MessageStream::new(&bytes)?
+        .filter_map(Result::ok)
+        .find_map(|m| m.channel.topic.strip_prefix("/dexmouse/")?.strip_suffix("/hand/command").map(str::to_owned))
+        .with_context(|| format!("{}: no hand/command stream to replay", path.display()))
+}
+
+/// What the robot did with the replayed commands, from its `hand/command` stream.
+#[derive(Default)]
+struct Echo {
+    commands: u64,
+    /// The largest difference between a replayed target and what the robot commanded for it (its limits and the
+    /// blend), rad.
+    max_change_rad: f64,
+}
+
+/// `dexmouse replay`.
+pub fn replay(args: ReplayArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
+    if !(args.speed.is_finite() && args.speed > 0.0 && args.speed <= 10.0) {
+        bail!("--speed {} is not within (0, 10]", args.speed);
+    }
+    let recorded = recorded_rig(&args.episode)?;
+    let episode = dexmouse_export::episode::read(&args.episode, &recorded)?;
+    let commands = episode.hand_command;
+    if commands.times_ns.is_empty() {
+        bail!("{}: no hand commands", args.episode.display());
+    }
+    let keys = args.zenoh.rig_keys(args.rig.as_deref())?;
+    let session = args.zenoh.open()?;
+    let result = (|| -> anyhow::Result<()> {
+        // The robot's hand must be the recording's: the same joints, by name.
+        let info: HandInfo = dexmouse_net::presence::ask_agent(
+            &session,
+            &keys,
+            dexmouse_net::keys::agents::ROBOT,
+            &keys.hand_info(),
+            None,
+            Duration::from_secs(10),
+            "robot agent",
+        )?;
+        if !commands.names.is_empty() && commands.names != info.joint_names {
+            bail!(
+                "the robot's {} hand has joints {:?}; the recording's commands are for {:?}",
+                info.profile,
+                info.joint_names,
+                commands.names
+            );
+        }
+        let mut publisher = TypedPublisher::<ReplayCommand>::declare(&session, &keys.replay_command(), Qos::Control)?;
+        let echo = std::sync::Arc::new(std::sync::Mutex::new((Echo::default(), Vec::<(u64, Vec<f32>)>::new())));
+        let (_sub, _) = {
+            let echo = echo.clone();
+            subscribe::<HandCommand, _>(&session, &keys.hand_command(), move |rx| {
+                let mut e = echo.lock().unwrap_or_else(|p| p.into_inner());
+                // A replayed command's echo has no glove frame; pair it with the newest target sent.
+                if rx.msg.glove_seq == 0 && rx.msg.glove_stamp_ns == 0 {
+                    if let Some((_, sent)) = e.1.last().cloned() {
+                        let change = sent
+                            .iter()
+                            .zip(&rx.msg.targets_rad)
+                            .map(|(a, b)| f64::from((a - b).abs()))
+                            .fold(0.0, f64::max);
+                        e.0.max_change_rad = e.0.max_change_rad.max(change);
+                    }
+                    e.0.commands += 1;
+                }
+            })?
+        };
+        let reply = dexmouse_robot::mode::request(&session, &keys, Some(Mode::Replay), Duration::from_secs(10))?;
+        eprintln!(
+            "replay: robot of rig {:?} in replay mode (was {}); {} commands over {:.1} s",
+            keys.rig(),
+            reply.previous.name(),
+            commands.times_ns.len(),
+            (commands.times_ns[commands.times_ns.len() - 1] - commands.times_ns[0]) as f64 / 1e9 / args.speed
+        );
+        let start = Instant::now();
+        let t0 = commands.times_ns[0];
+        for (t, values) in commands.times_ns.iter().zip(&commands.values) {
+            let due = start + Duration::from_secs_f64((t - t0) as f64 / 1e9 / args.speed);
+            if shutdown.sleep(due.saturating_duration_since(Instant::now())) {
+                eprintln!("replay: interrupted");
+                break;
+            }
+            let targets_rad: Vec<f32> = values.iter().map(|&v| v as f32).collect();
+            let msg = ReplayCommand { header: publisher.next_header(unix_now_ns()), recorded_ns: *t, targets_rad };
+            echo.lock().unwrap_or_else(|p| p.into_inner()).1.push((*t, msg.targets_rad.clone()));
+            publisher.put(&msg)?;
+        }
+        // The robot's last echoes arrive within its control latency; wait for them, briefly.
+        let sent = publisher.sequenced();
+        let deadline = Instant::now() + Duration::from_secs(2);
+        while echo.lock().unwrap_or_else(|p| p.into_inner()).0.commands < sent && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let e = &echo.lock().unwrap_or_else(|p| p.into_inner()).0;
+        println!(
+            "replayed {sent} of {} hand commands; the robot commanded {} of them; its limits and the blend changed a \
+             target by at most {:.4} rad",
+            commands.times_ns.len(),
+            e.commands,
+            e.max_change_rad
+        );
+        Ok(())
+    })();
+    // Whatever happened: hold.
+    let held = dexmouse_robot::mode::request(&session, &keys, Some(Mode::Hold), Duration::from_secs(5));
+    let _ = session.close().wait();
+    match held {
+        Ok(_) => eprintln!("replay: the robot holds; `dexmouse mode attached` follows the glove again"),
+        Err(e) => eprintln!("replay: could not switch the robot to hold ({e}); it holds by itself without commands"),
+    }
+    result
+}

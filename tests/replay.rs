@@ -1,0 +1,85 @@
+//! Looking at a recorded demo episode and sending it back to a robot, with the real binary:
+//! - `dexmouse plot` draws it as PNG and SVG and reports the force feedback it saw engage and the camera's frames;
+//! - `dexmouse replay` switches a separately started robot agent to replay mode, which then commands its hand with
+//!   the recorded commands (the robot's `hand/command` stream carries them, glove seq 0), and leaves it in hold.
+
+mod common;
+
+use std::time::Duration;
+
+use common::{Proc, TempDir, Watch, free_port, net_args, rig_alone, s, zenoh_args};
+use dexmouse_net::RigKeys;
+use dexmouse_protocol::net::{HandCommand, Health, Mode};
+
+const START: Duration = Duration::from_secs(20);
+
+#[test]
+fn a_demo_episode_plots_and_replays_on_a_robot() {
+    let _alone = rig_alone();
+    let dir = TempDir::new("replay");
+    let data = dir.path().join("data");
+    let o = dexmouse().args(["demo", "--seconds", "3", "--out"]).arg(&data).output().unwrap();
+    assert!(o.status.success(), "demo failed: {}", String::from_utf8_lossy(&o.stderr));
+    let episode = data.join("episode-000001.mcap");
+
+    // The plot, both formats.
+    for ext in ["png", "svg"] {
+        let out = dir.path().join(format!("episode.{ext}"));
+        let o = dexmouse().arg("plot").arg(&episode).arg("-o").arg(&out).output().unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(o.status.success(), "plot failed: {}{text}", String::from_utf8_lossy(&o.stderr));
+        let bytes = std::fs::read(&out).unwrap();
+        match ext {
+            "png" => assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "a PNG file"),
+            _ => assert!(String::from_utf8_lossy(&bytes).contains("rendered force"), "the SVG has its panels"),
+        }
+        // The demo closes the hand on an object: feedback engages on the index finger.
+        let index_line = text.lines().find(|l| l.trim_start().starts_with("index")).unwrap_or_default();
+        assert!(!index_line.contains("engaged 0.0 s"), "{text}");
+        assert!(text.contains("camera wrist:"), "{text}");
+        assert!(text.contains("glove frame to feedback: p50"), "{text}");
+    }
+    let o = dexmouse().arg("inspect").arg(&episode).output().unwrap();
+    assert!(String::from_utf8_lossy(&o.stdout).contains("dexmouse plot"), "inspect points to the plot");
+
+    // A robot of another rig name (the recording's rig is the demo's): replay drives it.
+    let rig = format!("replay-{}", std::process::id());
+    let port = free_port();
+    let mut args = s(&["robot", "--rig", &rig]);
+    args.extend(net_args(port, &[]));
+    let mut robot = Proc::spawn("robot", dir.path(), &args);
+    let session = zenoh_args(free_port(), &[port]).open().unwrap();
+    let keys = RigKeys::new(&rig).unwrap();
+    let health = Watch::<Health>::new(&session, &keys.health(dexmouse_robot::AGENT));
+    health.wait_until(START, "the robot's health", |h| !h.is_empty());
+    let commands = Watch::<HandCommand>::new(&session, &keys.hand_command());
+
+    let mut replay_args = s(&["replay"]);
+    replay_args.push(episode.display().to_string());
+    replay_args.extend(s(&["--rig", &rig]));
+    replay_args.extend(net_args(free_port(), &[port]));
+    let o = dexmouse().args(&replay_args).output().unwrap();
+    let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "replay failed: {text}");
+    assert!(text.contains("in replay mode (was attached)"), "{text}");
+    // "replayed N of M hand commands".
+    let words: Vec<&str> =
+        text.split("replayed ").nth(1).unwrap_or_else(|| panic!("no count: {text}")).split_whitespace().collect();
+    let (sent, recorded): (u64, u64) = (words[0].parse().unwrap(), words[2].parse().unwrap());
+    assert_eq!(sent, recorded, "every recorded command is sent: {text}");
+    assert!(sent > 100, "the demo's 3 s at 100 Hz: {text}");
+    // The robot commanded its hand with them (none answer a glove frame), then holds.
+    let replayed =
+        |c: &[(u64, HandCommand)]| c.iter().filter(|(_, c)| c.glove_seq == 0 && c.glove_stamp_ns == 0).count();
+    commands.wait_until(START, "the robot's replayed commands", |c| replayed(c) as u64 >= sent * 9 / 10);
+    let counter = health.wait_counter(START, "replay_commands", sent * 9 / 10);
+    assert!(counter <= sent);
+    let mode = dexmouse_robot::mode::request(&session, &keys, None, Duration::from_secs(5)).unwrap();
+    assert_eq!(mode.mode, Mode::Hold, "replay leaves the robot in hold");
+    robot.stop();
+    drop(session);
+}
+
+fn dexmouse() -> std::process::Command {
+    common::dexmouse()
+}
