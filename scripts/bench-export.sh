@@ -56,8 +56,9 @@ grep -E '^exported' "$work/lerobot-4-episodes.out"
 # ffmpeg on the same frames: the zarr export's chunks are the recorded JPEGs, in row order.
 frames=$(ls "$work/zarr/data/camera_wrist" | grep -c '\.0\.0\.0$')
 for ((i = 0; i < frames; i++)); do cat "$work/zarr/data/camera_wrist/$i.0.0.0"; done > "$work/wrist.mjpeg"
+encoders=$(ffmpeg -hide_banner -encoders 2> /dev/null || true)
 for codec in libx264 libopenh264; do
-    if ffmpeg -hide_banner -encoders 2> /dev/null | grep -q " $codec "; then
+    if grep -q " $codec " <<< "$encoders"; then
         opts=(-g 2 -pix_fmt yuv420p)
         [ "$codec" = libx264 ] && opts+=(-preset medium -crf 23)
         timed "ffmpeg-$codec-1-camera" ffmpeg -hide_banner -loglevel error -f mjpeg -framerate 30 -i "$work/wrist.mjpeg" \

@@ -1,10 +1,10 @@
-//! `dexmouse replay EPISODE.mcap --rig R`: sends an episode's recorded hand commands back to a robot agent, at
-//! their recorded pace, to check a recording on the robot or a robot on a recording.
+//! `dexmouse replay EPISODE.mcap --rig R`: sends an episode's recorded hand (and arm) commands back to a robot
+//! agent, at their recorded pace, to check a recording on the robot or a robot on a recording.
 //!
-//! Hold-safe: it switches the robot to replay mode (the hand blends from where it is to the first command, and
-//! every command passes the hand's safety limits; the arm holds; the glove renders no force), sends the commands,
-//! and switches the robot to hold at the end, on Ctrl-C, or on any error. A robot that stops hearing commands
-//! holds by itself after its stale time.
+//! Hold-safe: it switches the robot to replay mode (the hand blends from where it is to the first command and
+//! every command passes its safety limits; the arm follows its commands from where it is within its velocity and
+//! acceleration limits; the glove renders no force), sends the commands, and switches the robot to hold at the
+//! end, on Ctrl-C, or on any error. A robot that stops hearing commands holds by itself after its stale time.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -109,21 +109,41 @@ pub fn replay(args: ReplayArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
             commands.times_ns.len(),
             (commands.times_ns[commands.times_ns.len() - 1] - commands.times_ns[0]) as f64 / 1e9 / args.speed
         );
+        // Hand and arm commands in recorded order, one message each.
+        let arm = &episode.arm_command;
+        let mut order: Vec<(u64, bool, usize)> =
+            commands.times_ns.iter().enumerate().map(|(k, t)| (*t, false, k)).collect();
+        order.extend(arm.times_ns.iter().enumerate().map(|(k, t)| (*t, true, k)));
+        order.sort_by_key(|&(t, is_arm, _)| (t, is_arm));
+        if !arm.times_ns.is_empty() {
+            eprintln!("replay: and {} arm commands", arm.times_ns.len());
+        }
         let start = Instant::now();
-        let t0 = commands.times_ns[0];
-        for (t, values) in commands.times_ns.iter().zip(&commands.values) {
+        let t0 = order[0].0;
+        for &(t, is_arm, k) in &order {
             let due = start + Duration::from_secs_f64((t - t0) as f64 / 1e9 / args.speed);
             if shutdown.sleep(due.saturating_duration_since(Instant::now())) {
                 eprintln!("replay: interrupted");
                 break;
             }
-            let targets_rad: Vec<f32> = values.iter().map(|&v| v as f32).collect();
-            let msg = ReplayCommand { header: publisher.next_header(unix_now_ns()), recorded_ns: *t, targets_rad };
-            echo.lock().unwrap_or_else(|p| p.into_inner()).1.push((*t, msg.targets_rad.clone()));
+            let (targets_rad, arm_targets_rad) = if is_arm {
+                (Vec::new(), arm.values[k].clone())
+            } else {
+                (commands.values[k].iter().map(|&v| v as f32).collect(), Vec::new())
+            };
+            let msg = ReplayCommand {
+                header: publisher.next_header(unix_now_ns()),
+                recorded_ns: t,
+                targets_rad,
+                arm_targets_rad,
+            };
+            if !is_arm {
+                echo.lock().unwrap_or_else(|p| p.into_inner()).1.push((t, msg.targets_rad.clone()));
+            }
             publisher.put(&msg)?;
         }
         // The robot's last echoes arrive within its control latency; wait for them, briefly.
-        let sent = publisher.sequenced();
+        let sent = echo.lock().unwrap_or_else(|p| p.into_inner()).1.len() as u64;
         let deadline = Instant::now() + Duration::from_secs(2);
         while echo.lock().unwrap_or_else(|p| p.into_inner()).0.commands < sent && Instant::now() < deadline {
             std::thread::sleep(Duration::from_millis(20));

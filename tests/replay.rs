@@ -1,7 +1,8 @@
 //! Looking at a recorded demo episode and sending it back to a robot, with the real binary:
 //! - `dexmouse plot` draws it as PNG and SVG and reports the force feedback it saw engage and the camera's frames;
 //! - `dexmouse replay` switches a separately started robot agent to replay mode, which then commands its hand with
-//!   the recorded commands (the robot's `hand/command` stream carries them, glove seq 0), and leaves it in hold.
+//!   the recorded commands (the robot's `hand/command` stream carries them, glove seq 0), and leaves it in hold;
+//!   from a teleoperation episode it also brings the arm to where the recording's arm went.
 
 mod common;
 
@@ -9,7 +10,7 @@ use std::time::Duration;
 
 use common::{Proc, TempDir, Watch, free_port, net_args, rig_alone, s, zenoh_args};
 use dexmouse_net::RigKeys;
-use dexmouse_protocol::net::{HandCommand, Health, Mode};
+use dexmouse_protocol::net::{ArmState, HandCommand, Health, Mode};
 
 const START: Duration = Duration::from_secs(20);
 
@@ -82,4 +83,48 @@ fn a_demo_episode_plots_and_replays_on_a_robot() {
 
 fn dexmouse() -> std::process::Command {
     common::dexmouse()
+}
+
+#[test]
+fn a_teleoperation_episode_replays_the_arm_too() {
+    let _alone = rig_alone();
+    let dir = TempDir::new("replay-arm");
+    let data = dir.path().join("data");
+    let o = dexmouse()
+        .args(["demo", "--mode", "teleop", "--seconds", "4", "--no-camera", "--out"])
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "demo failed: {}", String::from_utf8_lossy(&o.stderr));
+    let episode = data.join("episode-000001.mcap");
+    let recorded = dexmouse_export::episode::read(&episode, "demo").unwrap();
+    let arm = &recorded.arm_command;
+    assert!(arm.times_ns.len() > 100, "the teleop demo records arm commands");
+    let last = arm.values.last().unwrap().clone();
+
+    let rig = format!("replay-arm-{}", std::process::id());
+    let port = free_port();
+    let mut args = s(&["robot", "--rig", &rig, "--arm", "gen3"]);
+    args.extend(net_args(port, &[]));
+    let mut robot = Proc::spawn("robot", dir.path(), &args);
+    let session = zenoh_args(free_port(), &[port]).open().unwrap();
+    let keys = RigKeys::new(&rig).unwrap();
+    let health = Watch::<Health>::new(&session, &keys.health(dexmouse_robot::AGENT));
+    health.wait_until(START, "the robot's health", |h| !h.is_empty());
+    let states = Watch::<ArmState>::new(&session, &keys.arm_state());
+
+    let mut replay_args = s(&["replay"]);
+    replay_args.push(episode.display().to_string());
+    replay_args.extend(s(&["--rig", &rig]));
+    replay_args.extend(net_args(free_port(), &[port]));
+    let o = dexmouse().args(&replay_args).output().unwrap();
+    let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "replay failed: {text}");
+    assert!(text.contains(&format!("and {} arm commands", arm.times_ns.len())), "{text}");
+    // The arm came to rest where the recording's arm last was (it starts from the arm's home, as the demo did).
+    states.wait_until(START, "the arm at the recording's last command", |s| {
+        s.last().is_some_and(|(_, st)| st.commanded_rad.iter().zip(&last).all(|(a, b)| (a - b).abs() < 2e-3))
+    });
+    robot.stop();
+    drop(session);
 }

@@ -492,6 +492,10 @@ stat_names! { counters, counter, u64,
         wrist_pose_decode_errors,
         /// Wrist poses rejected as impossible.
         wrist_poses_rejected,
+        /// Replayed arm targets taken (replay mode).
+        arm_replay_targets,
+        /// Replayed arm targets ignored (outside replay mode, or malformed).
+        arm_replay_ignored,
     }
 }
 

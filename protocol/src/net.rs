@@ -181,8 +181,9 @@ pub enum Mode {
     Teleop,
     /// Nothing follows: the hand holds its last targets, the arm decelerates to a stop and holds.
     Hold,
-    /// The hand follows recorded commands ([`ReplayCommand`], from `dexmouse replay`) through its limits instead of
-    /// the glove, blending from where it is; it holds when they stop. The arm holds; the glove renders no force.
+    /// The hand and the arm follow recorded commands ([`ReplayCommand`], from `dexmouse replay`) through their
+    /// limits instead of the glove and the wrist, from where they are; each holds when its commands stop. The glove
+    /// renders no force.
     Replay,
 }
 
@@ -224,16 +225,18 @@ pub struct RobotMode {
 }
 net_message!(RobotMode, "dexmouse.RobotMode");
 
-/// One recorded hand command sent back to the robot by `dexmouse replay`; the robot agent follows it in
-/// [`Mode::Replay`] only, through the hand's safety limits.
+/// One recorded command sent back to the robot by `dexmouse replay`: the hand's, or the arm's (the other empty).
+/// The robot agent follows it in [`Mode::Replay`] only, through the hand's safety limits and the arm's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReplayCommand {
     /// Sequence and the time it was sent.
     pub header: Header,
     /// The recorded command's time, ns since the Unix epoch (the recording's publish time).
     pub recorded_ns: u64,
-    /// Joint targets in the hand profile's joint order, in radians.
+    /// Hand joint targets in the hand profile's joint order, in radians; empty in an arm command.
     pub targets_rad: Vec<f32>,
+    /// Arm joint targets, base to tip, in radians; empty in a hand command.
+    pub arm_targets_rad: Vec<f64>,
 }
 net_message!(ReplayCommand, "dexmouse.ReplayCommand");
 

@@ -1,6 +1,6 @@
 //! The arm loop: at the arm's command rate (1 kHz by default) it reads the arm, runs [`Teleop`] on the newest
-//! wrist pose while the mode is teleoperation (holding otherwise), commands the arm through [`ArmLimits`] and
-//! publishes the arm's state.
+//! wrist pose while the mode is teleoperation (in replay it follows the newest replayed arm target; holding
+//! otherwise), commands the arm through [`ArmLimits`] and publishes the arm's state.
 
 use std::path::Path;
 use std::sync::{Arc, Mutex};
@@ -11,7 +11,7 @@ use dexmouse_kinematics::ArmModel;
 use dexmouse_net::contracts::ArmCounters;
 use dexmouse_net::telemetry::AgentStats;
 use dexmouse_net::{Qos, RigKeys, Shutdown, TypedPublisher, subscribe, unix_now_ns};
-use dexmouse_protocol::net::{ArmState, WristPose};
+use dexmouse_protocol::net::{ArmState, ReplayCommand, WristPose};
 use serde::Deserialize;
 
 use crate::RobotError;
@@ -167,6 +167,14 @@ pub(crate) fn run(
     let (_pose_sub, pose_decode_errors) = subscribe::<WristPose, _>(session, &keys.wrist_pose(), move |rx| {
         *sink.lock().unwrap_or_else(|p| p.into_inner()) = Some((start.elapsed(), rx.msg));
     })?;
+    // Replayed arm targets (`dexmouse replay`): the newest one and when it arrived; hand-only commands are not ours.
+    let replayed: Arc<Mutex<Option<(Duration, ReplayCommand)>>> = Arc::new(Mutex::new(None));
+    let sink = replayed.clone();
+    let (_replay_sub, _) = subscribe::<ReplayCommand, _>(session, &keys.replay_command(), move |rx| {
+        if !rx.msg.arm_targets_rad.is_empty() {
+            *sink.lock().unwrap_or_else(|p| p.into_inner()) = Some((start.elapsed(), rx.msg));
+        }
+    })?;
     let mut io = ArmIo { state_pub: TypedPublisher::declare(session, &keys.arm_state(), Qos::State)? };
     tracing::info!(
         "arm {:?} ({} joints): commands at {} Hz, IK at {} Hz",
@@ -205,6 +213,11 @@ pub(crate) fn run(
         if newer.is_some() {
             pose = newer;
         }
+        // Taken out (the lock released) before the loop acts on it.
+        let newest = replayed.lock().unwrap_or_else(|p| p.into_inner()).take();
+        if let Some((at, r)) = newest {
+            arm_loop.on_replay(at, r.recorded_ns, &r.arm_targets_rad, &mut io);
+        }
         arm_loop.step(start.elapsed(), pose.as_ref().map(|(at, p)| (*at, p)), &mut io);
     }
 
@@ -227,6 +240,8 @@ pub(crate) fn run(
         arm_commands_refused: l.refused,
         wrist_pose_decode_errors: pose_decode_errors.count(),
         wrist_poses_rejected: a.wrist_poses_rejected,
+        arm_replay_targets: a.replay_targets,
+        arm_replay_ignored: a.replay_ignored,
     }
     .write_into(&mut s);
     for (k, q) in [("ik_solve_us", &arm_loop.ik_us), ("arm_tracking_error_mm", &arm_loop.tracking_mm)] {

@@ -1,6 +1,7 @@
-//! The arm loop as a state machine: one [`ArmLoop::step`] per arm cycle with `now`, the newest wrist pose and
-//! the mode; the arm is commanded through its limits, and state reports and log-once notices come out through
-//! [`ArmOutputs`]. The runner in `arm.rs` paces the cycles, receives poses and publishes.
+//! The arm loop as a state machine: one [`ArmLoop::step`] per arm cycle with `now` and the newest wrist pose, and
+//! the mode and replayed targets as they come; the arm is commanded through its limits, and state reports and
+//! log-once notices come out through [`ArmOutputs`]. The runner in `arm.rs` paces the cycles, receives poses and
+//! replayed commands, and publishes.
 
 use std::time::Duration;
 
@@ -26,6 +27,9 @@ pub enum Notice {
     },
     /// The first wrist pose that cannot be one (non-finite, absurdly far, a zero quaternion).
     BadPose,
+    /// The first replayed arm command that cannot be followed (outside replay mode, or not one finite target per
+    /// joint): ignored, later ones only counted.
+    ReplayIgnored(String),
 }
 
 impl std::fmt::Display for Notice {
@@ -38,6 +42,9 @@ impl std::fmt::Display for Notice {
                 f,
                 "arm {during} failed: {error}; continuing from what was last sent (further failures are only counted)"
             ),
+            Notice::ReplayIgnored(why) => {
+                write!(f, "a replayed arm command {why}: ignored (further ones are only counted)")
+            }
             Notice::BadPose => write!(
                 f,
                 "a wrist pose is not finite or over {MAX_POSE_DISTANCE_M} m away: ignored (further ones are only counted)"
@@ -63,6 +70,21 @@ pub struct ArmCounters {
     pub arm_errors: u64,
     /// Wrist poses rejected as corrupt (each measurement counted once).
     pub wrist_poses_rejected: u64,
+    /// Replayed arm targets taken (replay mode).
+    pub replay_targets: u64,
+    /// Replayed arm targets ignored (outside replay mode, or malformed).
+    pub replay_ignored: u64,
+}
+
+/// The newest replayed arm target: when it arrived, the positions, and the velocity the recording moved at.
+#[derive(Debug, Clone, PartialEq)]
+struct ReplayTarget {
+    at: Duration,
+    recorded_ns: u64,
+    q: Vec<f64>,
+    v: Vec<f64>,
+    /// The recorded time to the previous target: how far ahead it is carried at most.
+    period: Duration,
 }
 
 /// The arm loop.
@@ -76,6 +98,11 @@ pub struct ArmLoop<D: ArmDriver> {
     counters: ArmCounters,
     last_bad_pose: Option<u64>,
     error_logged: bool,
+    mode: Mode,
+    replay: Option<ReplayTarget>,
+    /// The reference a replayed target gives this cycle (kept: the cycle allocates nothing).
+    replay_reference: (Vec<f64>, Vec<f64>),
+    replay_ignored_logged: bool,
     /// IK solve times, µs.
     pub(crate) ik_us: Quantiles,
     /// Tracking error at each solve, mm.
@@ -115,6 +142,10 @@ impl<D: ArmDriver> ArmLoop<D> {
             counters: ArmCounters::default(),
             last_bad_pose: None,
             error_logged: false,
+            mode,
+            replay: None,
+            replay_reference: (vec![0.0; n], vec![0.0; n]),
+            replay_ignored_logged: false,
             ik_us: Quantiles::default(),
             tracking_mm: Quantiles::default(),
         };
@@ -123,12 +154,47 @@ impl<D: ArmDriver> ArmLoop<D> {
     }
 
     /// The mode changed (or was re-entered): any switch releases the clutch; into teleop it re-engages (at rest)
-    /// at the pose held then.
+    /// at the pose held then; into replay it waits for the first replayed target.
     pub fn on_mode(&mut self, mode: Mode) {
         self.teleop.release();
         if mode == Mode::Teleop {
             self.teleop.engage();
         }
+        if mode != self.mode {
+            self.replay = None;
+        }
+        self.mode = mode;
+    }
+
+    /// A replayed arm target (recorded at `recorded_ns`) arrived at `now`: followed in replay mode, from wherever
+    /// the command is and within the limits; ignored (and reported once) otherwise.
+    pub fn on_replay(&mut self, now: Duration, recorded_ns: u64, q: &[f64], out: &mut impl ArmOutputs) {
+        let n = self.setup.model.dof();
+        let why = if self.mode != Mode::Replay {
+            Some(format!("in {} mode", self.mode.name()))
+        } else if q.len() != n || q.iter().any(|v| !v.is_finite()) {
+            Some(format!("of {} targets (or a non-finite one) for an arm of {n} joints", q.len()))
+        } else {
+            None
+        };
+        if let Some(why) = why {
+            self.counters.replay_ignored += 1;
+            if !self.replay_ignored_logged {
+                self.replay_ignored_logged = true;
+                out.notice(Notice::ReplayIgnored(why));
+            }
+            return;
+        }
+        // The velocity the recording moved at, from the previous target (none across a gap or a restart).
+        let (v, period) = match &self.replay {
+            Some(prev) if recorded_ns > prev.recorded_ns && recorded_ns - prev.recorded_ns < 500_000_000 => {
+                let dt_s = (recorded_ns - prev.recorded_ns) as f64 / 1e9;
+                (q.iter().zip(&prev.q).map(|(a, b)| (a - b) / dt_s).collect(), Duration::from_secs_f64(dt_s))
+            }
+            _ => (vec![0.0; n], Duration::ZERO),
+        };
+        self.counters.replay_targets += 1;
+        self.replay = Some(ReplayTarget { at: now, recorded_ns, q: q.to_vec(), v, period });
     }
 
     /// One arm cycle at `now`, with the newest wrist pose and when it was received (same clock as `now`).
@@ -158,7 +224,22 @@ impl<D: ArmDriver> ArmLoop<D> {
             }
             None => None,
         };
-        if let Some(tick) = self.teleop.step(now, &self.reading, pose.as_ref()) {
+        if self.mode == Mode::Replay {
+            // The newest target, carried forward at the recording's velocity until the next one is due (one
+            // recorded period), then held; a stale one (the replay stopped) brings the arm to a stop.
+            let stale_after = Duration::from_millis(self.setup.teleop.pose_stale_after_ms);
+            let fresh = self.replay.as_ref().filter(|r| now.saturating_sub(r.at) <= stale_after);
+            let (rq, rv) = &mut self.replay_reference;
+            if let Some(r) = fresh {
+                let age = now.saturating_sub(r.at);
+                let (ahead_s, moving) = (age.min(r.period).as_secs_f64(), age < r.period);
+                for i in 0..n {
+                    rq[i] = r.q[i] + r.v[i] * ahead_s;
+                    rv[i] = if moving { r.v[i] } else { 0.0 };
+                }
+            }
+            self.teleop.follow_joints(now, fresh.is_some().then_some((&rq[..], &rv[..])));
+        } else if let Some(tick) = self.teleop.step(now, &self.reading, pose.as_ref()) {
             self.ik_us.record(tick.solve_ns as f64 / 1000.0);
             self.tracking_mm.record(tick.tracking_error_m * 1000.0);
         }

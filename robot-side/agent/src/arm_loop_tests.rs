@@ -198,3 +198,50 @@ fn a_driver_of_the_wrong_size_is_refused() {
     let e = ArmLoop::new(&s, arm, Mode::Attached, Duration::ZERO).err().unwrap();
     assert!(e.to_string().contains("joints"), "{e}");
 }
+
+#[test]
+fn replay_follows_recorded_arm_targets_from_where_the_arm_is_and_stops_when_they_do() {
+    let s = setup();
+    let start = crate::arm::home_rad(&s.model);
+    let sim = SimArm::new(start.clone(), s.model.joints.iter().map(|j| j.max_velocity_rad_s).collect(), 60.0);
+    let mut l = ArmLoop::new(&s, sim, Mode::Attached, Duration::ZERO).unwrap();
+    let mut out = Collected::default();
+    // Outside replay a target is ignored, once reported.
+    l.on_replay(ms(0), 0, &start, &mut out);
+    assert_eq!(l.counters().replay_ignored, 1);
+    assert!(matches!(&out.notices[..], [Notice::ReplayIgnored(why)] if why.contains("attached")));
+    l.on_mode(Mode::Replay);
+    // A recording that moved joint 0 by 0.3 rad over 1.5 s (easing in and out, as a recorded arm does), at 100 Hz,
+    // starting 0.1 rad away from the arm.
+    let recorded = |k: u64| {
+        let u = (k as f64 / 150.0).min(1.0);
+        let mut q = start.clone();
+        q[0] += 0.1 + 0.3 * u * u * (3.0 - 2.0 * u);
+        q
+    };
+    let mut now = ms(0);
+    let mut commanded = Vec::new();
+    for cycle in 0..2500u64 {
+        if cycle % 10 == 0 && cycle / 10 <= 150 {
+            l.on_replay(now, 1_000_000_000 + cycle * 1_000_000, &recorded(cycle / 10), &mut out);
+        }
+        l.step(now, None, &mut out);
+        commanded.push(l.arm().clone().read(now).unwrap().positions_rad[0]);
+        now += ms(1);
+    }
+    assert_eq!(l.counters().replay_targets, 151);
+    let reports: Vec<&ArmState> = out.reports.iter().collect();
+    let sent: Vec<f64> = reports.iter().map(|r| r.commanded_rad[0]).collect();
+    // Continuous from where the arm was: the first command is the start, no step larger than the velocity limit.
+    assert!((sent[0] - start[0]).abs() < 0.01, "{} vs {}", sent[0], start[0]);
+    let v_max = s.model.joints[0].max_velocity_rad_s;
+    assert!(sent.windows(2).all(|w| (w[1] - w[0]).abs() <= v_max * 0.01 + 1e-9), "a step past the velocity limit");
+    // It reaches the recording's end and comes to rest there once the targets stop, within 1 mrad.
+    let end = recorded(150)[0];
+    let last = *sent.last().unwrap();
+    assert!((last - end).abs() < 1e-3, "ended at {last}, the recording at {end}");
+    let peak = sent.iter().copied().fold(f64::MIN, f64::max);
+    assert!(peak <= end + 1e-3, "overshot the recording's end: {peak} vs {end}");
+    let tail = &commanded[commanded.len() - 300..];
+    assert!(tail.windows(2).all(|w| (w[1] - w[0]).abs() < 1e-6), "the arm is at rest at the end");
+}

@@ -276,8 +276,13 @@ impl<H: HandDriver> HandLoop<H> {
     }
 
     /// A replayed command arrived at `now`: in replay mode the hand follows it through the safety limits,
-    /// blending from where it was; otherwise it is ignored (and reported once).
+    /// blending from where it was; otherwise it is ignored (and reported once). One without hand targets (the
+    /// arm's) is not the hand's.
     pub fn on_replay(&mut self, now: Duration, recorded_ns: u64, targets_rad: &[f32], out: &mut impl HandOutputs) {
+        // An arm-only command: nothing for the hand.
+        if targets_rad.is_empty() {
+            return;
+        }
         if self.mode != Mode::Replay {
             self.counters.replay_ignored += 1;
             if !self.replay_ignored_logged {

@@ -380,6 +380,7 @@ fn replayed_commands_outside_replay_or_of_the_wrong_length_are_ignored_and_repor
     let mut out = Collected::default();
     l.on_replay(ms(0), 0, &closed[..2], &mut out);
     l.on_replay(ms(1), 0, &[], &mut out);
+    assert_eq!(l.counters().replay_ignored, 1, "an arm-only command is not the hand's, and not wrong");
     assert!(out.replayed.is_empty());
     assert_eq!(out.notices, vec![Notice::ReplayWrongLength { got: 2, want: closed.len() }]);
     // Within the hand's limits: a target past a joint's range is clamped.

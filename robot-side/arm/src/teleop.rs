@@ -362,6 +362,26 @@ impl Teleop {
         }
     }
 
+    /// One control cycle at `now` that follows joint targets instead of the wrist (a replayed recording): toward
+    /// `target` (positions, and the velocity they move at) within the follower's limits, from wherever the command
+    /// is; with `None` (no fresh target) the command decelerates to a stop and holds. The clutch is released.
+    pub fn follow_joints(&mut self, now: Duration, target: Option<(&[f64], &[f64])>) {
+        let period = self.config.control_period().as_secs_f64();
+        let dt = match self.last_now.replace(now) {
+            Some(last) => now.saturating_sub(last).as_secs_f64().min(MAX_CATCH_UP_PERIODS * period),
+            None => period,
+        };
+        self.clutch = None;
+        self.goal_at = None;
+        let n = self.model.dof();
+        match target.filter(|(q, v)| q.len() == n && v.len() == n && q.iter().chain(v.iter()).all(|x| x.is_finite())) {
+            Some(reference) => self.follower.step(dt, Some(reference)),
+            None => self.follower.step(dt, None),
+        }
+        self.command.positions_rad.copy_from_slice(self.follower.position());
+        self.command.velocities_rad_s.copy_from_slice(self.follower.velocity());
+    }
+
     /// One control cycle at `now`: the command to send, and the IK solve if one ran.
     pub fn step(&mut self, now: Duration, measured: &ArmReading, pose: Option<&PoseInput>) -> Option<IkTick> {
         let period = self.config.control_period().as_secs_f64();
