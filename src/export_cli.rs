@@ -58,6 +58,12 @@ pub struct ExportArgs {
     /// LeRobot's videos: H.264's quantiser for every frame, 0 (best) to 51 (about x264's CRF of the same number).
     #[arg(long, value_name = "QP", default_value_t = 23)]
     video_qp: u8,
+    /// LeRobot: a data file takes episodes until it reaches this size (0: one episode per file).
+    #[arg(long, value_name = "MB", default_value_t = 100)]
+    data_file_mb: u64,
+    /// LeRobot: a video file takes episodes until it reaches this size (0: one episode per file).
+    #[arg(long, value_name = "MB", default_value_t = 200)]
+    video_file_mb: u64,
     /// Also write the summary as JSON here.
     #[arg(long, value_name = "FILE")]
     summary: Option<PathBuf>,
@@ -127,6 +133,7 @@ pub fn export(args: ExportArgs) -> anyhow::Result<()> {
         max_gap_ns: args.max_gap_ms.map(|ms| (ms.max(0.0) * 1e6) as u64),
         video_gop: args.video_gop,
         video_qp: args.video_qp,
+        file_sizes: dexmouse_export::lerobot::FileSizes { data_mb: args.data_file_mb, video_mb: args.video_file_mb },
     };
     let terminal = std::io::stderr().is_terminal();
     let summary = dexmouse_export::export(&config, |p| {

@@ -191,6 +191,16 @@ fn demo_episodes_export_to_a_replay_buffer_and_a_lerobot_dataset() {
     assert_eq!(video["checked"], ends[1], "{video}");
     let psnr = video["psnr_db"]["min"].as_f64().unwrap();
     assert!(psnr > 30.0, "the video frames are the recorded ones: PSNR {psnr:.1} dB: {video}");
+    // One episode per file (LeRobot's packing at its smallest): the same dataset to its reader.
+    let packed = dir.path().join("one-per-file");
+    let args =
+        ["--outcome", "any", "--fps", "20", "--max-gap-ms", "2000", "--data-file-mb", "0", "--video-file-mb", "0"];
+    let (ok, _, text) = export_as("lerobot", &data, &packed, &args);
+    assert!(ok, "{text}");
+    let py = read_lerobot(&packed, &all);
+    assert_eq!(py["files"]["data"], 2, "{}", py["files"]);
+    assert_eq!(py["files"]["video"], 2, "{}", py["files"]);
+    assert_eq!(py["videos"]["observation.images.wrist"]["checked"], ends[1]);
     let (ok, _, text) = export_as("lerobot", &data, &dir.path().join("odd-rate"), &["--fps", "20.5"]);
     assert!(!ok && text.contains("whole number"), "{text}");
 

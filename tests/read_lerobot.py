@@ -167,6 +167,7 @@ def main(root, zarr_export=None):
                 mse = np.mean((frames[i].astype(np.float64) - recorded[i].astype(np.float64)) ** 2)
                 psnr.append(99.0 if mse == 0 else 10 * math.log10(255 ** 2 / mse))
             out["videos"][k]["psnr_db"] = {"min": min(psnr), "mean": sum(psnr) / len(psnr)}
+    out["files"] = {"data": len(files), "video": len(glob.glob(f"{root}/videos/*/chunk-*/file-*.mp4"))}
     out["bytes"] = sum(os.path.getsize(p) for p in glob.glob(f"{root}/**/*", recursive=True) if os.path.isfile(p))
     print(json.dumps(out))
 

@@ -122,6 +122,8 @@ pub struct ExportConfig {
     pub video_gop: u32,
     /// LeRobot's videos: H.264's quantiser for every frame, 0 (best) to 51.
     pub video_qp: u8,
+    /// LeRobot's packing of episodes into files.
+    pub file_sizes: lerobot::FileSizes,
 }
 
 /// How an export is going, after each episode.
@@ -373,7 +375,7 @@ pub fn export(config: &ExportConfig, mut progress: impl FnMut(Progress)) -> Resu
         let mut writer = match config.format {
             Format::LeRobot => {
                 let video = VideoConfig { fps: config.fps as u32, gop: config.video_gop, qp: config.video_qp };
-                Sink::LeRobot(Box::new(LeRobotWriter::create(&partial, video)?))
+                Sink::LeRobot(Box::new(LeRobotWriter::create(&partial, video, config.file_sizes)?))
             }
             Format::Zarr => Sink::Zarr(ZarrWriter::create(&partial)?),
         };

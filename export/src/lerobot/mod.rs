@@ -11,7 +11,7 @@
 //! ```
 //!
 //! Episodes are packed into files as LeRobot packs them: a data file takes episodes (one row group each) until it
-//! passes 100 MB, a video file until it passes 200 MB; each episode's frames in a video file start at its
+//! passes 100 MB, a video file until it passes 200 MB ([`FileSizes`]); each episode's frames in a video file start at its
 //! `from_timestamp`, with a keyframe. Frames are decoded, encoded and written as each episode comes, so memory
 //! holds one episode and the per-episode statistics, not the dataset.
 
@@ -32,10 +32,24 @@ use stats::{DatasetStats, Stats};
 use tables::{DataFile, EpisodeFrames, EpisodeRow, VideoSpan};
 use video::{ImageHistogram, VideoConfig, VideoEncoder};
 
-/// LeRobot's defaults for packing episodes into files.
+/// LeRobot's packing: files per chunk folder.
 const CHUNKS_SIZE: i64 = 1000;
-const DATA_FILE_MB: u64 = 100;
-const VIDEO_FILE_MB: u64 = 200;
+
+/// How episodes are packed into files: a file takes episodes until it reaches this size (LeRobot's
+/// `data_files_size_in_mb` and `video_files_size_in_mb`, 100 and 200 by default); 0 puts each episode in its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FileSizes {
+    /// A data file's size, MB.
+    pub data_mb: u64,
+    /// A video file's size, MB.
+    pub video_mb: u64,
+}
+
+impl Default for FileSizes {
+    fn default() -> Self {
+        Self { data_mb: 100, video_mb: 200 }
+    }
+}
 
 /// The low-dimensional keys that make `observation.state`, in order, with their names' prefix.
 const STATE: [(&str, &str); 4] =
@@ -83,6 +97,7 @@ pub struct EpisodeInfo<'a> {
 pub struct LeRobotWriter {
     root: PathBuf,
     video: VideoConfig,
+    sizes: FileSizes,
     /// observation.state's and action's element names, from the first episode.
     features: Option<(Vec<String>, Vec<String>)>,
     data_at: FileIndex,
@@ -109,12 +124,14 @@ fn image_key(key: &str) -> String {
 }
 
 impl LeRobotWriter {
-    /// Starts a dataset in `root` (which must not exist yet), at `video.fps` frames a second.
-    pub fn create(root: &Path, video: VideoConfig) -> Result<Self, ExportError> {
+    /// Starts a dataset in `root` (which must not exist yet), at `video.fps` frames a second, packing episodes
+    /// into files of `sizes`.
+    pub fn create(root: &Path, video: VideoConfig, sizes: FileSizes) -> Result<Self, ExportError> {
         mkdir(&root.join("meta"))?;
         Ok(Self {
             root: root.to_owned(),
             video,
+            sizes,
             features: None,
             data_at: FileIndex::default(),
             data: None,
@@ -213,7 +230,7 @@ impl LeRobotWriter {
                 to_timestamp: (first + len) as f64 / fps,
             });
             self.stats.add(&lerobot_key, Stats::of_image(&histogram));
-            if file.bytes() >= VIDEO_FILE_MB << 20 {
+            if file.bytes() >= self.sizes.video_mb << 20 {
                 if let Some(done) = camera.file.take() {
                     done.finish().map_err(|e| write_err(&path, e))?;
                 }
@@ -247,7 +264,7 @@ impl LeRobotWriter {
             source_episode: info.source_episode as i64,
             outcome: info.outcome.to_owned(),
         });
-        if data.bytes() as u64 >= DATA_FILE_MB << 20 {
+        if data.bytes() as u64 >= self.sizes.data_mb << 20 {
             if let Some(done) = self.data.take() {
                 done.close().map_err(|e| write_err(&path, e))?;
             }
@@ -330,8 +347,8 @@ impl LeRobotWriter {
             "total_frames": self.rows,
             "total_tasks": self.tasks.len(),
             "chunks_size": CHUNKS_SIZE,
-            "data_files_size_in_mb": DATA_FILE_MB,
-            "video_files_size_in_mb": VIDEO_FILE_MB,
+            "data_files_size_in_mb": self.sizes.data_mb,
+            "video_files_size_in_mb": self.sizes.video_mb,
             "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
             "video_path": if video_keys.is_empty() {
                 serde_json::Value::Null
