@@ -6,7 +6,7 @@
 //!   image the latest camera frame.
 //! - `--format lerobot`, read back by `tests/read_lerobot.py` (pyarrow, pandas, PyAV) with LeRobot's loader checks:
 //!   types, indices, task text, every video frame decodable at from_timestamp + i/fps within 1e-4 s, statistics,
-//!   and each frame's PSNR against the recorded JPEG it encodes.
+//!   and each frame's PSNR against the recorded JPEG it encodes; and checked by `lerobot-doctor` (PyPI).
 //!
 //! Failures are exported only on request, an episode whose streams differ from the others' is skipped with the
 //! reason, the grid is exact, and an export never overwrites or leaves half a folder.
@@ -52,6 +52,16 @@ fn read_lerobot(out: &Path, zarr: &Path) -> Value {
         String::from_utf8_lossy(&o.stderr)
     );
     serde_json::from_slice(&o.stdout).unwrap()
+}
+
+/// `lerobot-doctor --json` (a third party's torch-free checker of LeRobot datasets, from PyPI) on `out`: each
+/// check's name and severity, and the summary.
+fn lerobot_doctor(out: &Path) -> Value {
+    let doctor = Path::new(&python()).with_file_name("lerobot-doctor");
+    let o = std::process::Command::new(&doctor).arg(out).arg("--json").output().unwrap();
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| {
+        panic!("lerobot-doctor gave no JSON report ({}, {e}): {}", o.status, String::from_utf8_lossy(&o.stderr))
+    })
 }
 
 fn read_zarr(out: &Path, dataset: &Path) -> Value {
@@ -201,6 +211,14 @@ fn demo_episodes_export_to_a_replay_buffer_and_a_lerobot_dataset() {
     assert_eq!(py["files"]["data"], 2, "{}", py["files"]);
     assert_eq!(py["files"]["video"], 2, "{}", py["files"]);
     assert_eq!(py["videos"]["observation.images.wrist"]["checked"], ends[1]);
+    // A third party's checker agrees: no check fails, and those of the format, the timestamps, the videos and
+    // training readiness pass (its anomaly check may warn: the demo's object holds some joints still).
+    let report = lerobot_doctor(&lerobot);
+    assert_eq!(report["summary"]["FAIL"], 0, "{report}");
+    for name in ["Metadata & Format Compliance", "Temporal Consistency", "Video Integrity", "Training Readiness"] {
+        let check = report["checks"].as_array().unwrap().iter().find(|c| c["name"] == name);
+        assert_eq!(check.map(|c| c["severity"].clone()), Some("PASS".into()), "{name}: {report}");
+    }
     let (ok, _, text) = export_as("lerobot", &data, &dir.path().join("odd-rate"), &["--fps", "20.5"]);
     assert!(!ok && text.contains("whole number"), "{text}");
 
