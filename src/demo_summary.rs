@@ -32,6 +32,9 @@ pub struct Summary {
     pub feedback_frames: u64,
     /// Feedback messages the edge wrote to the glove.
     pub feedback_written: u64,
+    /// Feedback the edge dropped as older than the glove's feedback timeout when it arrived (the safety behaviour:
+    /// it describes a robot the operator's hand has moved on from).
+    pub feedback_stale: u64,
     /// Glove frames during which an actuator rendered force.
     pub feedback_engaged_frames: u64,
     /// Times the edge released the glove's force because feedback stopped.
@@ -156,6 +159,7 @@ pub(super) fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentSt
         hand_commands: robot_c.hand_commands,
         feedback_frames: robot_c.feedback_published,
         feedback_written: edge_c.feedback_written,
+        feedback_stale: edge_c.feedback_stale,
         feedback_engaged_frames: glove_c.engaged_frames,
         feedback_releases: edge_c.releases,
         feedback_releases_while_streaming: edge_c.releases_while_streaming,
@@ -203,10 +207,11 @@ pub(super) fn print_summary(s: &Summary) {
         s.glove_sent_frames, s.glove_frames, s.hand_commands, s.glove_missed_deadlines
     );
     println!(
-        "  feedback       published {} -> written to glove {}; engaged in {} glove frames; releases {} ({} while the \
-         glove streamed)",
+        "  feedback       published {} -> written to glove {} ({} too old to write); engaged in {} glove frames; \
+         releases {} ({} while the glove streamed)",
         s.feedback_frames,
         s.feedback_written,
+        s.feedback_stale,
         s.feedback_engaged_frames,
         s.feedback_releases,
         s.feedback_releases_while_streaming

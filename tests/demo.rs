@@ -33,8 +33,24 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     // say where it went), not load.
     assert_eq!(n("hand_commands"), glove, "the robot commanded the hand once per glove frame: {s}");
     assert_eq!(n("feedback_frames"), glove, "one feedback per glove frame: {s}");
-    // The glove stops first, so the feedback to its last frame or two may find its port gone.
-    assert!(n("feedback_written") + 2 >= n("feedback_frames"), "the edge wrote every feedback to the glove: {s}");
+    // The glove stops first, so the feedback to its last frame or two may find its port gone. Feedback that
+    // arrives older than the glove's 100 ms timeout is dropped, as made (it describes a robot the operator's hand
+    // has moved on from): only after a stall of the loop that long, which a busy machine causes (a stress run saw
+    // glove frames reach the robot 119 ms late, and 32 feedbacks dropped).
+    let stale = n("feedback_stale");
+    assert!(
+        n("feedback_written") + stale + 2 >= n("feedback_frames"),
+        "the edge wrote every feedback to the glove, or dropped it as too old: {s}"
+    );
+    if stale > 0 {
+        let stall_us = ["glove_to_robot_max", "robot_to_port_max", "feedback_to_port_max"]
+            .iter()
+            .map(|k| s["latency_us"][k].as_u64().unwrap_or(0))
+            .max()
+            .unwrap_or(0);
+        assert!(stall_us >= 50_000, "{stale} feedbacks too old without a stall of the loop: {s}");
+        assert!(stale * 10 <= n("feedback_frames"), "more than a tenth of the feedback too old: {s}");
+    }
     assert!(n("feedback_engaged_frames") > 20, "contact rendered force: {s}");
     // A release while the glove streams would mean lost feedback; one while the glove itself paused is the safety
     // behaviour.
