@@ -7,12 +7,14 @@
 #   4. encodes the same camera's recorded JPEGs with Debian's ffmpeg (libx264, and libopenh264 where ffmpeg has it)
 #      at LeRobot's settings (yuv420p, g=2), installed with apt-get if missing (as root).
 #
-#   scripts/bench-export.sh [SECONDS]     (default 60; release build)
+#   scripts/bench-export.sh [SECONDS]     (default 60; release build; DEXMOUSE_BIN=PATH uses that binary unbuilt)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-60}
-cargo build --release --quiet
-bin=target/release/dexmouse
+if [ -z "${DEXMOUSE_BIN:-}" ]; then
+    cargo build --release --quiet
+fi
+bin=${DEXMOUSE_BIN:-target/release/dexmouse}
 work=$(mktemp -d /tmp/bench-export.XXXXXX)
 trap 'rm -rf "$work"' EXIT
 command -v /usr/bin/time > /dev/null || { apt-get update -qq && apt-get install -y -qq time > /dev/null; }
