@@ -44,24 +44,10 @@ fn a_demo_episode_plots_and_replays_on_a_robot() {
     assert!(String::from_utf8_lossy(&o.stdout).contains("dexmouse plot"), "inspect points to the plot");
 
     // A robot of another rig name (the recording's rig is the demo's): replay drives it.
-    let rig = format!("replay-{}", std::process::id());
-    let port = free_port();
-    let mut args = s(&["robot", "--rig", &rig]);
-    args.extend(net_args(port, &[]));
-    let mut robot = Proc::spawn("robot", dir.path(), &args);
-    let session = zenoh_args(free_port(), &[port]).open().unwrap();
-    let keys = RigKeys::new(&rig).unwrap();
-    let health = Watch::<Health>::new(&session, &keys.health(dexmouse_robot::AGENT));
-    health.wait_until(START, "the robot's health", |h| !h.is_empty());
-    let commands = Watch::<HandCommand>::new(&session, &keys.hand_command());
-
-    let mut replay_args = s(&["replay"]);
-    replay_args.push(episode.display().to_string());
-    replay_args.extend(s(&["--rig", &rig]));
-    replay_args.extend(net_args(free_port(), &[port]));
-    let o = dexmouse().args(&replay_args).output().unwrap();
-    let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-    assert!(o.status.success(), "replay failed: {text}");
+    let mut r = Robot::start(&dir, &format!("replay-{}", std::process::id()), &[]);
+    let (session, keys, health) = (&r.session, &r.keys, &r.health);
+    let commands = Watch::<HandCommand>::new(session, &keys.hand_command());
+    let text = r.replay(&episode);
     assert!(text.contains("in replay mode (was attached)"), "{text}");
     // "replayed N of M hand commands".
     let words: Vec<&str> =
@@ -75,10 +61,47 @@ fn a_demo_episode_plots_and_replays_on_a_robot() {
     commands.wait_until(START, "the robot's replayed commands", |c| replayed(c) as u64 >= sent * 9 / 10);
     let counter = health.wait_counter(START, "replay_commands", sent * 9 / 10);
     assert!(counter <= sent);
-    let mode = dexmouse_robot::mode::request(&session, &keys, None, Duration::from_secs(5)).unwrap();
+    let mode = dexmouse_robot::mode::request(session, keys, None, Duration::from_secs(5)).unwrap();
     assert_eq!(mode.mode, Mode::Hold, "replay leaves the robot in hold");
-    robot.stop();
-    drop(session);
+    r.proc.stop();
+}
+
+/// A robot agent of rig `rig` (with `extra` flags) as its own process, this test's Zenoh peer connected to it,
+/// and its health reports.
+struct Robot {
+    proc: Proc,
+    port: u16,
+    rig: String,
+    session: dexmouse_net::Session,
+    keys: RigKeys,
+    health: Watch<Health>,
+}
+
+impl Robot {
+    fn start(dir: &TempDir, rig: &str, extra: &[&str]) -> Self {
+        let port = free_port();
+        let mut args = s(&["robot", "--rig", rig]);
+        args.extend(s(extra));
+        args.extend(net_args(port, &[]));
+        let proc = Proc::spawn("robot", dir.path(), &args);
+        let session = zenoh_args(free_port(), &[port]).open().unwrap();
+        let keys = RigKeys::new(rig).unwrap();
+        let health = Watch::<Health>::new(&session, &keys.health(dexmouse_robot::AGENT));
+        health.wait_until(START, "the robot's health", |h| !h.is_empty());
+        Self { proc, port, rig: rig.to_owned(), session, keys, health }
+    }
+
+    /// Runs `dexmouse replay EPISODE` against it; its output, after asserting it succeeded.
+    fn replay(&self, episode: &std::path::Path) -> String {
+        let mut args = s(&["replay"]);
+        args.push(episode.display().to_string());
+        args.extend(s(&["--rig", &self.rig]));
+        args.extend(net_args(free_port(), &[self.port]));
+        let o = dexmouse().args(&args).output().unwrap();
+        let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert!(o.status.success(), "replay failed: {text}");
+        text
+    }
 }
 
 fn dexmouse() -> std::process::Command {
@@ -102,29 +125,13 @@ fn a_teleoperation_episode_replays_the_arm_too() {
     assert!(arm.times_ns.len() > 100, "the teleop demo records arm commands");
     let last = arm.values.last().unwrap().clone();
 
-    let rig = format!("replay-arm-{}", std::process::id());
-    let port = free_port();
-    let mut args = s(&["robot", "--rig", &rig, "--arm", "gen3"]);
-    args.extend(net_args(port, &[]));
-    let mut robot = Proc::spawn("robot", dir.path(), &args);
-    let session = zenoh_args(free_port(), &[port]).open().unwrap();
-    let keys = RigKeys::new(&rig).unwrap();
-    let health = Watch::<Health>::new(&session, &keys.health(dexmouse_robot::AGENT));
-    health.wait_until(START, "the robot's health", |h| !h.is_empty());
-    let states = Watch::<ArmState>::new(&session, &keys.arm_state());
-
-    let mut replay_args = s(&["replay"]);
-    replay_args.push(episode.display().to_string());
-    replay_args.extend(s(&["--rig", &rig]));
-    replay_args.extend(net_args(free_port(), &[port]));
-    let o = dexmouse().args(&replay_args).output().unwrap();
-    let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-    assert!(o.status.success(), "replay failed: {text}");
+    let mut r = Robot::start(&dir, &format!("replay-arm-{}", std::process::id()), &["--arm", "gen3"]);
+    let states = Watch::<ArmState>::new(&r.session, &r.keys.arm_state());
+    let text = r.replay(&episode);
     assert!(text.contains(&format!("and {} arm commands", arm.times_ns.len())), "{text}");
     // The arm came to rest where the recording's arm last was (it starts from the arm's home, as the demo did).
     states.wait_until(START, "the arm at the recording's last command", |s| {
         s.last().is_some_and(|(_, st)| st.commanded_rad.iter().zip(&last).all(|(a, b)| (a - b).abs() < 2e-3))
     });
-    robot.stop();
-    drop(session);
+    r.proc.stop();
 }

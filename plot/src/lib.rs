@@ -70,6 +70,9 @@ fn range(values: impl Iterator<Item = f64>) -> std::ops::Range<f64> {
     lo - pad..hi + pad
 }
 
+type Chart<'a, DB> =
+    ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>;
+
 type DrawResult<T, DB> = Result<T, DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
 
 fn panel<'a, DB: DrawingBackend>(
@@ -78,10 +81,7 @@ fn panel<'a, DB: DrawingBackend>(
     x: std::ops::Range<f64>,
     y: std::ops::Range<f64>,
     y_label: &str,
-) -> DrawResult<
-    ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>,
-    DB,
-> {
+) -> DrawResult<Chart<'a, DB>, DB> {
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 18))
         .margin(8)
@@ -96,6 +96,16 @@ fn panel<'a, DB: DrawingBackend>(
         .light_line_style(WHITE)
         .draw()?;
     Ok(chart)
+}
+
+/// Draws the labels of `chart`'s series in its corner.
+fn legend<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>) -> DrawResult<(), DB> {
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 12))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
 }
 
 /// Draws `plot` on `root`.
@@ -122,12 +132,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &EpisodePlot) -
                 .label("robot (in glove ticks)")
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], ROBOT.stroke_width(2)));
         }
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 12))
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
+        legend(&mut chart)?;
     }
     let area = &areas[5];
     let y = range(plot.fingers.iter().flat_map(|f| f.force_ma.iter().map(|p| p.1)).chain([0.0]));
@@ -139,12 +144,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &EpisodePlot) -
             .label(series::FINGERS[i])
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .label_font(("sans-serif", 12))
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
+    legend(&mut chart)?;
     let area = &areas[6];
     let y = range(plot.feedback_latency_ms.iter().map(|p| p.1).chain([0.0]));
     let mut chart = panel(area, "latency: glove frame at the edge to the robot's feedback for it", x.clone(), y, "ms")?;
@@ -161,12 +161,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, plot: &EpisodePlot) -
             .draw_series(c.capture_to_receive_ms.iter().map(|&p| Circle::new(p, 2, PALETTE[1].filled())))?
             .label("capture to receive")
             .legend(|(x, y)| Circle::new((x + 9, y), 3, PALETTE[1].filled()));
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 12))
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()?;
+        legend(&mut chart)?;
     }
     root.present()
 }

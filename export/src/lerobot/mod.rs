@@ -186,8 +186,9 @@ impl LeRobotWriter {
         let len = ep.times_ns.len();
         let episode_index = self.episodes.len() as i64;
         let (state_names, state) = Self::state_rows(&ep);
-        let (action_names, action) = ep.low_dim.get("action").cloned().unwrap_or_default();
-        self.features.get_or_insert((state_names, action_names));
+        let (action_names, action): (&[String], &[Vec<f64>]) =
+            ep.low_dim.get("action").map_or((&[], &[]), |(names, rows)| (names, rows));
+        self.features.get_or_insert_with(|| (state_names, action_names.to_vec()));
         let task_index = match self.tasks.iter().position(|t| t == info.task) {
             Some(k) => k,
             None => {
@@ -250,7 +251,7 @@ impl LeRobotWriter {
         let data = self.data.as_mut().ok_or_else(|| write_err(&path, "no open data file"))?;
         let first_index = self.rows as i64;
         let fps = f64::from(self.video.fps);
-        data.append(&EpisodeFrames { vectors: vec![&state, &action], episode_index, first_index, task_index, fps })
+        data.append(&EpisodeFrames { vectors: vec![&state, action], episode_index, first_index, task_index, fps })
             .map_err(|e| write_err(&path, e))?;
         self.episodes.push(EpisodeRow {
             episode_index,
@@ -272,7 +273,7 @@ impl LeRobotWriter {
         }
 
         self.stats.add("observation.state", Stats::of_rows(&state));
-        self.stats.add("action", Stats::of_rows(&action));
+        self.stats.add("action", Stats::of_rows(action));
         self.stats.add("timestamp", Stats::of_scalars((0..len).map(|i| ((i as f64 / fps) as f32).into())));
         self.stats.add("frame_index", Stats::of_scalars((0..len).map(|i| i as f64)));
         self.stats.add("episode_index", Stats::of_scalars(std::iter::repeat_n(episode_index as f64, len)));
