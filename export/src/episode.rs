@@ -1,10 +1,19 @@
 //! One recorded episode as time series: each stream's samples at their publish times (the recorder's clock-corrected
 //! capture stamps), decoded from the episode's MCAP file.
+//!
+//! The file is streamed, one MCAP chunk at a time ([`mcap::io::MessageReader`]), never read whole. [`read`] keeps the
+//! low-dimensional streams (a few hundred bytes a sample) and, of each camera, only its frames' times and places in
+//! the file; [`Episode::each_frame`] streams the file again and hands out the frames an export picked, in row
+//! order, holding only those a later row still needs. So an export's memory holds one chunk and the frames in
+//! flight, whatever the length of the episode or the size of the dataset.
 
-use std::collections::BTreeMap;
-use std::path::Path;
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::BufReader;
+use std::path::{Path, PathBuf};
 
 use crate::ExportError;
+use crate::shape::{EachFrame, FrameSource};
 use dexmouse_recorder::cdr;
 
 /// A stream of vectors: one per sample, all of one length.
@@ -18,13 +27,14 @@ pub struct Series {
     pub names: Vec<String>,
 }
 
-/// A camera's frames.
+/// A camera's frames: their times and where they are in the file, not their pixels.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Frames {
     /// Capture times, ns since the Unix epoch, increasing.
     pub times_ns: Vec<u64>,
-    /// Each frame's JPEG, as recorded.
-    pub jpegs: Vec<Vec<u8>>,
+    /// Each frame's place among the camera's messages in file order (frames are sorted by time; the file need
+    /// not be).
+    pub ordinals: Vec<u32>,
     /// Width and height (every frame's, or the episode is refused).
     pub size: (u32, u32),
 }
@@ -46,6 +56,10 @@ pub struct Episode {
     pub arm_tip: Series,
     /// Each camera's frames, by name.
     pub cameras: BTreeMap<String, Frames>,
+    /// The file, which [`Episode::each_frame`] reads again.
+    pub path: PathBuf,
+    /// The topics' prefix, `/dexmouse/<rig>/`.
+    pub prefix: String,
 }
 
 impl Series {
@@ -81,10 +95,9 @@ pub fn is_camera_name(name: &str) -> bool {
 pub fn read(path: &Path, rig: &str) -> Result<Episode, ExportError> {
     let file = path.display().to_string();
     let io = |reason: String| ExportError::Episode { file: file.clone(), reason };
-    let bytes = std::fs::read(path).map_err(|e| io(e.to_string()))?;
     let prefix = format!("/dexmouse/{rig}/");
-    let mut e = Episode::default();
-    for msg in mcap::MessageStream::new(&bytes).map_err(|e| io(e.to_string()))? {
+    let mut e = Episode { path: path.to_owned(), prefix: prefix.clone(), ..Episode::default() };
+    for msg in messages(path).map_err(|e| io(e.to_string()))? {
         let msg = msg.map_err(|e| io(e.to_string()))?;
         let Some(stream) = msg.channel.topic.strip_prefix(&prefix) else { continue };
         let t = msg.publish_time;
@@ -114,7 +127,7 @@ pub fn read(path: &Path, rig: &str) -> Result<Episode, ExportError> {
                 }
                 let size = cdr::jpeg_size(jpeg).ok_or_else(|| bad("a JPEG without a frame header".into()))?;
                 let frames = e.cameras.entry(name.to_owned()).or_default();
-                if frames.jpegs.is_empty() {
+                if frames.times_ns.is_empty() {
                     frames.size = size;
                 } else if frames.size != size {
                     return Err(bad(format!(
@@ -122,8 +135,9 @@ pub fn read(path: &Path, rig: &str) -> Result<Episode, ExportError> {
                         size.0, size.1, frames.size.0, frames.size.1
                     )));
                 }
+                let ordinal = u32::try_from(frames.times_ns.len()).map_err(|_| bad("too many frames".into()))?;
                 frames.times_ns.push(t);
-                frames.jpegs.push(jpeg.to_vec());
+                frames.ordinals.push(ordinal);
             }
             _ => {}
         }
@@ -134,7 +148,95 @@ pub fn read(path: &Path, rig: &str) -> Result<Episode, ExportError> {
         sort_by_time(&mut s.times_ns, &mut s.values);
     }
     for f in e.cameras.values_mut() {
-        sort_by_time(&mut f.times_ns, &mut f.jpegs);
+        sort_by_time(&mut f.times_ns, &mut f.ordinals);
     }
     Ok(e)
+}
+
+/// The messages of the MCAP file at `path`, in file order, read a chunk at a time.
+fn messages(path: &Path) -> std::io::Result<mcap::io::MessageReader<BufReader<File>>> {
+    Ok(mcap::io::MessageReader::new(BufReader::with_capacity(1 << 16, File::open(path)?)))
+}
+
+impl FrameSource for Episode {
+    fn each_frame(&self, camera: &str, picks: &[usize], each: &mut EachFrame<'_>) -> Result<(), ExportError> {
+        let file = self.path.display().to_string();
+        let io = |reason: String| ExportError::Episode { file: file.clone(), reason };
+        let frames = self.cameras.get(camera).ok_or_else(|| io(format!("no camera {camera:?}")))?;
+        let wanted = picks
+            .iter()
+            .map(|&i| frames.ordinals.get(i).copied().ok_or_else(|| io(format!("camera {camera:?} has no frame {i}"))))
+            .collect::<Result<Vec<u32>, _>>()?;
+        let mut order = InOrder::new(wanted);
+        let topic = format!("{}camera/{camera}", self.prefix);
+        let mut ordinal = 0u32;
+        for msg in messages(&self.path).map_err(|e| io(e.to_string()))? {
+            if order.done() {
+                break;
+            }
+            let msg = msg.map_err(|e| io(e.to_string()))?;
+            if msg.channel.topic != topic {
+                continue;
+            }
+            let (_, jpeg) =
+                cdr::compressed_image(&msg.data).map_err(|e| io(format!("{topic}: message {}: {e}", msg.sequence)))?;
+            order.arrive(ordinal, jpeg, each)?;
+            ordinal += 1;
+        }
+        if !order.done() {
+            return Err(io(format!("{topic}: the file changed while it was exported (frames are missing)")));
+        }
+        Ok(())
+    }
+}
+
+/// Hands out the frames rows pick, in row order, as they arrive in file order: each frame is read once and kept
+/// only until the last row that needs it, so in a file in time order it holds one frame.
+#[derive(Debug)]
+pub struct InOrder {
+    /// Each row's frame, by its place in the file.
+    wanted: Vec<u32>,
+    /// Each wanted frame's last row.
+    last_row: HashMap<u32, usize>,
+    /// Frames read and still wanted.
+    held: HashMap<u32, Vec<u8>>,
+    next_row: usize,
+    most_held: usize,
+}
+
+impl InOrder {
+    /// Rows that want, each, the frame at `wanted[row]` (its place in file order).
+    pub fn new(wanted: Vec<u32>) -> Self {
+        let last_row = wanted.iter().enumerate().map(|(row, &o)| (o, row)).collect();
+        Self { wanted, last_row, held: HashMap::new(), next_row: 0, most_held: 0 }
+    }
+
+    /// Whether every row has had its frame.
+    pub fn done(&self) -> bool {
+        self.next_row == self.wanted.len()
+    }
+
+    /// The most frames held at once so far.
+    pub fn most_held(&self) -> usize {
+        self.most_held
+    }
+
+    /// Takes the frame at `ordinal` in file order and calls `each(row, frame)` for every row, in order, whose frame
+    /// has now arrived.
+    pub fn arrive<E>(&mut self, ordinal: u32, frame: &[u8], each: &mut EachFrame<'_, E>) -> Result<(), E> {
+        if self.last_row.get(&ordinal).is_none_or(|&last| last < self.next_row) {
+            return Ok(());
+        }
+        self.held.insert(ordinal, frame.to_vec());
+        self.most_held = self.most_held.max(self.held.len());
+        while let Some(&o) = self.wanted.get(self.next_row) {
+            let Some(frame) = self.held.get(&o) else { break };
+            each(self.next_row, frame)?;
+            if self.last_row[&o] == self.next_row {
+                self.held.remove(&o);
+            }
+            self.next_row += 1;
+        }
+        Ok(())
+    }
 }

@@ -30,7 +30,7 @@ use episode::{Episode, Series};
 use lerobot::video::VideoConfig;
 use lerobot::{EpisodeInfo, LeRobotWriter};
 use resample::{Error, Grid, latest_at_or_before, longest_gap, max_gap_ns};
-use shape::{EpisodeRows, Shape};
+use shape::{CameraRows, EpisodeRows, Shape};
 use zarr::ZarrWriter;
 
 /// Why an export failed.
@@ -268,11 +268,11 @@ fn rows(
     for (name, f) in &e.cameras {
         let key = format!("camera_{name}");
         let picks = picked(&key, &f.times_ns)?;
-        images.insert(key, (f.size, picks.iter().map(|&i| &f.jpegs[i][..]).collect()));
+        images.insert(key, CameraRows { camera: name.clone(), size: f.size, picks });
     }
     let times_ns = (0..grid.len).map(|k| grid.time_ns(k)).collect();
     let seconds = (grid.time_ns(grid.len - 1) - grid.start_ns) as f64 / 1e9;
-    Ok((EpisodeRows { low_dim, times_ns, images }, errors, seconds))
+    Ok((EpisodeRows { low_dim, times_ns, images, frames: e }, errors, seconds))
 }
 
 /// The format's writer.

@@ -3,18 +3,47 @@
 
 use std::collections::BTreeMap;
 
-/// A camera's frames in row order: their width and height, and one JPEG per row.
-pub type CameraRows<'a> = ((u32, u32), Vec<&'a [u8]>);
+use crate::ExportError;
+
+/// What takes each row's frame: `(row, jpeg)`.
+pub type EachFrame<'f, E = ExportError> = dyn FnMut(usize, &[u8]) -> Result<(), E> + 'f;
+
+/// Where a camera's recorded frames come from: the episode's file, streamed ([`crate::episode::Episode`]).
+pub trait FrameSource {
+    /// Calls `each(row, jpeg)` for every row, in row order, with the JPEG of frame `picks[row]` of `camera`.
+    fn each_frame(&self, camera: &str, picks: &[usize], each: &mut EachFrame<'_>) -> Result<(), ExportError>;
+}
+
+/// A camera's rows: its name, its frames' width and height, and each row's frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraRows {
+    /// The camera's name in the recording.
+    pub camera: String,
+    /// Width and height.
+    pub size: (u32, u32),
+    /// Each row's frame (an index into the camera's frames, in time order).
+    pub picks: Vec<usize>,
+}
 
 /// One episode's rows: for each low-dimensional key its rows (all of one width) and names, the grid's times (ns),
-/// and for each camera key its frames' JPEGs in row order with their size.
+/// and for each camera key the frame each row takes, with the source that streams them.
 pub struct EpisodeRows<'a> {
     /// Low-dimensional arrays: key → (names, rows).
     pub low_dim: BTreeMap<String, (Vec<String>, Vec<Vec<f64>>)>,
     /// Each row's time, ns since the Unix epoch.
     pub times_ns: Vec<u64>,
-    /// Cameras: key → (width and height, one JPEG per row).
-    pub images: BTreeMap<String, CameraRows<'a>>,
+    /// Cameras: key → its rows.
+    pub images: BTreeMap<String, CameraRows>,
+    /// The frames.
+    pub frames: &'a dyn FrameSource,
+}
+
+impl EpisodeRows<'_> {
+    /// Calls `each(row, jpeg)` for camera key `key`'s every row, in row order.
+    pub fn each_frame(&self, key: &str, each: &mut EachFrame<'_>) -> Result<(), ExportError> {
+        let Some(c) = self.images.get(key) else { return Ok(()) };
+        self.frames.each_frame(&c.camera, &c.picks, each)
+    }
 }
 
 /// The first episode's keys, widths and image sizes.
@@ -29,7 +58,7 @@ impl Shape {
     pub fn of(ep: &EpisodeRows<'_>) -> Self {
         Self {
             widths: ep.low_dim.iter().map(|(k, (_, rows))| (k.clone(), rows.first().map_or(0, Vec::len))).collect(),
-            sizes: ep.images.iter().map(|(k, (size, _))| (k.clone(), *size)).collect(),
+            sizes: ep.images.iter().map(|(k, c)| (k.clone(), c.size)).collect(),
         }
     }
 

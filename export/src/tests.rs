@@ -99,3 +99,41 @@ fn only_names_a_camera_agent_accepts_are_cameras() {
         assert!(!is_camera_name(bad), "{bad:?}");
     }
 }
+
+#[test]
+fn frames_are_handed_out_in_row_order_from_a_file_in_any_order_holding_only_those_still_wanted() {
+    use super::episode::InOrder;
+    // Rows want frames 0, 0, 1, 3, 3, 4 (by their place in the file); 2 is wanted by no row.
+    let mut order = InOrder::new(vec![0, 0, 1, 3, 3, 4]);
+    let mut got: Vec<(usize, u8)> = Vec::new();
+    let mut each = |row: usize, frame: &[u8]| -> Result<(), ()> {
+        got.push((row, frame[0]));
+        Ok(())
+    };
+    // Frame 1 comes before frame 0: held until rows 0 and 1 have had frame 0.
+    order.arrive(1, &[1], &mut each).unwrap();
+    assert!(!order.done());
+    for o in [0u8, 2, 3, 4] {
+        order.arrive(u32::from(o), &[o], &mut each).unwrap();
+    }
+    assert!(order.done());
+    assert_eq!(got, [(0, 0), (1, 0), (2, 1), (3, 3), (4, 3), (5, 4)]);
+    assert_eq!(order.most_held(), 2, "frames 1 and 0, once; never more");
+
+    // In a file in time order one frame is held at a time, however many rows repeat it.
+    let mut order = InOrder::new((0..300).map(|row| row / 3).collect());
+    let mut rows = 0;
+    for o in 0..100 {
+        order
+            .arrive(o, &[0], &mut |_, _| -> Result<(), ()> {
+                rows += 1;
+                Ok(())
+            })
+            .unwrap();
+    }
+    assert_eq!((rows, order.done(), order.most_held()), (300, true, 1));
+
+    // The caller's error stops the hand-out.
+    let mut order = InOrder::new(vec![0, 1]);
+    assert_eq!(order.arrive(0, &[0], &mut |_, _| Err("full disk")), Err("full disk"));
+}

@@ -9,8 +9,9 @@
 //! OUT/meta/episode_ends/.zarray  0          (E,) int64: each episode's end row (exclusive)
 //! ```
 //!
-//! Image chunks are written as episodes come, so memory holds the dataset's low-dimensional rows (a few hundred
-//! bytes a row) but no images; the low-dimensional arrays are written at [`ZarrWriter::finish`].
+//! Chunks are written as episodes come: each image as its frame streams from the episode's file, each
+//! low-dimensional chunk once it is full (the last at [`ZarrWriter::finish`], with every array's metadata). Memory
+//! holds one chunk per array and no images, whatever the size of the dataset.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -20,15 +21,63 @@ use serde_json::json;
 use crate::ExportError;
 use crate::shape::EpisodeRows;
 
-/// Rows of a low-dimensional chunk: about 1 MiB of float32 per chunk.
-fn chunk_rows(width: usize) -> usize {
-    ((1 << 20) / (4 * width.max(1))).max(1)
+/// An array along time whose full chunks are written as they fill: `width` elements of `elem` bytes a row.
+struct Chunked {
+    dir: PathBuf,
+    /// `.0` after the chunk's number for a 2-D array, nothing for a 1-D one.
+    suffix: &'static str,
+    width: usize,
+    elem: usize,
+    per_chunk: usize,
+    /// The chunk being filled.
+    buffer: Vec<u8>,
+    rows: usize,
+    written: usize,
+}
+
+impl Chunked {
+    /// About 1 MiB a chunk.
+    fn new(dir: PathBuf, two_d: bool, width: usize, elem: usize) -> Self {
+        Self::with_chunk(dir, two_d, width, elem, ((1 << 20) / (elem * width.max(1))).max(1))
+    }
+
+    fn with_chunk(dir: PathBuf, two_d: bool, width: usize, elem: usize, per_chunk: usize) -> Self {
+        let suffix = if two_d { ".0" } else { "" };
+        Self { dir, suffix, width, elem, per_chunk, buffer: Vec::new(), rows: 0, written: 0 }
+    }
+
+    /// Appends one row's bytes (`width * elem` of them).
+    fn push(&mut self, row: impl IntoIterator<Item = u8>) -> Result<(), ExportError> {
+        if self.buffer.is_empty() && self.written == 0 {
+            mkdir(&self.dir)?;
+        }
+        self.buffer.extend(row);
+        self.rows += 1;
+        if self.rows.is_multiple_of(self.per_chunk) {
+            write(&self.dir.join(format!("{}{}", self.written, self.suffix)), &self.buffer)?;
+            self.written += 1;
+            self.buffer.clear();
+        }
+        Ok(())
+    }
+
+    /// Writes the last chunk, padded with the fill value: its rows are the chunk's (an array shorter than one
+    /// chunk is one chunk of its length). The rows per chunk.
+    fn finish(&mut self) -> Result<usize, ExportError> {
+        let chunk = if self.written == 0 { self.rows.max(1) } else { self.per_chunk };
+        if !self.buffer.is_empty() {
+            mkdir(&self.dir)?;
+            self.buffer.resize(chunk * self.width * self.elem, 0);
+            write(&self.dir.join(format!("{}{}", self.written, self.suffix)), &self.buffer)?;
+            self.buffer = Vec::new();
+        }
+        Ok(chunk)
+    }
 }
 
 struct LowDim {
-    width: usize,
     names: Vec<String>,
-    values: Vec<f32>,
+    array: Chunked,
 }
 
 struct Images {
@@ -40,7 +89,7 @@ struct Images {
 pub struct ZarrWriter {
     root: PathBuf,
     low_dim: BTreeMap<String, LowDim>,
-    timestamps: Vec<f64>,
+    timestamps: Chunked,
     images: BTreeMap<String, Images>,
     episode_ends: Vec<i64>,
 }
@@ -90,7 +139,7 @@ impl ZarrWriter {
         Ok(Self {
             root: root.to_owned(),
             low_dim: BTreeMap::new(),
-            timestamps: Vec::new(),
+            timestamps: Chunked::new(root.join("data").join("timestamp"), false, 1, 8),
             images: BTreeMap::new(),
             episode_ends: Vec::new(),
         })
@@ -98,7 +147,7 @@ impl ZarrWriter {
 
     /// Rows so far.
     pub fn rows(&self) -> usize {
-        self.timestamps.len()
+        self.timestamps.rows
     }
 
     /// Camera frames so far (all cameras).
@@ -110,51 +159,43 @@ impl ZarrWriter {
     /// are written now.
     pub fn add(&mut self, ep: EpisodeRows<'_>) -> Result<(), ExportError> {
         let first_row = self.rows();
-        for (key, (size, jpegs)) in &ep.images {
+        for (key, camera) in &ep.images {
             let dir = self.root.join("data").join(key);
             mkdir(&dir)?;
-            for (k, jpeg) in jpegs.iter().enumerate() {
-                write(&dir.join(format!("{}.0.0.0", first_row + k)), jpeg)?;
-            }
-            let images = self.images.entry(key.clone()).or_insert(Images { size: *size, frames: 0 });
-            images.frames += jpegs.len();
+            ep.each_frame(key, &mut |k, jpeg| write(&dir.join(format!("{}.0.0.0", first_row + k)), jpeg))?;
+            let images = self.images.entry(key.clone()).or_insert(Images { size: camera.size, frames: 0 });
+            images.frames += camera.picks.len();
         }
         for (key, (names, rows)) in ep.low_dim {
             let width = rows.first().map_or(0, Vec::len);
-            let array = self.low_dim.entry(key).or_insert(LowDim { width, names, values: Vec::new() });
-            array.values.extend(rows.iter().flatten().map(|&v| v as f32));
+            let dir = self.root.join("data").join(&key);
+            let low_dim =
+                self.low_dim.entry(key).or_insert_with(|| LowDim { names, array: Chunked::new(dir, true, width, 4) });
+            for row in &rows {
+                low_dim.array.push(row.iter().flat_map(|&v| (v as f32).to_le_bytes()))?;
+            }
         }
-        self.timestamps.extend(ep.times_ns.iter().map(|&t| t as f64 / 1e9));
+        for &t in &ep.times_ns {
+            self.timestamps.push((t as f64 / 1e9).to_le_bytes())?;
+        }
         self.episode_ends.push(self.rows() as i64);
         Ok(())
     }
 
     /// Writes the arrays' metadata, the low-dimensional chunks and the episode ends, with `attrs` as the root's
     /// `.zattrs`.
-    pub fn finish(self, mut attrs: serde_json::Value) -> Result<(), ExportError> {
+    pub fn finish(mut self, mut attrs: serde_json::Value) -> Result<(), ExportError> {
         let rows = self.rows();
         let data = self.root.join("data");
         let mut names = serde_json::Map::new();
-        for (key, array) in &self.low_dim {
-            let dir = data.join(key);
-            let per_chunk = chunk_rows(array.width);
-            zarray(&dir, &[rows, array.width], &[per_chunk.min(rows.max(1)), array.width], "<f4", json!(null))?;
-            for (c, chunk) in array.values.chunks(per_chunk * array.width.max(1)).enumerate() {
-                let mut bytes: Vec<u8> = chunk.iter().flat_map(|v| v.to_le_bytes()).collect();
-                // A last chunk shorter than the others is written whole, padded with the fill value.
-                bytes.resize(per_chunk.min(rows.max(1)) * array.width * 4, 0);
-                write(&dir.join(format!("{c}.0")), &bytes)?;
-            }
-            names.insert(key.clone(), json!(array.names));
+        for (key, low_dim) in &mut self.low_dim {
+            let (dir, width) = (low_dim.array.dir.clone(), low_dim.array.width);
+            let chunk = low_dim.array.finish()?;
+            zarray(&dir, &[rows, width], &[chunk, width], "<f4", json!(null))?;
+            names.insert(key.clone(), json!(low_dim.names));
         }
-        let dir = data.join("timestamp");
-        let per_chunk = chunk_rows(2);
-        zarray(&dir, &[rows], &[per_chunk.min(rows.max(1))], "<f8", json!(null))?;
-        for (c, chunk) in self.timestamps.chunks(per_chunk).enumerate() {
-            let mut bytes: Vec<u8> = chunk.iter().flat_map(|v| v.to_le_bytes()).collect();
-            bytes.resize(per_chunk.min(rows.max(1)) * 8, 0);
-            write(&dir.join(c.to_string()), &bytes)?;
-        }
+        let chunk = self.timestamps.finish()?;
+        zarray(&self.timestamps.dir, &[rows], &[chunk], "<f8", json!(null))?;
         for (key, images) in &self.images {
             let (w, h) = (images.size.0 as usize, images.size.1 as usize);
             zarray(&data.join(key), &[rows, h, w, 3], &[1, h, w, 3], "|u1", json!({"id": "imagecodecs_jpeg"}))?;
@@ -167,5 +208,36 @@ impl ZarrWriter {
             o.insert("names".into(), serde_json::Value::Object(names));
         }
         write(&self.root.join(".zattrs"), serde_json::to_string_pretty(&attrs).unwrap_or_default().as_bytes())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn full_chunks_are_written_as_they_fill_and_the_last_is_padded() {
+        let dir = std::env::temp_dir().join(format!("dexmouse-zarr-chunks-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut a = Chunked::with_chunk(dir.join("a"), true, 2, 1, 3);
+        for row in 1..=7u8 {
+            a.push([row, row + 100]).unwrap();
+            // Chunks 0 and 1 are on disk once their third row is in, before the array is finished.
+            assert_eq!(dir.join("a/1.0").exists(), row >= 6, "after row {row}");
+        }
+        assert_eq!(a.finish().unwrap(), 3);
+        let read = |name: &str| std::fs::read(dir.join("a").join(name)).unwrap();
+        assert_eq!(read("0.0"), [1, 101, 2, 102, 3, 103]);
+        assert_eq!(read("1.0"), [4, 104, 5, 105, 6, 106]);
+        assert_eq!(read("2.0"), [7, 107, 0, 0, 0, 0], "the last chunk padded with the fill value");
+        assert!(!dir.join("a/3.0").exists());
+
+        // An array shorter than one chunk is one chunk of its own length, as before streaming.
+        let mut b = Chunked::with_chunk(dir.join("b"), false, 1, 8, 1000);
+        b.push(1.5f64.to_le_bytes()).unwrap();
+        b.push(2.5f64.to_le_bytes()).unwrap();
+        assert_eq!(b.finish().unwrap(), 2);
+        assert_eq!(std::fs::read(dir.join("b/0")).unwrap().len(), 16);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

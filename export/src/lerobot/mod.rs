@@ -12,8 +12,9 @@
 //!
 //! Episodes are packed into files as LeRobot packs them: a data file takes episodes (one row group each) until it
 //! passes 100 MB, a video file until it passes 200 MB ([`FileSizes`]); each episode's frames in a video file start at its
-//! `from_timestamp`, with a keyframe. Frames are decoded, encoded and written as each episode comes, so memory
-//! holds one episode and the per-episode statistics, not the dataset.
+//! `from_timestamp`, with a keyframe. Frames stream from the episode's file one at a time, decoded, encoded and
+//! written, so memory holds one MCAP chunk and one frame per camera, one episode's low-dimensional rows and the
+//! per-episode statistics: not the episode's video, nor the dataset.
 
 pub mod mp4;
 pub mod stats;
@@ -158,8 +159,8 @@ impl LeRobotWriter {
     pub fn refuse(ep: &EpisodeRows<'_>) -> Option<String> {
         ep.images
             .iter()
-            .find(|(_, ((w, h), _))| w % 2 != 0 || h % 2 != 0 || *w > 4096 || *h > 4096)
-            .map(|(k, ((w, h), _))| format!("{k} is {w}x{h}: H.264 in yuv420p takes even sizes up to 4096"))
+            .find(|(_, c)| c.size.0 % 2 != 0 || c.size.1 % 2 != 0 || c.size.0 > 4096 || c.size.1 > 4096)
+            .map(|(k, c)| format!("{k} is {}x{}: H.264 in yuv420p takes even sizes up to 4096", c.size.0, c.size.1))
     }
 
     fn state_rows(ep: &EpisodeRows<'_>) -> (Vec<String>, Vec<Vec<f64>>) {
@@ -199,9 +200,10 @@ impl LeRobotWriter {
 
         // Videos first: a frame that does not decode skips nothing else written.
         let mut videos = Vec::new();
-        for (key, (size, jpegs)) in &ep.images {
+        for (key, rows) in &ep.images {
+            let size = rows.size;
             let camera =
-                self.cameras.entry(key.clone()).or_insert(Camera { size: *size, at: FileIndex::default(), file: None });
+                self.cameras.entry(key.clone()).or_insert(Camera { size, at: FileIndex::default(), file: None });
             let lerobot_key = image_key(key);
             let folder = format!("videos/{lerobot_key}");
             if camera.file.is_none() {
@@ -218,11 +220,12 @@ impl LeRobotWriter {
                 VideoEncoder::new(self.video, size.0 as usize, size.1 as usize).map_err(|e| write_err(&path, e))?;
             encoder.keyframe_next();
             let mut histogram = ImageHistogram::default();
-            for (frame, jpeg) in jpegs.iter().enumerate() {
+            // The frames stream from the episode's file in row order: one is decoded and encoded at a time.
+            ep.each_frame(key, &mut |frame, jpeg| {
                 let access_unit = encoder.encode_jpeg(jpeg, frame, &mut histogram).map_err(|e| write_err(&path, e))?;
-                file.push(&access_unit).map_err(|e| write_err(&path, e))?;
-                self.frames += 1;
-            }
+                file.push(&access_unit).map_err(|e| write_err(&path, e))
+            })?;
+            self.frames += rows.picks.len();
             let fps = f64::from(self.video.fps);
             videos.push(VideoSpan {
                 chunk_index: camera.at.chunk,
