@@ -2,8 +2,8 @@
 # Export throughput and memory, for BENCHMARKS.md ("Export to LeRobot and zarr"):
 #   1. records one 60 s demo episode with two simulated cameras at 640x480, 30 Hz (`--extra-camera scene`);
 #   2. exports it to LeRobot v3.0 (H.264) and to zarr under /usr/bin/time -v (wall time, peak memory);
-#   3. builds a 4-episode dataset of copies of that episode and exports it again: the peak memory is one episode's,
-#      not the dataset's;
+#   3. builds a 4-episode dataset of copies of that episode and exports it again: the peak memory stays flat (the
+#      export streams an episode's file a chunk at a time);
 #   4. encodes the same camera's recorded JPEGs with Debian's ffmpeg (libx264, and libopenh264 where ffmpeg has it)
 #      at LeRobot's settings (yuv420p, g=2), installed with apt-get if missing (as root).
 #
