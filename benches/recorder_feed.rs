@@ -114,6 +114,7 @@ fn main() {
             header: hand_pub.next_header(now_ns),
             positions_rad: vec![0.5; 16],
             currents_ma: vec![120.0; 16],
+            forces_n: vec![],
             holding: false,
             faults: vec![],
         };

@@ -49,6 +49,15 @@ pub struct DemoArgs {
     /// instead of the simulated hand (needs a hand with a driver configuration: leap).
     #[arg(long)]
     dynamixel_hand: bool,
+    /// Drive the hand through the Inspire RH56 driver over Modbus RTU, on the simulated Inspire hand (`dexmouse
+    /// sim-inspire` on a pseudo-terminal, paced at 115200 bit/s) holding the object (needs --hand inspire).
+    #[arg(long, conflicts_with = "dynamixel_hand")]
+    inspire_sim: bool,
+    /// Teleoperation through the Kinova Gen3's Kortex API: the robot agent drives `dexmouse sim-kortex` (a
+    /// simulated Gen3 on loopback TCP and UDP, low-level servoing at 1 kHz) instead of its built-in simulated arm
+    /// (needs --mode teleop and --arm gen3).
+    #[arg(long)]
+    kortex_sim: bool,
     /// attached: the hand on the operator's forearm; teleop: the hand on a simulated arm following the simulated
     /// wrist tracker (the robot agent starts attached and is switched to teleop through its mode queryable).
     #[arg(long, value_enum, default_value_t = DemoMode::Attached)]
@@ -310,7 +319,43 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     if teleop {
         robot_args.extend(["--arm".into(), args.arm.clone(), "--ik-rate-hz".into(), args.ik_rate_hz.to_string()]);
     }
+    let mut arm_sim = None;
+    if args.kortex_sim {
+        anyhow::ensure!(
+            teleop && args.arm == "gen3",
+            "--kortex-sim drives a Gen3 in teleoperation: give --mode teleop"
+        );
+        let (tcp, udp) = (free_port()?, free_port()?);
+        let sim_args: Vec<String> = ["sim-kortex", "--tcp-port", &tcp.to_string(), "--udp-port", &udp.to_string()]
+            .iter()
+            .map(|s| (*s).to_owned())
+            .chain(["--realtime".to_owned()])
+            .collect();
+        arm_sim = Some(spawn("sim-kortex", &sim_args, &work)?);
+        let deadline = Instant::now() + startup;
+        while std::net::TcpStream::connect(("127.0.0.1", tcp)).is_err() {
+            anyhow::ensure!(Instant::now() < deadline, "the simulated Gen3 did not listen on TCP {tcp}");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        robot_args.extend(["--kortex".into(), format!("127.0.0.1:{tcp}:{udp}")]);
+    }
     let mut servos = None;
+    if args.inspire_sim {
+        anyhow::ensure!(args.hand == "inspire", "--inspire-sim drives the Inspire hand: give --hand inspire");
+        let hand_link = work.join("hand");
+        let sim_args = ["sim-inspire".into(), "--link".into(), hand_link.display().to_string(), "--realtime".into()];
+        servos = Some(spawn("sim-inspire", &sim_args, &work)?);
+        let deadline = Instant::now() + startup;
+        while !hand_link.exists() {
+            anyhow::ensure!(
+                Instant::now() < deadline,
+                "the simulated Inspire hand did not create {}",
+                hand_link.display()
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        robot_args.extend(["--port".into(), hand_link.display().to_string()]);
+    }
     if args.dynamixel_hand {
         let hand_link = work.join("hand");
         let servo_args = virtual_hand_args(&args.hand, &hand_link)?;
@@ -428,9 +473,9 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     agents.push(edge);
     interrupt(&mut robot, stop)?;
     agents.push(robot);
-    if let Some(mut servos) = servos {
-        interrupt(&mut servos, stop)?;
-        agents.push(servos);
+    for mut device in [servos, arm_sim].into_iter().flatten() {
+        interrupt(&mut device, stop)?;
+        agents.push(device);
     }
     // The recorder has had a health period after everything else stopped: what reached it is in its queue's past.
     let after = reports("recorder");

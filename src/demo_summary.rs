@@ -28,6 +28,8 @@ pub struct Summary {
     pub glove_frames: u64,
     /// Hand commands the robot agent wrote to the hand.
     pub hand_commands: u64,
+    /// Glove frames a newer one replaced before the hand was commanded (a hand slower than the glove).
+    pub glove_superseded: u64,
     /// Feedback messages the robot agent published.
     pub feedback_frames: u64,
     /// Feedback messages the edge wrote to the glove.
@@ -86,6 +88,11 @@ pub struct Summary {
     pub arm_cycles: Option<u64>,
     /// Teleop: cycles that started after their time.
     pub arm_late_cycles: Option<u64>,
+    /// Teleop: times the arm went into fault (teleoperation held).
+    pub arm_faults: Option<u64>,
+    /// Teleop through a real protocol (`--kortex-sim`): what the link to the arm counted (refreshes, missed and
+    /// late feedback, error frames, keep-alive failures).
+    pub arm_link: BTreeMap<String, u64>,
     /// The simulated camera's frames published (none with `--no-camera`).
     pub camera_frames: Option<u64>,
     /// Its frames dropped at the "device" (slots the simulated camera missed on a busy machine).
@@ -157,6 +164,7 @@ pub(super) fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentSt
         glove_sent_frames: glove_c.state_frames,
         glove_frames: edge_c.glove_published,
         hand_commands: robot_c.hand_commands,
+        glove_superseded: robot_c.glove_superseded,
         feedback_frames: robot_c.feedback_published,
         feedback_written: edge_c.feedback_written,
         feedback_stale: edge_c.feedback_stale,
@@ -188,6 +196,12 @@ pub(super) fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentSt
         ik_failures: arm.map(|(c, _)| c.ik_failures),
         arm_cycles: arm.map(|(c, _)| c.arm_cycles),
         arm_late_cycles: arm.map(|(c, _)| c.arm_late_cycles),
+        arm_faults: arm.map(|(c, _)| c.arm_faults),
+        arm_link: robot
+            .counters
+            .iter()
+            .filter_map(|(k, v)| k.strip_prefix("arm_link_").map(|k| (k.to_owned(), *v)))
+            .collect(),
         camera_frames: camera.map(|c| c.frames),
         camera_device_drops: camera.map(|c| c.device_drops),
     })
@@ -203,8 +217,16 @@ pub(super) fn print_summary(s: &Summary) {
         if s.feedback { "on" } else { "off" }
     );
     println!(
-        "  glove frames   sent {} -> received at edge {} -> hand commands {}; the glove missed {} deadlines",
-        s.glove_sent_frames, s.glove_frames, s.hand_commands, s.glove_missed_deadlines
+        "  glove frames   sent {} -> received at edge {} -> hand commands {}{}; the glove missed {} deadlines",
+        s.glove_sent_frames,
+        s.glove_frames,
+        s.hand_commands,
+        if s.glove_superseded > 0 {
+            format!(" (and {} superseded by a newer frame while the hand's bus was busy)", s.glove_superseded)
+        } else {
+            String::new()
+        },
+        s.glove_missed_deadlines
     );
     println!(
         "  feedback       published {} -> written to glove {} ({} too old to write); engaged in {} glove frames; \
@@ -250,7 +272,16 @@ pub(super) fn print_summary(s: &Summary) {
             f(s.arm_tracking_error_mm_p50),
             f(s.arm_tracking_error_mm_p99)
         );
-        println!("                 {} arm cycles, {} late", s.arm_cycles.unwrap_or(0), s.arm_late_cycles.unwrap_or(0));
+        println!(
+            "                 {} arm cycles, {} late; the arm faulted {} times",
+            s.arm_cycles.unwrap_or(0),
+            s.arm_late_cycles.unwrap_or(0),
+            s.arm_faults.unwrap_or(0)
+        );
+        if !s.arm_link.is_empty() {
+            let link: Vec<String> = s.arm_link.iter().map(|(k, v)| format!("{k} {v}")).collect();
+            println!("                 Kortex link: {}", link.join(", "));
+        }
     }
     if let (Some(frames), Some(drops)) = (s.camera_frames, s.camera_device_drops) {
         println!("  camera         {frames} frames published, {drops} slots missed at the simulated camera");

@@ -7,6 +7,8 @@ mod arm_cli;
 mod camera_cli;
 mod demo;
 mod export_cli;
+mod inspire_cli;
+mod kortex_cli;
 mod pair_cli;
 mod plot_cli;
 mod replay_cli;
@@ -75,6 +77,11 @@ enum Command {
     Camera(camera_cli::CameraArgs),
     /// Run a simulated camera that draws the rig's robot hand (from its published state) and the object.
     SimCamera(camera_cli::SimCameraArgs),
+    /// Run a simulated Inspire RH56 hand on Modbus TCP or RTU (a pseudo-terminal), fingers that stop on an object.
+    SimInspire(inspire_cli::SimInspireArgs),
+    /// A simulated Kinova Gen3 on the Kortex API's TCP and UDP ports: sessions, servoing mode, Refresh answered
+    /// from the simulated arm, error answers, and a fault when the low-level stream stops.
+    SimKortex(kortex_cli::SimKortexArgs),
     /// Print an arm's end-effector pose for given joints.
     Fk(arm_cli::FkArgs),
     /// Solve an arm's joints for an end-effector pose.
@@ -231,14 +238,18 @@ struct RobotArgs {
     /// The rig's name: all keys live under dexmouse/<rig>/ (default: the bundle's, with --rig-dir).
     #[arg(long)]
     rig: Option<String>,
-    /// The hand's retargeting profile: blue-robin, leap, adroit, or the path of a profile file.
+    /// The hand's retargeting profile: blue-robin, leap, adroit, inspire, or the path of a profile file.
     #[arg(long, default_value = "blue-robin")]
     hand: String,
-    /// Drive a Dynamixel hand on this serial port (else a simulated hand); its bus is described by the driver
-    /// configuration of the same name as --hand (built in: leap), or by --driver-config.
-    #[arg(long, value_name = "PATH")]
+    /// Drive a hand on this serial port (else a simulated hand): a Dynamixel bus described by the driver
+    /// configuration of the same name as --hand (built in: leap), or by --driver-config; with --hand inspire, the
+    /// Inspire RH56 over Modbus RTU.
+    #[arg(long, value_name = "PATH", conflicts_with = "modbus_tcp")]
     port: Option<PathBuf>,
-    /// The Dynamixel hand's driver configuration: a built-in name or the path of a TOML file.
+    /// Drive the Inspire RH56 over Modbus TCP at HOST:PORT, or HOST on port 6000 (its default is 192.168.11.210:6000).
+    #[arg(long, value_name = "HOST:PORT")]
+    modbus_tcp: Option<String>,
+    /// The hand's driver configuration: a built-in name or the path of a TOML file.
     #[arg(long, value_name = "NAME|FILE")]
     driver_config: Option<String>,
     /// The hand bus adapter's latency: how long a reply may sit in the USB adapter or the OS before it is read
@@ -266,6 +277,10 @@ struct RobotArgs {
     /// The rig config (TOML): [arm] and [teleop], e.g. deploy/rigs/gen3-teleop.toml.
     #[arg(long, value_name = "FILE")]
     rig_config: Option<PathBuf>,
+    /// Drive the real Kinova Gen3 at this address over Kortex, in low-level servoing (default ports 10000 TCP and
+    /// 10001 UDP), instead of the simulated arm; needs --arm gen3 (or a rig config's [arm]).
+    #[arg(long, value_name = "HOST[:TCP_PORT:UDP_PORT]")]
+    kortex: Option<String>,
     /// IK solves per second in teleoperation (overrides the rig config; 20 as in the paper, up to 1000).
     #[arg(long)]
     ik_rate_hz: Option<f64>,
@@ -378,6 +393,8 @@ fn main() -> ExitCode {
         Command::SimTracker(args) => arm_cli::sim_tracker(args, &shutdown),
         Command::Camera(args) => camera_cli::camera(args, &shutdown),
         Command::SimCamera(args) => camera_cli::sim_camera(args, &shutdown),
+        Command::SimInspire(args) => inspire_cli::sim_inspire(args, &shutdown),
+        Command::SimKortex(args) => kortex_cli::sim_kortex(args, &shutdown),
         Command::Fk(args) => arm_cli::fk(args),
         Command::Ik(args) => arm_cli::ik(args),
         Command::Inspect(args) => dexmouse_recorder::inspect::inspect(&args.path)
@@ -532,6 +549,7 @@ fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         rig: args.zenoh.rig_name(args.rig.as_deref())?,
         hand: args.hand,
         port: args.port,
+        modbus_tcp: args.modbus_tcp,
         driver_config: args.driver_config,
         bus_latency_ms: args.bus_latency_ms,
         rate_hz: args.rate_hz,
@@ -540,6 +558,7 @@ fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         object_at: args.object_at,
         start_mode: args.start_mode.into(),
         arm: args.arm,
+        kortex: args.kortex,
         rig_config: args.rig_config,
         ik_rate_hz: args.ik_rate_hz,
     };

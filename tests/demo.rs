@@ -291,3 +291,54 @@ fn check_camera(s: &Value, py: &Value) {
         assert!(description.contains(field), "{field} in {description}");
     }
 }
+
+#[test]
+fn the_loop_runs_through_a_simulated_inspire_hand_over_modbus_rtu() {
+    let _alone = rig_alone();
+    let dir = TempDir::new("demo-inspire");
+    // The Inspire RH56's profile and Modbus driver on a pseudo-terminal, the simulated hand paced at 115200 bit/s,
+    // its four fingers stopping on the object half-way.
+    let on =
+        run_demo(dir.path(), "inspire", &["--seconds", "4.5", "--hand", "inspire", "--inspire-sim", "--no-camera"]);
+    let glove = on["glove_frames"].as_u64().unwrap();
+    assert!(glove + on["glove_missed_deadlines"].as_u64().unwrap() >= 400 && glove >= 200, "{on}");
+    assert!(on["feedback_engaged_frames"].as_u64().unwrap() > 20, "the object stops the fingers: feedback: {on}");
+    // The bus cycle (about 13 ms) is longer than the glove's period: the hand follows the newest frame, and every
+    // frame is either commanded or superseded, none lost.
+    // (The glove stops first: its last frame may still be on its way when the robot stops.)
+    let (commands, superseded) = (on["hand_commands"].as_u64().unwrap(), on["glove_superseded"].as_u64().unwrap());
+    assert!(commands + superseded + 2 >= glove, "{on}");
+    assert!(commands > 150, "{commands} commands in 4.5 s");
+    // Feedback through the slower hand still holds the operator's fingers near the object: against the same grasp
+    // without feedback (about 870 ticks past; with it, 370 on a quiet machine and 570 beside two busy processes).
+    let off = run_demo(
+        dir.path(),
+        "inspire-off",
+        &["--seconds", "4.5", "--hand", "inspire", "--inspire-sim", "--no-camera", "--no-feedback"],
+    );
+    let (p, p_off) = (on["max_penetration_ticks"].as_f64().unwrap(), off["max_penetration_ticks"].as_f64().unwrap());
+    assert!(p > 100.0 && p < 0.8 * p_off, "the glove's wall holds the operator near the object: {p} vs {p_off}");
+    // The hand's state comes over Modbus RTU at the driver's loop rate (60 Hz), every read counted.
+    let states = on["recorded_messages"]["/dexmouse/demo/hand/state"].as_u64().unwrap();
+    assert!(states > 150, "{states} hand states in 4.5 s");
+    assert_eq!(on["drops"]["robot_hand_joint_faults"].as_u64(), Some(0), "{on}");
+    assert!(on["peak_rss_mb"]["sim-inspire"].as_f64().unwrap() > 1.0);
+
+    // The hand's force sensors (FORCE_ACT) are recorded beside its joints, as a JointState's effort in N: read
+    // back by the independent reader, the four fingers pressed on the object, the thumb's two actuators did not.
+    assert_eq!(on["recorded_messages"]["/dexmouse/demo/hand/force"].as_u64(), Some(states), "{on}");
+    let out = std::process::Command::new(python())
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_mcap.py"))
+        .args([on["recording"].as_str().unwrap(), "--decode"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let py: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let forces = py["decoded"]["/dexmouse/demo/hand/force"].as_array().unwrap();
+    let names: Vec<&str> = forces[0]["name"].as_array().unwrap().iter().map(|n| n.as_str().unwrap()).collect();
+    assert_eq!(names, Profile::builtin("inspire").unwrap().joint_names());
+    let peak_n: Vec<f64> =
+        (0..6).map(|j| forces.iter().map(|f| f["effort"][j].as_f64().unwrap()).fold(0.0, f64::max)).collect();
+    assert!(peak_n[2..].iter().all(|&f| f > 0.5), "the fingers pressed on the object: {peak_n:?} N");
+    assert!(peak_n[..2].iter().all(|&f| f < 0.01), "the thumb touched nothing: {peak_n:?} N");
+}

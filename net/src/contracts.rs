@@ -413,6 +413,9 @@ stat_names! { counters, counter, u64,
         glove_seq_gaps,
         /// Glove samples dropped because the queue was full.
         glove_queue_drops,
+        /// Glove samples that a newer one in the same backlog replaced before they were commanded (a hand whose
+        /// bus cycle is longer than the glove's period: the Inspire RH56 over Modbus).
+        glove_superseded,
         /// Hand commands published.
         hand_commands,
         /// Feedback messages published.
@@ -496,6 +499,8 @@ stat_names! { counters, counter, u64,
         arm_replay_targets,
         /// Replayed arm targets ignored (outside replay mode, or malformed).
         arm_replay_ignored,
+        /// Times the arm went into fault (teleoperation held).
+        arm_faults,
     }
 }
 

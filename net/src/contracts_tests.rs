@@ -169,10 +169,11 @@ fn the_names_are_the_ones_the_agents_write_today() {
     assert_eq!(EdgeCounters::NAMES.len(), 19);
     assert!(EdgeCounters::NAMES.contains(&"robot_departures"));
     assert_eq!(EdgeCounters::NAMES.last(), Some(&"feedback_stale"));
-    assert_eq!(RobotCounters::NAMES[..9].last(), Some(&"joint_faults"));
-    assert_eq!(RobotCounters::NAMES[9..11], ["replay_commands", "replay_ignored"]);
-    assert_eq!(ArmCounters::NAMES.len(), 16);
-    assert_eq!(ArmCounters::NAMES[14..], ["arm_replay_targets", "arm_replay_ignored"]);
+    assert_eq!(RobotCounters::NAMES[..10].last(), Some(&"joint_faults"));
+    assert_eq!(RobotCounters::NAMES[2..4], ["glove_queue_drops", "glove_superseded"]);
+    assert_eq!(RobotCounters::NAMES[10..12], ["replay_commands", "replay_ignored"]);
+    assert_eq!(ArmCounters::NAMES.len(), 17);
+    assert_eq!(ArmCounters::NAMES[14..], ["arm_replay_targets", "arm_replay_ignored", "arm_faults"]);
     assert_eq!(ArmValues::NAMES[4], "arm_tracking_error_mm_p99");
     assert_eq!(SimGloveCounters::NAMES[..2], ["state_frames", "engaged_frames"]);
     assert_eq!(RecorderCounters::NAMES, ["recorded", "dropped", "outside_episodes", "episodes", "gaps"]);

@@ -97,6 +97,9 @@ pub struct HandState {
     pub positions_rad: Vec<f32>,
     /// Joint currents (the proprioceptive stand-in for torque), in mA.
     pub currents_ma: Vec<f32>,
+    /// Measured contact forces in the profile's joint order, in N, where the hand senses force (the Inspire RH56);
+    /// empty otherwise.
+    pub forces_n: Vec<f32>,
     /// True while the agent holds the hand because the glove's stream went stale.
     pub holding: bool,
     /// Joints whose servo did not answer or reported an error in this reading; their positions are the last good
@@ -261,6 +264,9 @@ pub struct ArmState {
     pub tip_orientation_xyzw: [f64; 4],
     /// True while the teleoperation clutch is engaged (the arm follows the wrist pose).
     pub engaged: bool,
+    /// Why the arm does not follow, if it does not (in fault, out of its servoing mode, its feedback missing);
+    /// empty when all is well. Teleoperation holds while it is set.
+    pub fault: String,
 }
 net_message!(ArmState, "dexmouse.ArmState");
 

@@ -551,6 +551,13 @@ pub fn hand_joint_state(state: &HandState, names: &[&str]) -> Vec<u8> {
     joint_state(&state.header, "", names, &position_rad, &[], &effort_ma)
 }
 
+/// A hand's measured forces as a JointState with the profile's joint names: effort = force in N, position and
+/// velocity empty. Stamp = when the hand was read. Only for a hand that senses force (a non-empty `forces_n`).
+pub fn hand_force_joint_state(state: &HandState, names: &[&str]) -> Vec<u8> {
+    let force_n: Vec<f64> = state.forces_n.iter().map(|&v| f64::from(v)).collect();
+    joint_state(&state.header, "", names, &[], &[], &force_n)
+}
+
 /// A hand command as a JointState with the profile's joint names: position = the joint targets in rad, velocity
 /// and effort empty. Stamp = when the command was written to the hand, frame_id empty.
 pub fn hand_command_joint_state(cmd: &HandCommand, names: &[&str]) -> Vec<u8> {

@@ -236,6 +236,7 @@ fn hand_state_and_command_as_joint_states() {
         header: Header { seq: 1, stamp_ns: 2_000_000_007 },
         positions_rad: vec![0.25, -0.5],
         currents_ma: vec![12.5, -3.0],
+        forces_n: vec![1.5, 0.0],
         holding: true,
         faults: vec![JointFault { joint: 1, servo_id: Some(3), reason: "timeout".into() }],
     };
@@ -243,6 +244,11 @@ fn hand_state_and_command_as_joint_states() {
     let mut r = Reader::new(&bytes);
     assert_eq!(r.header(), (2, 7, String::new()));
     assert_eq!(r.joint_state(), (vec!["j0".into(), "j1".into()], vec![0.25, -0.5], vec![], vec![12.5, -3.0]));
+
+    let bytes = hand_force_joint_state(&state, &["j0", "j1"]);
+    let mut r = Reader::new(&bytes);
+    assert_eq!(r.header(), (2, 7, String::new()));
+    assert_eq!(r.joint_state(), (vec!["j0".into(), "j1".into()], vec![], vec![], vec![1.5, 0.0]), "effort = N");
 
     let cmd = HandCommand { header: state.header, glove_seq: 4, glove_stamp_ns: 5, targets_rad: vec![1.5] };
     let bytes = hand_command_joint_state(&cmd, &["j0"]);

@@ -6,6 +6,7 @@
 //! | `glove/state` | `glove/state`, and `glove/joints` | `dexmouse_msgs/msg/GloveState`, `sensor_msgs/msg/JointState` |
 //! | `glove/feedback` | `glove/feedback` | `dexmouse_msgs/msg/ForceFeedback` |
 //! | `hand/state`, `hand/command` | the same | `sensor_msgs/msg/JointState` (the profile's joint names) |
+//! | `hand/state` of a hand that senses force | also `hand/force` | `sensor_msgs/msg/JointState`, effort = force in N |
 //! | `wrist/pose` | the same | `geometry_msgs/msg/PoseStamped` |
 //! | `camera/<name>` | the same | `sensor_msgs/msg/CompressedImage` |
 //! | `arm/state` | `arm/state`, `arm/command` and `arm/tip` | `sensor_msgs/msg/JointState` (measured, commanded), `geometry_msgs/msg/PoseStamped` |
@@ -133,7 +134,19 @@ impl Translator {
             Some(HandState::TYPE_NAME) => decode::<HandState>(&s.payload).ok().map(|h| {
                 let names = self.names(h.positions_rad.len());
                 let names: Vec<&str> = names.iter().map(String::as_str).collect();
-                vec![ros(ros2::JOINT_STATE.into(), ros2::hand_joint_state(&h, &names), h.header, topic.clone())]
+                let mut out =
+                    vec![ros(ros2::JOINT_STATE.into(), ros2::hand_joint_state(&h, &names), h.header, topic.clone())];
+                if !h.forces_n.is_empty() {
+                    let force_topic =
+                        topic.strip_suffix("/state").map_or_else(|| format!("{topic}/force"), |t| format!("{t}/force"));
+                    out.push(ros(
+                        ros2::JOINT_STATE.into(),
+                        ros2::hand_force_joint_state(&h, &names),
+                        h.header,
+                        force_topic,
+                    ));
+                }
+                out
             }),
             Some(HandCommand::TYPE_NAME) => decode::<HandCommand>(&s.payload).ok().map(|c| {
                 let names = self.names(c.targets_rad.len());

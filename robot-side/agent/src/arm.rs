@@ -30,6 +30,10 @@ pub struct ArmSection {
     /// Arm state publications per second.
     #[serde(default = "default_state_rate")]
     pub state_rate_hz: u32,
+    /// The arm's Kortex address (`HOST`, or `HOST:TCP_PORT:UDP_PORT`): drive the real Gen3 in low-level
+    /// servoing instead of the simulated arm.
+    #[serde(default)]
+    pub kortex: Option<String>,
 }
 
 fn default_state_rate() -> u32 {
@@ -73,6 +77,8 @@ pub struct ArmSetup {
     pub start_rad: Vec<f64>,
     /// Arm state publications per second.
     pub state_rate_hz: u32,
+    /// The Kortex address of the real arm; `None`: the simulated arm.
+    pub kortex: Option<String>,
 }
 
 /// The home posture of a built-in arm: elbow up, tool pointing down, away from singularities.
@@ -101,7 +107,7 @@ impl ArmSetup {
             )));
         }
         teleop.validate().map_err(|e| RobotError::Config(format!("[teleop] {e}")))?;
-        Ok(Self { model, teleop, start_rad, state_rate_hz: section.state_rate_hz })
+        Ok(Self { model, teleop, start_rad, state_rate_hz: section.state_rate_hz, kortex: section.kortex.clone() })
     }
 
     /// A simulated arm for this setup, at its start posture.
@@ -242,8 +248,12 @@ pub(crate) fn run(
         wrist_poses_rejected: a.wrist_poses_rejected,
         arm_replay_targets: a.replay_targets,
         arm_replay_ignored: a.replay_ignored,
+        arm_faults: a.faults,
     }
     .write_into(&mut s);
+    for (name, count) in arm_loop.arm().link_counters() {
+        s.counters.insert(format!("arm_link_{name}"), count);
+    }
     for (k, q) in [("ik_solve_us", &arm_loop.ik_us), ("arm_tracking_error_mm", &arm_loop.tracking_mm)] {
         for (suffix, p) in [("p50", 0.5), ("p99", 0.99), ("max", 1.0)] {
             if let Some(v) = q.quantile(p) {

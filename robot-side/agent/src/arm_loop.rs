@@ -27,6 +27,10 @@ pub enum Notice {
     },
     /// The first wrist pose that cannot be one (non-finite, absurdly far, a zero quaternion).
     BadPose,
+    /// The arm reports a fault (each time it starts): teleoperation holds until the mode is set again.
+    ArmFault(String),
+    /// The arm's fault went.
+    ArmFaultCleared,
     /// The first replayed arm command that cannot be followed (outside replay mode, or not one finite target per
     /// joint): ignored, later ones only counted.
     ReplayIgnored(String),
@@ -44,6 +48,13 @@ impl std::fmt::Display for Notice {
             ),
             Notice::ReplayIgnored(why) => {
                 write!(f, "a replayed arm command {why}: ignored (further ones are only counted)")
+            }
+            Notice::ArmFault(why) => write!(
+                f,
+                "{why}: holding the arm (teleoperation resumes when the mode is set again, e.g. `dexmouse mode teleop`)"
+            ),
+            Notice::ArmFaultCleared => {
+                f.write_str("the arm's fault cleared; the arm holds until the mode is set again")
             }
             Notice::BadPose => write!(
                 f,
@@ -74,6 +85,8 @@ pub struct ArmCounters {
     pub replay_targets: u64,
     /// Replayed arm targets ignored (outside replay mode, or malformed).
     pub replay_ignored: u64,
+    /// Times the arm went into fault.
+    pub faults: u64,
 }
 
 /// The newest replayed arm target: when it arrived, the positions, and the velocity the recording moved at.
@@ -103,6 +116,8 @@ pub struct ArmLoop<D: ArmDriver> {
     /// The reference a replayed target gives this cycle (kept: the cycle allocates nothing).
     replay_reference: (Vec<f64>, Vec<f64>),
     replay_ignored_logged: bool,
+    /// The arm is in fault (as of the last reading): teleoperation and replay hold.
+    in_fault: bool,
     /// IK solve times, µs.
     pub(crate) ik_us: Quantiles,
     /// Tracking error at each solve, mm.
@@ -146,6 +161,7 @@ impl<D: ArmDriver> ArmLoop<D> {
             replay: None,
             replay_reference: (vec![0.0; n], vec![0.0; n]),
             replay_ignored_logged: false,
+            in_fault: false,
             ik_us: Quantiles::default(),
             tracking_mm: Quantiles::default(),
         };
@@ -157,7 +173,7 @@ impl<D: ArmDriver> ArmLoop<D> {
     /// at the pose held then; into replay it waits for the first replayed target.
     pub fn on_mode(&mut self, mode: Mode) {
         self.teleop.release();
-        if mode == Mode::Teleop {
+        if mode == Mode::Teleop && !self.in_fault {
             self.teleop.engage();
         }
         if mode != self.mode {
@@ -210,6 +226,22 @@ impl<D: ArmDriver> ArmLoop<D> {
                 self.failed("read", why, out);
             }
         }
+        // An arm in fault (or out of its servoing mode, or silent) holds: the clutch lets go, a replay stops, and
+        // neither resumes by itself when the fault goes: the operator sets the mode again.
+        match (&self.reading.fault, self.in_fault) {
+            (Some(why), false) => {
+                self.in_fault = true;
+                self.counters.faults += 1;
+                self.teleop.release();
+                self.replay = None;
+                out.notice(Notice::ArmFault(why.clone()));
+            }
+            (None, true) => {
+                self.in_fault = false;
+                out.notice(Notice::ArmFaultCleared);
+            }
+            _ => {}
+        }
         let pose = match pose.map(|(at, p)| pose_input(p, now.saturating_sub(at))) {
             Some(Ok(p)) => Some(p),
             Some(Err(seq)) => {
@@ -224,7 +256,7 @@ impl<D: ArmDriver> ArmLoop<D> {
             }
             None => None,
         };
-        if self.mode == Mode::Replay {
+        if self.mode == Mode::Replay && !self.in_fault {
             // The newest target, carried forward at the recording's velocity until the next one is due (one
             // recorded period), then held; a stale one (the replay stopped) brings the arm to a stop.
             let stale_after = Duration::from_millis(self.setup.teleop.pose_stale_after_ms);
@@ -239,6 +271,8 @@ impl<D: ArmDriver> ArmLoop<D> {
                 }
             }
             self.teleop.follow_joints(now, fresh.is_some().then_some((&rq[..], &rv[..])));
+        } else if self.mode == Mode::Replay {
+            self.teleop.follow_joints(now, None);
         } else if let Some(tick) = self.teleop.step(now, &self.reading, pose.as_ref()) {
             self.ik_us.record(tick.solve_ns as f64 / 1000.0);
             self.tracking_mm.record(tick.tracking_error_m * 1000.0);
@@ -272,6 +306,7 @@ impl<D: ArmDriver> ArmLoop<D> {
             tip_position_m: p,
             tip_orientation_xyzw: [x, y, z, w],
             engaged: self.teleop.is_engaged(),
+            fault: r.fault.clone().unwrap_or_default(),
         }
     }
 

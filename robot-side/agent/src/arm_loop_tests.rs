@@ -25,7 +25,7 @@ impl ArmOutputs for Collected {
 }
 
 fn setup() -> ArmSetup {
-    let section = ArmSection { model: "gen3".into(), start_rad: None, state_rate_hz: 100 };
+    let section = ArmSection { model: "gen3".into(), start_rad: None, state_rate_hz: 100, kortex: None };
     ArmSetup::new(&section, TeleopConfig::default()).unwrap()
 }
 
@@ -244,4 +244,64 @@ fn replay_follows_recorded_arm_targets_from_where_the_arm_is_and_stops_when_they
     assert!(peak <= end + 1e-3, "overshot the recording's end: {peak} vs {end}");
     let tail = &commanded[commanded.len() - 300..];
     assert!(tail.windows(2).all(|w| (w[1] - w[0]).abs() < 1e-6), "the arm is at rest at the end");
+}
+
+/// A simulated arm whose readings carry a fault while `faulted` is set.
+struct Faulting {
+    arm: SimArm,
+    faulted: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl ArmDriver for Faulting {
+    fn joint_count(&self) -> usize {
+        self.arm.joint_count()
+    }
+    fn read(&mut self, now: Duration) -> Result<ArmReading, ArmError> {
+        let mut r = self.arm.read(now)?;
+        if self.faulted.load(std::sync::atomic::Ordering::Relaxed) {
+            r.fault = Some("the arm is in fault".into());
+        }
+        Ok(r)
+    }
+    fn command(&mut self, now: Duration, command: &ArmCommand) -> Result<(), ArmError> {
+        self.arm.command(now, command)
+    }
+}
+
+#[test]
+fn an_arm_in_fault_holds_teleoperation_reports_it_and_resumes_only_when_the_mode_is_set_again() {
+    let s = setup();
+    let faulted = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let driver = Faulting { arm: s.sim_arm(), faulted: faulted.clone() };
+    let mut l = ArmLoop::new(&s, driver, Mode::Teleop, Duration::ZERO).unwrap();
+    let mut out = Collected::default();
+    let mut latest = None;
+    let now = run(&mut l, &mut out, Duration::ZERO, 500, Some((0.3, 0.05)), &mut latest);
+    assert!(out.reports.last().unwrap().engaged && out.reports.last().unwrap().fault.is_empty());
+
+    // The arm faults: the clutch lets go at once, arm/state says why, the log says it once.
+    faulted.store(true, std::sync::atomic::Ordering::Relaxed);
+    let before = out.reports.len();
+    let now = run(&mut l, &mut out, now, 1000, Some((0.3, 0.05)), &mut latest);
+    let held = &out.reports[before..];
+    assert!(held.iter().all(|r| !r.engaged && r.fault == "the arm is in fault"), "{:?}", held[0]);
+    // The command comes to a stop within its limits (no jump), and stays.
+    assert!(max_step(held) < 0.02);
+    let (a, b) = (&held[held.len() - 2].commanded_rad, &held[held.len() - 1].commanded_rad);
+    assert!(a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9), "stopped");
+    assert_eq!(l.counters().faults, 1);
+    assert_eq!(out.notices, [Notice::ArmFault("the arm is in fault".into())]);
+    // The mode set again while still in fault does not engage.
+    l.on_mode(Mode::Teleop);
+    let now = run(&mut l, &mut out, now, 100, Some((0.3, 0.05)), &mut latest);
+    assert!(!out.reports.last().unwrap().engaged);
+
+    // The fault goes: said once; still held until the operator sets the mode again, then it follows.
+    faulted.store(false, std::sync::atomic::Ordering::Relaxed);
+    let now = run(&mut l, &mut out, now, 200, Some((0.3, 0.05)), &mut latest);
+    assert_eq!(out.notices.last(), Some(&Notice::ArmFaultCleared));
+    assert!(!out.reports.last().unwrap().engaged, "no resumption by itself");
+    l.on_mode(Mode::Teleop);
+    run(&mut l, &mut out, now, 200, Some((0.3, 0.05)), &mut latest);
+    assert!(out.reports.last().unwrap().engaged && out.reports.last().unwrap().fault.is_empty());
 }

@@ -133,6 +133,8 @@ pub struct HandCounters {
     pub glove_samples: u64,
     /// Glove frames missing from the sequence.
     pub glove_seq_gaps: u64,
+    /// Glove frames replaced by a newer one of the same backlog before they were commanded.
+    pub glove_superseded: u64,
     /// Hand commands sent.
     pub hand_commands: u64,
     /// Feedback messages produced.
@@ -203,7 +205,7 @@ pub struct HandLoop<H: HandDriver> {
     /// The targets last sent (what the safety limits let through): blends start from there.
     commanded: Option<Vec<f32>>,
     blend: Option<Blend>,
-    /// The reading taken for the last glove frame, reused by a tick within half a period.
+    /// The reading taken for the last glove frame, reused by the next tick within one period.
     fresh: Option<(Duration, HandReading)>,
     next_tick: Duration,
     faulted: bool,
@@ -347,8 +349,8 @@ impl<H: HandDriver> HandLoop<H> {
         true
     }
 
-    /// A glove frame arrived at `now`.
-    pub fn on_glove(&mut self, now: Duration, sample: &GloveSample, out: &mut impl HandOutputs) {
+    /// Counts a glove frame and the frames missing before it.
+    fn count_glove(&mut self, sample: &GloveSample) {
         let c = &mut self.counters;
         c.glove_samples += 1;
         if let Some(prev) = self.last_glove_seq {
@@ -358,6 +360,20 @@ impl<H: HandDriver> HandLoop<H> {
             }
         }
         self.last_glove_seq = Some(sample.state.seq);
+    }
+
+    /// A glove frame that a newer one waiting behind it replaces: counted (received, in sequence), never
+    /// commanded. For a hand whose bus cycle is longer than the glove's period, where commanding every frame of a
+    /// backlog would only make the hand lag further behind the operator.
+    pub fn on_glove_superseded(&mut self, sample: &GloveSample) {
+        self.count_glove(sample);
+        self.counters.glove_superseded += 1;
+    }
+
+    /// A glove frame arrived at `now`.
+    pub fn on_glove(&mut self, now: Duration, sample: &GloveSample, out: &mut impl HandOutputs) {
+        self.count_glove(sample);
+        let c = &mut self.counters;
         let previous_frame_at = self.last_glove_at.replace(now);
         // In replay the glove's coming and going changes nothing: the hand follows the replayed commands.
         if self.stale && self.mode != Mode::Replay {
@@ -442,9 +458,9 @@ impl<H: HandDriver> HandLoop<H> {
             self.counters.holds += 1;
             out.notice(Notice::ReplayStale { after: self.cfg.stale_after });
         }
-        // A reading taken for a glove frame within the last half period is reported as is: the bus is not read
-        // twice for one period.
-        let reading = match self.fresh.take().filter(|(t, _)| now.saturating_sub(*t) < period / 2) {
+        // A reading taken for a glove frame since the last tick and within the last period is reported as is: the
+        // bus is not read twice for one period (on a slow bus, the Inspire's Modbus, that time is the glove's).
+        let reading = match self.fresh.take().filter(|(t, _)| now.saturating_sub(*t) < period) {
             Some((_, r)) => Ok(r),
             None => self.hand.read(now),
         };

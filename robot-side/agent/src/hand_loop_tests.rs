@@ -212,6 +212,61 @@ fn no_feedback_when_it_is_off_and_gaps_are_counted() {
 }
 
 #[test]
+fn superseded_frames_are_counted_in_sequence_and_never_commanded() {
+    let mut l = looped(Mode::Attached);
+    let mut out = Collected::default();
+    l.on_glove(ms(0), &glove(0, 0.2), &mut out);
+    // A backlog of three behind a slow bus: the two older ones are superseded by the newest.
+    l.on_glove_superseded(&glove(1, 0.3));
+    l.on_glove_superseded(&glove(2, 0.4));
+    l.on_glove(ms(30), &glove(3, 0.5), &mut out);
+    let seqs: Vec<u32> = out.commands.iter().map(|(seq, _)| *seq).collect();
+    assert_eq!(seqs, [0, 3], "only the newest of a backlog is commanded");
+    let c = l.counters();
+    assert_eq!((c.glove_samples, c.glove_superseded, c.glove_seq_gaps), (4, 2, 0), "superseded is not lost");
+    assert_eq!(out.feedback.len(), 2, "feedback for each commanded frame");
+}
+
+/// A simulated hand that counts its reads.
+struct Counted(SimHand, std::sync::Arc<std::sync::atomic::AtomicUsize>);
+
+impl HandDriver for Counted {
+    fn joint_count(&self) -> usize {
+        self.0.joint_count()
+    }
+    fn read(&mut self, now: Duration) -> Result<HandReading, HandError> {
+        self.1.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.0.read(now)
+    }
+    fn command(&mut self, now: Duration, targets_rad: &[f32]) -> Result<(), HandError> {
+        self.0.command(now, targets_rad)
+    }
+}
+
+#[test]
+fn a_tick_reports_the_glove_frames_reading_of_the_last_period_instead_of_reading_again() {
+    let p = profile();
+    let reads = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let hand = Counted(crate::sim_hand_for(&p, 0.0), reads.clone());
+    let mut l = HandLoop::new(config(), p, hand, 1000.0, Mode::Attached, Duration::ZERO).unwrap();
+    let mut out = Collected::default();
+    let count = || reads.load(std::sync::atomic::Ordering::Relaxed);
+    let at_start = count();
+    l.on_glove(ms(1), &glove(0, 0.2), &mut out);
+    assert_eq!(count(), at_start + 1, "a glove frame reads the hand for its feedback");
+    // The tick due at 0 (period 5 ms) runs at 4: the frame's reading is 3 ms old, reported as is.
+    assert_eq!(l.on_tick(ms(4), &mut out), ms(5));
+    assert_eq!((count(), out.states.len()), (at_start + 1, 1));
+    // The next tick has no new frame's reading: it reads the hand.
+    l.on_tick(ms(5), &mut out);
+    assert_eq!((count(), out.states.len()), (at_start + 2, 2));
+    // A frame's reading older than a period is not reported: the tick reads.
+    l.on_glove(ms(6), &glove(1, 0.2), &mut out);
+    l.on_tick(ms(12), &mut out);
+    assert_eq!((count(), out.states.len()), (at_start + 4, 3));
+}
+
+#[test]
 fn ticks_keep_their_rate_and_resume_without_a_burst() {
     let mut l = looped(Mode::Attached);
     let mut out = Collected::default();

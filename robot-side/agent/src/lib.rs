@@ -282,6 +282,7 @@ impl HandOutputs for HandIo {
             header: Header::default(),
             positions_rad: r.positions_rad.clone(),
             currents_ma: r.currents_ma.clone(),
+            forces_n: r.forces_n.clone(),
             holding,
             faults: r
                 .faults
@@ -362,6 +363,7 @@ fn run_hand<H: HandDriver + 'static>(
     }
     let period = Duration::from_secs_f64(1.0 / f64::from(config.rate_hz));
     let in_callback = hand.is_immediate();
+    let coalesce = hand.coalesces_backlog();
     let start = Instant::now();
     let loop_config =
         HandLoopConfig { stale_after: config.stale_after, blend: config.blend, feedback: config.feedback, period };
@@ -418,7 +420,9 @@ fn run_hand<H: HandDriver + 'static>(
     // Glove frames: decided in the callback for an immediate hand (no hand-off, no wake-up of another thread), or
     // handed to this thread through a bounded queue.
     let queue_drops = Arc::new(AtomicU64::new(0));
-    let (tx, rx) = sync_channel::<Input>(if in_callback { 0 } else { 256 });
+    let rx_capacity = if in_callback { 0 } else { 256 };
+    let (tx, rx) = sync_channel::<Input>(rx_capacity);
+    let mut backlog = Vec::with_capacity(rx_capacity + 1);
     let hand_off = {
         let (shared, cell, drops) = (shared.clone(), mode_cell.clone(), queue_drops.clone());
         move |input: Input| {
@@ -493,10 +497,19 @@ fn run_hand<H: HandDriver + 'static>(
         }
         match rx.recv_timeout(wait) {
             Ok(first) => {
+                // What is waiting now, and no more: frames that arrive meanwhile wait for the next pass, so a hand
+                // slower than the glove cannot keep this loop from its ticks.
+                backlog.push(first);
+                backlog.extend(rx.try_iter().take(rx_capacity));
+                let newest_glove = backlog.iter().rposition(|i| matches!(i, Input::Glove(_)));
                 let mut s = lock(&shared);
-                s.on_input(mode_cell, start.elapsed(), &first);
-                while let Ok(more) = rx.try_recv() {
-                    s.on_input(mode_cell, start.elapsed(), &more);
+                for (k, input) in backlog.drain(..).enumerate() {
+                    match input {
+                        Input::Glove(rx) if coalesce && Some(k) != newest_glove => {
+                            s.hand_loop.on_glove_superseded(&rx.msg);
+                        }
+                        input => s.on_input(mode_cell, start.elapsed(), &input),
+                    }
                 }
             }
             Err(RecvTimeoutError::Timeout) => {}
@@ -533,6 +546,7 @@ fn stat_counters<H: HandDriver>(l: &HandLoop<H>, queue_drops: u64, glove_decode_
         glove_samples: c.glove_samples,
         glove_seq_gaps: c.glove_seq_gaps,
         glove_queue_drops: queue_drops,
+        glove_superseded: c.glove_superseded,
         hand_commands: c.hand_commands,
         feedback_published: c.feedback,
         hand_states: c.hand_states,

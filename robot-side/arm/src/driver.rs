@@ -9,6 +9,9 @@ pub struct ArmReading {
     pub positions_rad: Vec<f64>,
     /// Joint velocities.
     pub velocities_rad_s: Vec<f64>,
+    /// Why the arm is not following commands, if it is not (in fault, out of its servoing mode, its feedback
+    /// missing): the positions are still the arm's last known ones. Teleoperation holds while it is set.
+    pub fault: Option<String>,
 }
 
 /// One cycle's command: where every joint should be now, and how fast it is moving there (the feed-forward a
@@ -54,6 +57,10 @@ pub trait ArmDriver: Send {
     fn read(&mut self, now: Duration) -> Result<ArmReading, ArmError>;
     /// Sends this cycle's command.
     fn command(&mut self, now: Duration, command: &ArmCommand) -> Result<(), ArmError>;
+    /// What the link to the arm counted (missed and late feedback, error answers), for the agent's stats.
+    fn link_counters(&self) -> Vec<(&'static str, u64)> {
+        Vec::new()
+    }
 }
 
 impl<D: ArmDriver + ?Sized> ArmDriver for Box<D> {
@@ -65,6 +72,9 @@ impl<D: ArmDriver + ?Sized> ArmDriver for Box<D> {
     }
     fn command(&mut self, now: Duration, command: &ArmCommand) -> Result<(), ArmError> {
         (**self).command(now, command)
+    }
+    fn link_counters(&self) -> Vec<(&'static str, u64)> {
+        (**self).link_counters()
     }
 }
 
@@ -124,7 +134,7 @@ impl ArmDriver for SimArm {
 
     fn read(&mut self, now: Duration) -> Result<ArmReading, ArmError> {
         self.advance(now);
-        Ok(ArmReading { positions_rad: self.q.clone(), velocities_rad_s: self.v.clone() })
+        Ok(ArmReading { positions_rad: self.q.clone(), velocities_rad_s: self.v.clone(), fault: None })
     }
 
     fn command(&mut self, now: Duration, command: &ArmCommand) -> Result<(), ArmError> {

@@ -12,7 +12,7 @@ fn gen3() -> ArmModel {
 }
 
 fn reading(q: &[f64]) -> ArmReading {
-    ArmReading { positions_rad: q.to_vec(), velocities_rad_s: vec![0.0; q.len()] }
+    ArmReading { positions_rad: q.to_vec(), velocities_rad_s: vec![0.0; q.len()], fault: None }
 }
 
 fn pose_at(p: [f64; 3], rot: Vector3<f64>) -> PoseInput {

@@ -570,7 +570,7 @@ impl<P: Port + Send> HandDriver for DynamixelHand<P> {
                 currents_ma[k] = f32::from(current) * f32::from(j.direction);
             }
         }
-        Ok(HandReading { positions_rad: self.positions_rad.clone(), currents_ma, faults })
+        Ok(HandReading { positions_rad: self.positions_rad.clone(), currents_ma, forces_n: Vec::new(), faults })
     }
 
     /// One Sync Write of Goal Position to every servo (no reply, so it never waits). Rejects a wrong length or a

@@ -47,6 +47,12 @@ pub trait HandDriver: Send {
     fn is_immediate(&self) -> bool {
         false
     }
+    /// True for a hand whose bus cycle (command and read) is longer than the glove's period, such as the Inspire
+    /// RH56 over Modbus RTU: the agent then commands only the newest of the glove frames waiting for it, rather
+    /// than working through a backlog that only grows.
+    fn coalesces_backlog(&self) -> bool {
+        false
+    }
 }
 
 impl<D: HandDriver + ?Sized> HandDriver for Box<D> {
@@ -65,6 +71,10 @@ impl<D: HandDriver + ?Sized> HandDriver for Box<D> {
     fn is_immediate(&self) -> bool {
         (**self).is_immediate()
     }
+
+    fn coalesces_backlog(&self) -> bool {
+        (**self).coalesces_backlog()
+    }
 }
 
 /// One reading of the hand's joints.
@@ -74,6 +84,9 @@ pub struct HandReading {
     pub positions_rad: Vec<f32>,
     /// Measured joint currents, in mA, one per joint (signed, see the [crate documentation](crate)).
     pub currents_ma: Vec<f32>,
+    /// Measured contact forces, in N, one per joint, where the hand has force sensors (the Inspire RH56's
+    /// FORCE_ACT); empty for a hand without them.
+    pub forces_n: Vec<f32>,
     /// Joints that could not be measured properly in this reading (empty when all is well). A faulted joint's
     /// entries in `positions_rad` and `currents_ma` are the driver's best substitute (documented per driver, e.g.
     /// the last good position), not a measurement.

@@ -113,6 +113,10 @@ impl<D: HandDriver> HandDriver for SafetyLimits<D> {
         self.inner.is_immediate()
     }
 
+    fn coalesces_backlog(&self) -> bool {
+        self.inner.coalesces_backlog()
+    }
+
     fn read(&mut self, now: Duration) -> Result<HandReading, HandError> {
         let reading = self.inner.read(now)?;
         self.remember(&reading);

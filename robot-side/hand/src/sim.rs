@@ -285,6 +285,7 @@ impl HandDriver for SimHand {
         Ok(HandReading {
             positions_rad: self.joints.iter().map(|j| j.q_rad).collect(),
             currents_ma: self.joints.iter().map(|j| self.current_ma(j)).collect(),
+            forces_n: Vec::new(),
             faults,
         })
     }

@@ -9,7 +9,7 @@ use dexmouse_protocol::glove::{ACTUATOR_COUNT, GloveChannel};
 use serde::Deserialize;
 
 /// Names of the built-in profiles, accepted by [`Profile::builtin`] and [`Profile::load`].
-pub const BUILTIN: &[&str] = &["blue-robin", "leap", "adroit"];
+pub const BUILTIN: &[&str] = &["blue-robin", "leap", "adroit", "inspire"];
 
 /// The text of a built-in profile file.
 fn builtin_text(name: &str) -> Option<&'static str> {
@@ -17,6 +17,7 @@ fn builtin_text(name: &str) -> Option<&'static str> {
         "blue-robin" => Some(include_str!("../profiles/blue-robin.toml")),
         "leap" => Some(include_str!("../profiles/leap.toml")),
         "adroit" => Some(include_str!("../profiles/adroit.toml")),
+        "inspire" => Some(include_str!("../profiles/inspire.toml")),
         _ => None,
     }
 }
