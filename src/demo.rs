@@ -199,6 +199,16 @@ fn spawn(name: &'static str, args: &[String], work: &Path) -> anyhow::Result<Age
     Ok(Agent { name, child, stats })
 }
 
+/// Polls `ready` until it holds, for up to `within`: a simulated device's link or port appearing.
+fn wait_device(within: Duration, mut ready: impl FnMut() -> bool) -> anyhow::Result<()> {
+    let deadline = Instant::now() + within;
+    while !ready() {
+        anyhow::ensure!(Instant::now() < deadline, "not ready after {within:?}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    Ok(())
+}
+
 fn interrupt(agent: &mut Agent, wait: Duration) -> anyhow::Result<()> {
     let pid = nix::unistd::Pid::from_raw(agent.child.id() as i32);
     let _ = nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGINT);
@@ -332,11 +342,8 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
             .chain(["--realtime".to_owned()])
             .collect();
         arm_sim = Some(spawn("sim-kortex", &sim_args, &work)?);
-        let deadline = Instant::now() + startup;
-        while std::net::TcpStream::connect(("127.0.0.1", tcp)).is_err() {
-            anyhow::ensure!(Instant::now() < deadline, "the simulated Gen3 did not listen on TCP {tcp}");
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        wait_device(startup, || std::net::TcpStream::connect(("127.0.0.1", tcp)).is_ok())
+            .with_context(|| format!("the simulated Gen3 did not listen on TCP {tcp}"))?;
         robot_args.extend(["--kortex".into(), format!("127.0.0.1:{tcp}:{udp}")]);
     }
     let mut servos = None;
@@ -345,26 +352,16 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         let hand_link = work.join("hand");
         let sim_args = ["sim-inspire".into(), "--link".into(), hand_link.display().to_string(), "--realtime".into()];
         servos = Some(spawn("sim-inspire", &sim_args, &work)?);
-        let deadline = Instant::now() + startup;
-        while !hand_link.exists() {
-            anyhow::ensure!(
-                Instant::now() < deadline,
-                "the simulated Inspire hand did not create {}",
-                hand_link.display()
-            );
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        wait_device(startup, || hand_link.exists())
+            .with_context(|| format!("the simulated Inspire hand did not create {}", hand_link.display()))?;
         robot_args.extend(["--port".into(), hand_link.display().to_string()]);
     }
     if args.dynamixel_hand {
         let hand_link = work.join("hand");
         let servo_args = virtual_hand_args(&args.hand, &hand_link)?;
         servos = Some(spawn("sim-servos", &servo_args, &work)?);
-        let deadline = Instant::now() + startup;
-        while !hand_link.exists() {
-            anyhow::ensure!(Instant::now() < deadline, "the virtual hand did not create {}", hand_link.display());
-            std::thread::sleep(Duration::from_millis(10));
-        }
+        wait_device(startup, || hand_link.exists())
+            .with_context(|| format!("the virtual hand did not create {}", hand_link.display()))?;
         // A pseudo-terminal on a shared machine is no USB adapter: allow it a few milliseconds.
         // The virtual servos answer through a pseudo-terminal from a process that a busy machine deschedules for
         // milliseconds at a time: allow a reply that long before it counts as a joint fault.

@@ -25,9 +25,8 @@ use prost::Message;
 use crate::frame::{Frame, FrameError, Header, function, parse_tcp};
 use crate::messages::{
     ActuatorCommand, Command, CreateSessionInfo, Empty, Feedback, ServoingModeInformation, arm_state, from_kortex_deg,
-    servoing_mode, to_kortex_deg,
+    servoing_mode, to_kortex_deg, unwrap_near,
 };
-use crate::sim::unwrap_near;
 
 /// This many missed feedbacks in a row make the reading a fault.
 pub const MISSED_FOR_FAULT: u32 = 20;
@@ -301,17 +300,16 @@ impl KortexArm {
     /// Takes a feedback as the reading: positions unwrapped near the last ones, the arm's state as a fault when it
     /// is not servoing.
     fn take(&mut self, feedback: &Feedback) {
-        let previous = std::mem::take(&mut self.reading.positions_rad);
-        self.reading.positions_rad = feedback
-            .actuators
-            .iter()
-            .enumerate()
-            .map(|(i, a)| {
-                let q = from_kortex_deg(a.position);
-                previous.get(i).map_or(q, |p| unwrap_near(q, *p))
-            })
-            .collect();
-        self.reading.velocities_rad_s = feedback.actuators.iter().map(|a| f64::from(a.velocity).to_radians()).collect();
+        // In place: this runs every 1 kHz cycle.
+        let r = &mut self.reading;
+        let fresh = r.positions_rad.len() != feedback.actuators.len();
+        r.positions_rad.resize(feedback.actuators.len(), 0.0);
+        r.velocities_rad_s.resize(feedback.actuators.len(), 0.0);
+        for ((q, v), a) in r.positions_rad.iter_mut().zip(&mut r.velocities_rad_s).zip(&feedback.actuators) {
+            let measured = from_kortex_deg(a.position);
+            *q = if fresh { measured } else { unwrap_near(measured, *q) };
+            *v = f64::from(a.velocity).to_radians();
+        }
         let base = feedback.base.unwrap_or_default();
         let faults = base.fault_bank_a != 0 || base.fault_bank_b != 0;
         self.fault = match base.active_state {

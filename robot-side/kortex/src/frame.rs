@@ -208,9 +208,16 @@ impl Frame {
         Self { header, payload: message.encode_to_vec() }
     }
 
-    /// The encoded frame: what a UDP datagram carries.
+    /// The encoded frame: what a UDP datagram carries. Written field by field, as `RawFrame` would encode it
+    /// (the payload left out when empty, as proto3 does), without copying the payload into a `RawFrame` first.
     pub fn encode(&self) -> Vec<u8> {
-        RawFrame { header: Some(self.header.to_raw(self.payload.len())), payload: self.payload.clone() }.encode_to_vec()
+        let header = self.header.to_raw(self.payload.len());
+        let mut out = Vec::with_capacity(self.payload.len() + 32);
+        prost::encoding::message::encode(1, &header, &mut out);
+        if !self.payload.is_empty() {
+            prost::encoding::bytes::encode(2, &self.payload, &mut out);
+        }
+        out
     }
 
     /// The frame a UDP datagram (or a TCP record, without its magic and length) carries.

@@ -150,3 +150,10 @@ pub fn from_kortex_deg(deg: f32) -> f64 {
     let r = f64::from(deg).to_radians().rem_euclid(std::f64::consts::TAU);
     if r > std::f64::consts::PI { r - std::f64::consts::TAU } else { r }
 }
+
+/// `angle_rad` moved by whole turns to lie nearest `reference_rad`: Kortex reports and takes angles modulo a turn,
+/// and a continuous joint may have turned further.
+pub fn unwrap_near(angle_rad: f64, reference_rad: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    angle_rad + ((reference_rad - angle_rad) / tau).round() * tau
+}

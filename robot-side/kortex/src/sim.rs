@@ -16,7 +16,7 @@ use prost::Message;
 use crate::frame::{ErrorPayload, Frame, Header, error, frame_type, function};
 use crate::messages::{
     ActuatorFeedback, BaseFeedback, Command, CreateSessionInfo, Feedback, ServoingModeInformation, arm_state,
-    from_kortex_deg, servoing_mode, to_kortex_deg,
+    from_kortex_deg, servoing_mode, to_kortex_deg, unwrap_near,
 };
 
 /// Which transport a frame came over: sessions belong to one.
@@ -270,13 +270,6 @@ impl SimGen3 {
 
 fn decode<M: Message + Default>(request: &Frame) -> Result<M, (u8, u16, String)> {
     request.message().map_err(|e| (error::PROTOCOL_CLIENT, error::PAYLOAD_DECODING_ERR, e.to_string()))
-}
-
-/// `angle_rad` moved by whole turns to lie nearest `reference_rad`: Kortex reports and takes angles modulo a turn,
-/// and a continuous joint may have turned further.
-pub fn unwrap_near(angle_rad: f64, reference_rad: f64) -> f64 {
-    let tau = std::f64::consts::TAU;
-    angle_rad + ((reference_rad - angle_rad) / tau).round() * tau
 }
 
 #[cfg(test)]
