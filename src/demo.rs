@@ -253,6 +253,8 @@ fn wait_healthy(
 /// Runs the demo.
 pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let keys = RigKeys::new(&args.rig)?;
+    // What the machine itself withheld while the demo ran (a CPU that did not run): reported beside the latencies.
+    let witness = dexmouse_rt::stalls::StallWitness::start();
     let work = std::env::temp_dir().join(format!("dexmouse-demo-{}", std::process::id()));
     std::fs::create_dir_all(&work).context("creating the demo's work folder")?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
@@ -488,7 +490,7 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         let s = AgentStats::read(&a.stats).with_context(|| format!("reading the {}'s stats", a.name))?;
         stats.insert(a.name, s);
     }
-    let summary = summarise(&args, &stats)?;
+    let summary = summarise(&args, &stats, &witness.finish())?;
     print_summary(&summary);
     if let Some(path) = &args.summary {
         std::fs::write(path, serde_json::to_vec_pretty(&summary)?)

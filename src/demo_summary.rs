@@ -97,10 +97,45 @@ pub struct Summary {
     pub camera_frames: Option<u64>,
     /// Its frames dropped at the "device" (slots the simulated camera missed on a busy machine).
     pub camera_device_drops: Option<u64>,
+    /// What the demo's stall witness saw while the agents ran: times a CPU did not run a real-time thread for
+    /// 20 ms or more (`dexmouse_rt::stalls`).
+    pub machine_stalls: MachineStalls,
 }
 
-pub(super) fn summarise(args: &DemoArgs, stats: &BTreeMap<&str, AgentStats>) -> anyhow::Result<Summary> {
+/// The machine's own stalls during the demo, as its witness saw them (one real-time thread pinned to each CPU).
+#[derive(Debug, Default, Serialize)]
+pub struct MachineStalls {
+    /// Wake-ups 20 ms or more late.
+    pub count: u64,
+    /// Of those, 50 ms or more late.
+    pub at_least_50ms: u64,
+    /// The latest wake-up's lateness, ms.
+    pub longest_ms: f64,
+    /// All stalls together, ms.
+    pub total_ms: f64,
+    /// Whether the witness ran under SCHED_FIFO (else it also sees the wait for a CPU that busy tasks hold).
+    pub realtime: bool,
+}
+
+impl From<&dexmouse_rt::stalls::Stalls> for MachineStalls {
+    fn from(s: &dexmouse_rt::stalls::Stalls) -> Self {
+        Self {
+            count: s.count,
+            at_least_50ms: s.at_least(std::time::Duration::from_millis(50)),
+            longest_ms: s.longest.as_secs_f64() * 1e3,
+            total_ms: s.total.as_secs_f64() * 1e3,
+            realtime: s.realtime,
+        }
+    }
+}
+
+pub(super) fn summarise(
+    args: &DemoArgs,
+    stats: &BTreeMap<&str, AgentStats>,
+    stalls: &dexmouse_rt::stalls::Stalls,
+) -> anyhow::Result<Summary> {
     let mut summary = summary_from_stats(args, stats)?;
+    summary.machine_stalls = stalls.into();
     summary.recorded_messages = dexmouse_recorder::read::message_counts(Path::new(&summary.recording))?;
     Ok(summary)
 }
@@ -204,6 +239,7 @@ pub(super) fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentSt
             .collect(),
         camera_frames: camera.map(|c| c.frames),
         camera_device_drops: camera.map(|c| c.device_drops),
+        machine_stalls: MachineStalls::default(),
     })
 }
 
@@ -261,6 +297,14 @@ pub(super) fn print_summary(s: &Summary) {
         "                 force loop (glove frame to force applied) p50 {} us, p99 {} us",
         l("force_loop_p50"),
         l("force_loop_p99")
+    );
+    let m = &s.machine_stalls;
+    println!(
+        "  machine        {} stalls of 20 ms or more ({} of 50 ms or more, longest {:.1} ms){}",
+        m.count,
+        m.at_least_50ms,
+        m.longest_ms,
+        if m.realtime { ": a CPU that did not run a real-time thread" } else { ", seen by a normal-priority thread" }
     );
     println!("  penetration    max {:.0} ticks past the robot's finger", s.max_penetration_ticks);
     if let (Some(solves), Some(failures)) = (s.ik_solves, s.ik_failures) {

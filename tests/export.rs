@@ -101,9 +101,22 @@ fn demo_episodes_export_to_a_replay_buffer_and_a_lerobot_dataset() {
     let dir = TempDir::new("export");
     let data = dir.path().join("data");
     // Three runs of the demo into one dataset: episodes 1, 2 and 3.
-    for extra in [&[][..], &[][..], &["--no-camera"][..]] {
-        let o = dexmouse().args(["demo", "--seconds", "3", "--out"]).arg(&data).args(extra).output().unwrap();
+    // The longest stall of the machine itself (a CPU that did not run, seen by each demo's witness) while the
+    // episodes recorded: the streams pause that long, whatever the stack does.
+    let mut stall_ms: f64 = 0.0;
+    for (k, extra) in [&[][..], &[][..], &["--no-camera"][..]].into_iter().enumerate() {
+        let summary = dir.path().join(format!("demo-{k}.json"));
+        let o = dexmouse()
+            .args(["demo", "--seconds", "3", "--out"])
+            .arg(&data)
+            .arg("--summary")
+            .arg(&summary)
+            .args(extra)
+            .output()
+            .unwrap();
         assert!(o.status.success(), "demo failed: {}", String::from_utf8_lossy(&o.stderr));
+        let s: Value = serde_json::from_slice(&std::fs::read(&summary).unwrap()).unwrap();
+        stall_ms = stall_ms.max(s["machine_stalls"]["longest_ms"].as_f64().unwrap());
     }
     mark_failure(&data, 2);
 
@@ -142,9 +155,11 @@ fn demo_episodes_export_to_a_replay_buffer_and_a_lerobot_dataset() {
         assert_eq!(rows, (seconds * 20.0).round() as u64 + 1, "one row every 1/20 s: {e}");
         let err = &e["resampling_error"];
         // The latest sample at or before each row: at most one period of the stream behind (hand state 200 Hz,
-        // the camera 30 Hz), plus scheduling on a busy machine.
-        assert!(err["robot_hand_joint"]["p99_ms"].as_f64().unwrap() <= 20.0, "{e}");
-        assert!(err["camera_wrist"]["max_ms"].as_f64().unwrap() <= 150.0, "{e}");
+        // the camera 30 Hz), plus scheduling on a busy machine, plus any stall of the machine itself (a 3 s
+        // episode at 20 rows a second has 60 rows: a 100 ms stall is two of them, above its p99).
+        assert!(err["robot_hand_joint"]["p50_ms"].as_f64().unwrap() <= 10.0, "{e}");
+        assert!(err["robot_hand_joint"]["p99_ms"].as_f64().unwrap() <= 20.0 + stall_ms, "stalls {stall_ms} ms: {e}");
+        assert!(err["camera_wrist"]["max_ms"].as_f64().unwrap() <= 150.0 + stall_ms, "stalls {stall_ms} ms: {e}");
     }
     let py = read_zarr(&all, &data);
     let ends: Vec<u64> = py["episode_ends"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();

@@ -38,6 +38,7 @@ use common::{free_port, now_ns};
 use dexmouse_net::contracts::{EdgeLatency, RobotLatency};
 use dexmouse_net::telemetry::LatencySummary;
 use dexmouse_protocol::net::GloveSample;
+use dexmouse_rt::stalls::StallWitness;
 use figures::{Goals, Percentiles, Window, ms, percentiles, print_streams};
 use rig::{
     FEEDBACK_TIMEOUT_MS, Link, Rig, STALE_MS, WAIT, alone, glove_line, glove_to_hand_ms, loop_streams, source_pauses,
@@ -62,6 +63,9 @@ const SHORT_JITTER_MS: u64 = 5;
 const BUSY_GLOVE_TO_HAND_P99_MS: f64 = 150.0;
 /// The issue's bound: the edge releases force within this of the feedback stopping.
 const RELEASE_BOUND_MS: f64 = 200.0;
+/// A stall of the machine this long or longer (a CPU that did not run the witness's real-time thread) can hold up
+/// the feedback for the glove's 100 ms timeout, together with the rest of the loop.
+const STALL: Duration = Duration::from_millis(50);
 /// The robot holds at its stale timeout plus one hand-loop tick (5 ms at 200 Hz); allowed on a busy machine.
 const HOLD_SLACK_MS: f64 = 50.0;
 /// After a partition heals, the datagram path carries fresh samples again within this (measured 20 to 70 ms, also
@@ -98,8 +102,10 @@ fn loss(name: &str, link: Link, p: f64) {
     let before = rig.net.counts();
     rig.net.drop_randomly(p);
     let on_ns = now_ns();
+    let witness = StallWitness::start();
     std::thread::sleep(LOSS); // the fault's duration
     let off_ns = now_ns();
+    let stalls = witness.finish().at_least(STALL);
     let counts = rig.net.counts().since(&before);
     let dropped = rig.net.heal();
     // The session goes on by itself once the loss ends.
@@ -139,7 +145,11 @@ fn loss(name: &str, link: Link, p: f64) {
     let (releases, streaming, holds) =
         (edge.delta("releases"), edge.delta("releases_while_streaming"), robot.delta("holds"));
     let (pauses, longest_pause_ms) = source_pauses(&rig.gloves, on_ns, off_ns, STALE_MS as f64);
-    println!("  edge releases {releases} ({streaming} while the glove streamed); robot holds {holds}");
+    println!(
+        "  edge releases {releases} ({streaming} while the glove streamed); robot holds {holds}; the machine \
+         stalled {stalls} times for {} ms or more",
+        STALL.as_millis()
+    );
     println!(
         "  before the network: {}; the edge's glove stream paused {pauses} times for {STALE_MS} ms or more \
          (longest {longest_pause_ms:.0} ms)",
@@ -174,12 +184,13 @@ fn loss(name: &str, link: Link, p: f64) {
     // With 20 % loss each way, ten round trips lost in a row (what the 100 ms timeouts take) happen about once in
     // 30,000 frames. What else stops the feedback is the glove's own stream pausing (the glove or its serial link
     // stalled on a busy machine, counted above, before any network): the robot holds, and the edge releases, maybe
-    // as the stream resumes ("while streaming"). Beyond those, at most two.
+    // as the stream resumes ("while streaming"), and the machine itself stalling (a vCPU its host withheld for
+    // about 100 ms, seen by the witness). Beyond those, at most two.
     goals.require(
-        streaming <= pauses + 2 && holds <= pauses + 2,
+        streaming <= pauses + stalls + 2 && holds <= pauses + stalls + 2,
         format!(
             "force released only when feedback stops: {streaming} releases while streaming, {holds} holds for \
-             {pauses} pauses of the glove's own stream"
+             {pauses} pauses of the glove's own stream and {stalls} stalls of the machine"
         ),
     );
     goals.finish(name, link.datagram());
@@ -222,6 +233,8 @@ struct Delayed {
     frames: u64,
     fresh: u64,
     pauses: u64,
+    /// Stalls of the machine in the window (the witness's, [`STALL`] or longer).
+    stalls: u64,
 }
 
 /// Sets the relay's delay, waits until it is on the glove's way (a hand command at least that late) and the glove
@@ -240,8 +253,10 @@ fn delayed(rig: &Rig, relay: &Relay, delay_ms: u64, jitter_ms: u64, rendered: bo
         g.iter().any(|(_, g)| g.header.stamp_ns > late_seen_ns && g.state.feedback.stale != rendered)
     });
     let on_ns = now_ns();
+    let witness = StallWitness::start();
     std::thread::sleep(DELAYED); // how long the loop runs delayed
     let off_ns = now_ns();
+    let stalls = witness.finish().at_least(STALL);
     let robot = window(&rig.robot_health, on_ns, off_ns, "robot");
     let edge = window(&rig.edge_health, on_ns, off_ns, "edge");
     let (latencies, got, sent) = glove_to_hand_ms(&rig.commands, on_ns, off_ns);
@@ -263,6 +278,7 @@ fn delayed(rig: &Rig, relay: &Relay, delay_ms: u64, jitter_ms: u64, rendered: bo
         frames,
         fresh,
         pauses,
+        stalls,
     }
 }
 
@@ -289,8 +305,9 @@ fn check_delayed(rig: &Rig, run: &rig::Finished, d: &Delayed) {
         d.fresh, d.frames
     );
     println!(
-        "    edge releases while streaming {streaming}; robot holds {holds}; the glove's own stream paused {} times",
-        d.pauses
+        "    edge releases while streaming {streaming}; robot holds {holds}; the glove's own stream paused {} times; \
+         the machine stalled {} times",
+        d.pauses, d.stalls
     );
     // The feedback's count is from two agents' reports (interpolated): looser than the others, counted by sequence.
     for s in &streams {
@@ -302,12 +319,15 @@ fn check_delayed(rig: &Rig, run: &rig::Finished, d: &Delayed) {
     let bound = delay + jitter + BUSY_GLOVE_TO_HAND_P99_MS;
     assert!(d.g2h.p99 <= bound, "glove->hand stays bounded by {bound} ms: p99 {:.1} ms", d.g2h.p99);
     // A queue that delays without losing keeps the arrivals' spacing: nothing goes stale but for the glove's own
-    // stream pausing (on a busy machine); the release after such a pause may come as the stream resumes, the
-    // feedback for the new frames being a round trip behind.
+    // stream pausing (on a busy machine) or the machine stalling (seen by the witness); the release after such a
+    // pause may come as the stream resumes, the feedback for the new frames being a round trip behind.
+    let excused = d.pauses + d.stalls + 1;
     assert!(
-        streaming <= d.pauses + 1 && holds <= d.pauses + 1,
-        "{streaming} releases while streaming, {holds} holds for {} pauses of the glove's stream, under delay alone",
-        d.pauses
+        streaming <= excused && holds <= excused,
+        "{streaming} releases while streaming, {holds} holds for {} pauses of the glove's stream and {} stalls of \
+         the machine, under delay alone",
+        d.pauses,
+        d.stalls
     );
 }
 
