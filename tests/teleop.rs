@@ -11,6 +11,7 @@ use common::{Proc, TempDir, Watch, dexmouse, free_port, net_args, python, run_de
 use dexmouse_kinematics::ArmModel;
 use dexmouse_net::{RigKeys, subscribe};
 use dexmouse_protocol::net::{ArmState, GloveSample, HandCommand, Mode, RobotMode, WristPose};
+use dexmouse_rt::stalls::StallWitness;
 use nix::sys::signal::Signal;
 use serde_json::Value;
 
@@ -229,6 +230,7 @@ fn assert_arm_never_jumps(states: &[ArmState]) {
 
 #[test]
 fn modes_switch_live_while_the_glove_moves_without_jumps() {
+    let witness = StallWitness::start();
     let r = rig("modes", &[]);
     assert_eq!(r.mode(None).unwrap()["mode"], "attached");
     // From before the request: `dexmouse mode` returns some time after the switch took effect (a process that
@@ -244,7 +246,13 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
     });
     let engaged = all.iter().position(|s| s.engaged).unwrap();
     let teleop = &all[engaged..];
-    assert!(teleop.iter().skip(10).all(|s| s.engaged), "the clutch engaged");
+    // Engaged it stays, but for a stale wrist pose (the safety behaviour: tracking lost holds the arm), which a
+    // stall of the machine itself causes (a vCPU its host withholds for ~100 ms beside two CPU-bound processes,
+    // counted by the witness, a real-time thread on each CPU): at most one let-go per such stall.
+    assert!(teleop[10].engaged, "the clutch engaged");
+    let let_go = teleop[10..].windows(2).filter(|w| w[0].engaged && !w[1].engaged).count() as u64;
+    let stalls = witness.stalls().at_least(Duration::from_millis(50));
+    assert!(let_go <= stalls, "the clutch let go {let_go} times in teleoperation, with {stalls} stalls of the machine");
     // Engaging does not move the arm (from where it stood before); then the arm follows the moving tracker.
     let first = &all[engaged.saturating_sub(1)].commanded_rad;
     assert!(
