@@ -2,7 +2,7 @@
 # Runs the whole test suite: unit tests of every crate and the end-to-end tests in tests/.
 #
 # Some tests check our work against independent implementations from PyPI: the `mcap` reader and its ROS 2
-# decoder, and ROBOTIS's `dynamixel-sdk`. This script installs them (scripts/requirements-test.txt) into a virtual
+# decoder, ROBOTIS's `dynamixel-sdk`, and more (Playwright drives a browser for the console's page). This script installs them (scripts/requirements-test.txt) into a virtual
 # environment under target/, again whenever that list changes, and points the tests at it. Extra arguments go to
 # `cargo test`.
 set -euo pipefail
@@ -16,14 +16,19 @@ if ! cmp -s "$requirements" "$venv/installed-requirements.txt"; then
     "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$requirements"
     cp "$requirements" "$venv/installed-requirements.txt"
 fi
-# The network-fault tests (tests/faults.rs) drop and refuse packets with iptables inside their network namespaces.
-# As root (CI runs so), install Debian's iptables when it is missing; without root the tests skip themselves.
-if [ "$(id -u)" = 0 ] && ! command -v iptables >/dev/null 2>&1 && [ ! -x /usr/sbin/iptables ] \
-    && command -v apt-get >/dev/null 2>&1; then
-    echo "scripts/test.sh: installing iptables for the network-fault tests" >&2
-    if ! { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends iptables; } \
-        >/dev/null 2>&1; then
-        echo "scripts/test.sh: could not install iptables: tests/faults.rs will fail" >&2
+# Debian packages some tests drive: iptables (the network-fault tests, tests/faults.rs, drop and refuse packets
+# inside their network namespaces), tmux (the console's terminal view, tests/console.rs) and chromium (the console's
+# page, driven by Playwright). As root (CI runs so), install the missing ones; without root the fault tests skip
+# themselves and the console's tests say what is missing.
+missing=()
+command -v iptables >/dev/null 2>&1 || [ -x /usr/sbin/iptables ] || missing+=(iptables)
+command -v tmux >/dev/null 2>&1 || missing+=(tmux)
+command -v chromium >/dev/null 2>&1 || missing+=(chromium)
+if [ "${#missing[@]}" -gt 0 ] && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "scripts/test.sh: installing ${missing[*]} from Debian for the tests" >&2
+    if ! { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+        "${missing[@]}"; } >/dev/null 2>&1; then
+        echo "scripts/test.sh: could not install ${missing[*]}: the tests that need them will fail" >&2
     fi
 fi
 export DEXMOUSE_PYTHON="$PWD/$venv/bin/python"

@@ -87,6 +87,10 @@ pub struct DemoArgs {
     /// Another simulated camera by this name (repeatable), recorded beside the first: for multi-camera datasets.
     #[arg(long, value_name = "NAME")]
     extra_camera: Vec<String>,
+    /// Also run the operator's console (`dexmouse console --no-terminal --http ADDR`) on the demo's rig, watching
+    /// it the whole time: its page is at http://ADDR/, and the summary says what it cost.
+    #[arg(long, value_name = "ADDR")]
+    console_http: Option<std::net::SocketAddr>,
 }
 
 /// The demo's camera: its name, and so its agent's.
@@ -425,6 +429,25 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         ["edge".into(), "--rig".into(), rig.clone(), "--port".into(), link.display().to_string(), "--realtime".into()];
     let mut edge = spawn("edge", &[&edge_args[..], &common("edge", p_edge, &[p_rec, p_robot])].concat(), &work)?;
     wait_healthy(&mut edge, &seen, startup, shutdown)?;
+    let console = match args.console_http {
+        Some(addr) => {
+            let console_args = [
+                "console".into(),
+                "--rig".into(),
+                rig.clone(),
+                "--no-terminal".into(),
+                "--http".into(),
+                addr.to_string(),
+            ];
+            let console_net = common("console", free_port()?, &[p_rec, p_robot, p_edge]);
+            let console = spawn("console", &[&console_args[..], &console_net].concat(), &work)?;
+            wait_device(startup, || std::net::TcpStream::connect(addr).is_ok())
+                .with_context(|| format!("the console did not serve http://{addr}/"))?;
+            eprintln!("dexmouse demo: the console's page is at http://{addr}/");
+            Some(console)
+        }
+        None => None,
+    };
     let tracker = if teleop {
         let tracker_args = ["sim-tracker".into(), "--rig".into(), rig.clone()];
         let mut tracker =
@@ -444,7 +467,7 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
 
     // Stop in the data's direction, the recorder last so it sees everything the others sent.
     let stop = Duration::from_secs(10);
-    for mut agent in tracker.into_iter().chain(cameras) {
+    for mut agent in console.into_iter().chain(tracker).chain(cameras) {
         interrupt(&mut agent, stop)?;
         agents.push(agent);
     }

@@ -100,6 +100,21 @@ pub struct Summary {
     /// What the demo's stall witness saw while the agents ran: times a CPU did not run a real-time thread for
     /// 20 ms or more (`dexmouse_rt::stalls`).
     pub machine_stalls: MachineStalls,
+    /// With `--console-http`: what the console counted and cost.
+    pub console: Option<ConsoleFigures>,
+}
+
+/// The console's figures over the demo (`--console-http`).
+#[derive(Debug, Serialize)]
+pub struct ConsoleFigures {
+    /// Samples it took in.
+    pub received: u64,
+    /// Samples it dropped because its queue was full (the rig is never slowed for it).
+    pub dropped: u64,
+    /// Its CPU time, s (user and system).
+    pub cpu_s: f64,
+    /// Its peak memory, MiB.
+    pub peak_rss_mb: f64,
 }
 
 /// The machine's own stalls during the demo, as its witness saw them (one real-time thread pinned to each CPU).
@@ -240,6 +255,15 @@ pub(super) fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentSt
         camera_frames: camera.map(|c| c.frames),
         camera_device_drops: camera.map(|c| c.device_drops),
         machine_stalls: MachineStalls::default(),
+        console: match stats.get("console") {
+            Some(c) => Some(ConsoleFigures {
+                received: c.counter("received")?,
+                dropped: c.counter("dropped")?,
+                cpu_s: c.value("cpu_s")?,
+                peak_rss_mb: c.peak_rss_mb,
+            }),
+            None => None,
+        },
     })
 }
 
@@ -307,6 +331,12 @@ pub(super) fn print_summary(s: &Summary) {
         if m.realtime { ": a CPU that did not run a real-time thread" } else { ", seen by a normal-priority thread" }
     );
     println!("  penetration    max {:.0} ticks past the robot's finger", s.max_penetration_ticks);
+    if let Some(c) = &s.console {
+        println!(
+            "  console        {} samples taken in, {} dropped; {:.2} s of CPU, peak {:.1} MiB",
+            c.received, c.dropped, c.cpu_s, c.peak_rss_mb
+        );
+    }
     if let (Some(solves), Some(failures)) = (s.ik_solves, s.ik_failures) {
         let f = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.1}"));
         println!(

@@ -5,6 +5,7 @@
 
 mod arm_cli;
 mod camera_cli;
+mod console_cli;
 mod demo;
 mod export_cli;
 mod inspire_cli;
@@ -64,6 +65,9 @@ enum Command {
     Mode(arm_cli::ModeArgs),
     /// List the agents of a rig that are up, with version, health, rates and clock offset, from any machine.
     Status(rig_cli::StatusArgs),
+    /// The operator's console: every agent, stream rate, latency and the episode at a glance, with the recorder's
+    /// keys (and `--http`: the same in a browser).
+    Console(console_cli::ConsoleArgs),
     /// Emergency stop: the robot holds (arm stopped, hand held, glove force released) until a mode is asked again.
     Stop(rig_cli::StopArgs),
     /// A rig of our own: create its authority, issue a machine's bundle, list or revoke machines.
@@ -297,14 +301,24 @@ fn main() -> ExitCode {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
         tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn,zenoh_link_tls::utils=error")
     });
+    let cli = Cli::parse();
     {
         use tracing_subscriber::Layer;
+        use tracing_subscriber::fmt::writer::BoxMakeWriter;
         use tracing_subscriber::layer::SubscriberExt;
         use tracing_subscriber::util::SubscriberInitExt;
-        let stderr = tracing_subscriber::fmt::layer().with_writer(std::io::stderr);
-        tracing_subscriber::registry().with(stderr.with_filter(filter).with_filter(RefusedHandshakes)).init();
+        // The console's terminal view owns the screen: its log goes to a file instead.
+        let log_file = match &cli.command {
+            Command::Console(args) if args.draws_terminal() => console_cli::log_file(),
+            _ => None,
+        };
+        let writer = match log_file {
+            Some(file) => BoxMakeWriter::new(std::sync::Mutex::new(file)),
+            None => BoxMakeWriter::new(std::io::stderr),
+        };
+        let layer = tracing_subscriber::fmt::layer().with_writer(writer);
+        tracing_subscriber::registry().with(layer.with_filter(filter).with_filter(RefusedHandshakes)).init();
     }
-    let cli = Cli::parse();
     let shutdown = Shutdown::new();
     let on_signal = shutdown.clone();
     if let Err(e) = ctrlc::set_handler(move || on_signal.trigger()) {
@@ -324,6 +338,7 @@ fn main() -> ExitCode {
         Command::Mode(args) => arm_cli::mode(args),
         Command::Status(args) => rig_cli::status(args),
         Command::Stop(args) => rig_cli::stop(args),
+        Command::Console(args) => console_cli::console(args, &shutdown),
         Command::Router(args) => rig_cli::router(args, &shutdown),
         Command::Pair(args) => pair_cli::pair(args),
         Command::SimTracker(args) => arm_cli::sim_tracker(args, &shutdown),

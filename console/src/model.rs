@@ -3,7 +3,9 @@
 use std::collections::{BTreeMap, VecDeque};
 use std::time::Duration;
 
-use dexmouse_protocol::net::{ArmState, HandState, Health, LinkState, Mode, RobotMode};
+use dexmouse_net::recorder_status::RecorderStatus;
+use dexmouse_protocol::net::{ArmState, GloveSample, HandState, Health, LinkState, Mode, RobotMode};
+use serde::Serialize;
 
 /// An agent whose newest health report is older than this is stale (agents report once a second).
 pub const HEALTH_STALE_AFTER: Duration = Duration::from_millis(2500);
@@ -14,6 +16,25 @@ pub const RATE_WINDOW: Duration = Duration::from_secs(2);
 /// A stream below this fraction of its nominal rate is warned about.
 pub const BELOW_RATE: f64 = 0.8;
 
+/// The recorder reports its link up while it records and stale while idle: its episode panel says which, and an
+/// idle recorder is no warning.
+const RECORDER: &str = "recorder";
+
+/// A latency warns only after this many health periods (the first ones hold the agents' start).
+pub const LATENCY_WARMUP: u64 = 5;
+
+/// A latency whose p99 over a health period is this many times its lowest p99 seen, and above
+/// [`LATENCY_FLOOR_US`], is warned about as rising.
+pub const RISING_LATENCY: f64 = 3.0;
+
+/// Latencies below this never warn (a p99 of a few hundred µs tripling is still fine for a hand).
+pub const LATENCY_FLOOR_US: u64 = 5_000;
+
+/// The latencies the agents report in their health (`<name>_p50_us`, `<name>_p99_us` over the last period):
+/// the name, the agent that measures it, and what the console calls it.
+pub const LATENCIES: [(&str, &str, &str); 2] =
+    [("glove_to_hand", "robot", "glove to hand"), ("force_loop", "edge", "force loop")];
+
 #[derive(Debug, Clone, Default)]
 struct Agent {
     health_at: Option<Duration>,
@@ -22,6 +43,10 @@ struct Agent {
     counters: Vec<(String, u64)>,
     /// Its presence token: `Some(true)` declared, `Some(false)` gone, `None` never seen.
     present: Option<bool>,
+    /// The software version its configuration names.
+    version: Option<String>,
+    /// Its clock's offset from the console's, as the console's probes estimate it, ns.
+    clock_offset_ns: Option<i64>,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -30,16 +55,19 @@ struct Stream {
     last_seq: Option<u64>,
     gaps: u64,
     received: u64,
+    /// The highest rate over a full window so far: the stream's usual rate when none is configured.
+    peak_hz: f64,
 }
 
 /// What one agent looks like now.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AgentRow {
     /// Its role (`edge`, `robot`, `recorder`, ...).
     pub agent: String,
     /// Up: a fresh health report and (where it declares one) its presence.
     pub up: bool,
     /// How old its newest health report is, if there was one.
+    #[serde(serialize_with = "secs")]
     pub health_age: Option<Duration>,
     /// Its main link, as it reports it.
     pub link: Option<LinkState>,
@@ -47,16 +75,20 @@ pub struct AgentRow {
     pub uptime_s: f64,
     /// Its counters, as of its newest report.
     pub counters: Vec<(String, u64)>,
+    /// The software version its configuration names.
+    pub version: Option<String>,
+    /// Its clock's offset from the console's, ns (the console's estimate).
+    pub clock_offset_ns: Option<i64>,
 }
 
 /// What one stream looks like now.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StreamRow {
     /// The stream, relative to the rig (`glove/state`).
     pub stream: String,
     /// Samples a second over the last [`RATE_WINDOW`].
     pub rate_hz: f64,
-    /// The rate it should have, where one is known.
+    /// The rate it should have: configured, or else its usual rate (the highest over a full window so far).
     pub nominal_hz: Option<f64>,
     /// Samples missing from its sequence numbers.
     pub gaps: u64,
@@ -65,7 +97,7 @@ pub struct StreamRow {
 }
 
 /// The arm, from its newest `arm/state`.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ArmRow {
     /// The arm model.
     pub arm: String,
@@ -118,6 +150,20 @@ pub enum Warning {
         /// Why, as the robot says it.
         reason: String,
     },
+    /// A latency rose well above its lowest.
+    RisingLatency {
+        /// What (`glove to hand`, `force loop`).
+        what: String,
+        /// Its p99 over the newest health period, µs.
+        p99_us: u64,
+        /// Its lowest p99 so far, µs.
+        lowest_us: u64,
+    },
+    /// The recorder's status stopped (it publishes once a second).
+    RecorderSilent {
+        /// The age of its newest status.
+        age: Duration,
+    },
 }
 
 impl std::fmt::Display for Warning {
@@ -136,23 +182,98 @@ impl std::fmt::Display for Warning {
                 write!(f, "hand faults: {}", list.join("; "))
             }
             Warning::ArmFault { reason } => write!(f, "arm: {reason}"),
+            Warning::RisingLatency { what, p99_us, lowest_us } => write!(
+                f,
+                "{what}: p99 {:.1} ms, {:.0}x its lowest ({:.1} ms)",
+                *p99_us as f64 / 1e3,
+                *p99_us as f64 / (*lowest_us).max(1) as f64,
+                *lowest_us as f64 / 1e3
+            ),
+            Warning::RecorderSilent { age } => {
+                write!(f, "recorder: no status for {:.1} s", age.as_secs_f64())
+            }
         }
     }
 }
 
+impl Serialize for Warning {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&self.to_string())
+    }
+}
+
+/// A latency as an agent measures it, over its newest health period.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LatencyRow {
+    /// What (`glove to hand`, `force loop`).
+    pub what: String,
+    /// The agent that measures it.
+    pub agent: String,
+    /// Median, µs.
+    pub p50_us: u64,
+    /// 99th percentile, µs.
+    pub p99_us: u64,
+    /// The lowest p99 so far, µs.
+    pub lowest_p99_us: u64,
+}
+
+/// The glove's force feedback over the last [`RATE_WINDOW`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FeedbackRow {
+    /// Glove frames in which an actuator rendered force.
+    pub engaged_frames: u64,
+    /// Glove frames.
+    pub frames: u64,
+    /// The glove renders force now (its newest frame).
+    pub engaged_now: bool,
+    /// The newest frame's feedback is stale (the edge released the force).
+    pub released_now: bool,
+}
+
 /// The rig at one moment.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Snapshot {
     /// Every agent seen, by name.
     pub agents: Vec<AgentRow>,
     /// Every stream seen, by name.
     pub streams: Vec<StreamRow>,
     /// The robot's mode and why, from its newest report.
+    #[serde(serialize_with = "mode_and_reason")]
     pub mode: Option<(Mode, String)>,
     /// The arm, if the robot drives one.
     pub arm: Option<ArmRow>,
+    /// The latencies the agents measure.
+    pub latencies: Vec<LatencyRow>,
+    /// The glove's force feedback, once glove frames arrive.
+    pub feedback: Option<FeedbackRow>,
+    /// The recorder's newest status.
+    pub recorder: Option<RecorderStatus>,
     /// What to look at, most serious first.
     pub warnings: Vec<Warning>,
+}
+
+fn secs<S: serde::Serializer>(d: &Option<Duration>, s: S) -> Result<S::Ok, S::Error> {
+    match d {
+        Some(d) => s.serialize_some(&d.as_secs_f64()),
+        None => s.serialize_none(),
+    }
+}
+
+fn mode_and_reason<S: serde::Serializer>(m: &Option<(Mode, String)>, s: S) -> Result<S::Ok, S::Error> {
+    match m {
+        Some((mode, reason)) => s.serialize_some(&(mode_name(*mode), reason)),
+        None => s.serialize_none(),
+    }
+}
+
+/// The mode as the robot's `set-mode` queryable names it.
+pub fn mode_name(mode: Mode) -> &'static str {
+    match mode {
+        Mode::Attached => "attached",
+        Mode::Teleop => "teleop",
+        Mode::Hold => "hold",
+        Mode::Replay => "replay",
+    }
 }
 
 /// The live rig as a console sees it.
@@ -164,6 +285,12 @@ pub struct RigModel {
     mode: Option<(Mode, String)>,
     hand_faults: Vec<(u16, String)>,
     arm: Option<ArmRow>,
+    /// Glove frame arrivals over the rate window, with whether force was rendered in each.
+    engaged: VecDeque<(Duration, bool)>,
+    released_now: bool,
+    /// Per latency: its lowest p99 after the warm-up, and the periods seen.
+    lowest_p99_us: BTreeMap<&'static str, (u64, u64)>,
+    recorder: Option<(Duration, RecorderStatus)>,
 }
 
 impl RigModel {
@@ -184,6 +311,45 @@ impl RigModel {
         a.link = Some(health.link);
         a.uptime_s = health.uptime_s;
         a.counters.clone_from(&health.counters);
+        for (name, agent, _) in LATENCIES {
+            if health.agent != agent {
+                continue;
+            }
+            if let Some(p99) = counter(&health.counters, &format!("{name}_p99_us")) {
+                let (lowest, periods) = self.lowest_p99_us.entry(name).or_insert((u64::MAX, 0));
+                *periods += 1;
+                if *periods > LATENCY_WARMUP {
+                    *lowest = (*lowest).min(p99);
+                }
+            }
+        }
+    }
+
+    /// An agent's configuration named its software version.
+    pub fn on_version(&mut self, agent: &str, version: &str) {
+        self.agents.entry(agent.to_owned()).or_default().version = Some(version.to_owned());
+    }
+
+    /// The console's probes estimate `agent`'s clock `offset_ns` ahead of its own.
+    pub fn on_clock(&mut self, agent: &str, offset_ns: i64) {
+        self.agents.entry(agent.to_owned()).or_default().clock_offset_ns = Some(offset_ns);
+    }
+
+    /// A glove frame arrived.
+    pub fn on_glove(&mut self, now: Duration, glove: &GloveSample) {
+        self.on_stream(now, "glove/state", glove.header.seq);
+        let engaged = glove.state.feedback.engaged_mask != 0;
+        self.engaged.push_back((now, engaged));
+        self.released_now = glove.state.feedback.stale;
+        while self.engaged.front().is_some_and(|(t, _)| now.saturating_sub(*t) > RATE_WINDOW) {
+            self.engaged.pop_front();
+        }
+    }
+
+    /// The recorder's status arrived.
+    pub fn on_recorder_status(&mut self, now: Duration, status: RecorderStatus) {
+        self.on_stream(now, "recorder/status", status.seq);
+        self.recorder = Some((now, status));
     }
 
     /// An agent's presence token was declared (`up`) or went.
@@ -203,8 +369,14 @@ impl RigModel {
         }
         s.last_seq = Some(seq);
         s.arrivals.push_back(now);
+        let mut full = false;
         while s.arrivals.front().is_some_and(|t| now.saturating_sub(*t) > RATE_WINDOW) {
             s.arrivals.pop_front();
+            full = true;
+        }
+        // Once the window is full (arrivals older than it dropped), its count is a rate.
+        if full {
+            s.peak_hz = s.peak_hz.max(s.arrivals.len() as f64 / RATE_WINDOW.as_secs_f64());
         }
     }
 
@@ -243,7 +415,7 @@ impl RigModel {
                     warnings.push(Warning::AgentGone { agent: name.clone() });
                 } else if let Some(age) = age.filter(|_| !fresh) {
                     warnings.push(Warning::AgentStale { agent: name.clone(), age });
-                } else if let Some(link) = a.link.filter(|l| *l != LinkState::Up && fresh) {
+                } else if let Some(link) = a.link.filter(|l| *l != LinkState::Up && fresh && name != RECORDER) {
                     warnings.push(Warning::LinkNotUp { agent: name.clone(), link });
                 }
                 AgentRow {
@@ -253,6 +425,8 @@ impl RigModel {
                     link: a.link,
                     uptime_s: a.uptime_s,
                     counters: a.counters.clone(),
+                    version: a.version.clone(),
+                    clock_offset_ns: a.clock_offset_ns,
                 }
             })
             .collect();
@@ -262,7 +436,8 @@ impl RigModel {
             .map(|(name, s)| {
                 let recent = s.arrivals.iter().filter(|t| now.saturating_sub(**t) <= RATE_WINDOW).count();
                 let rate_hz = recent as f64 / RATE_WINDOW.as_secs_f64();
-                let nominal_hz = self.nominal_hz.get(name).copied();
+                let usual = (s.peak_hz > 0.0).then_some(s.peak_hz);
+                let nominal_hz = self.nominal_hz.get(name).copied().or(usual);
                 if let Some(nominal_hz) = nominal_hz.filter(|n| rate_hz < BELOW_RATE * n) {
                     warnings.push(Warning::BelowRate { stream: name.clone(), rate_hz, nominal_hz });
                 }
@@ -275,8 +450,51 @@ impl RigModel {
         if let Some(arm) = self.arm.as_ref().filter(|a| !a.fault.is_empty()) {
             warnings.push(Warning::ArmFault { reason: arm.fault.clone() });
         }
+        let mut latencies = Vec::new();
+        for (name, agent, what) in LATENCIES {
+            let Some(a) = self.agents.get(agent) else { continue };
+            let (p50, p99) =
+                (counter(&a.counters, &format!("{name}_p50_us")), counter(&a.counters, &format!("{name}_p99_us")));
+            let (Some(p50_us), Some(p99_us)) = (p50, p99) else { continue };
+            let (lowest, periods) = self.lowest_p99_us.get(name).copied().unwrap_or((u64::MAX, 0));
+            let lowest_p99_us = lowest.min(p99_us);
+            let warmed_up = periods > LATENCY_WARMUP;
+            if warmed_up && p99_us > LATENCY_FLOOR_US && p99_us as f64 > RISING_LATENCY * lowest_p99_us as f64 {
+                warnings.push(Warning::RisingLatency { what: what.to_owned(), p99_us, lowest_us: lowest_p99_us });
+            }
+            latencies.push(LatencyRow {
+                what: what.to_owned(),
+                agent: agent.to_owned(),
+                p50_us,
+                p99_us,
+                lowest_p99_us,
+            });
+        }
+        let recent: Vec<bool> =
+            self.engaged.iter().filter(|(t, _)| now.saturating_sub(*t) <= RATE_WINDOW).map(|(_, e)| *e).collect();
+        let feedback = self.engaged.back().map(|(_, engaged_now)| FeedbackRow {
+            engaged_frames: recent.iter().filter(|e| **e).count() as u64,
+            frames: recent.len() as u64,
+            engaged_now: *engaged_now,
+            released_now: self.released_now,
+        });
+        if let Some((at, _)) = &self.recorder {
+            let age = now.saturating_sub(*at);
+            if age > HEALTH_STALE_AFTER {
+                warnings.push(Warning::RecorderSilent { age });
+            }
+        }
         warnings.sort_by_key(severity);
-        Snapshot { agents, streams, mode: self.mode.clone(), arm: self.arm.clone(), warnings }
+        Snapshot {
+            agents,
+            streams,
+            mode: self.mode.clone(),
+            arm: self.arm.clone(),
+            latencies,
+            feedback,
+            recorder: self.recorder.as_ref().map(|(_, s)| s.clone()),
+            warnings,
+        }
     }
 }
 
@@ -285,9 +503,14 @@ fn severity(w: &Warning) -> u8 {
     match w {
         Warning::AgentGone { .. } | Warning::ArmFault { .. } => 0,
         Warning::AgentStale { .. } | Warning::HandFaults { .. } => 1,
-        Warning::LinkNotUp { .. } => 2,
-        Warning::BelowRate { .. } => 3,
+        Warning::LinkNotUp { .. } | Warning::RecorderSilent { .. } => 2,
+        Warning::BelowRate { .. } | Warning::RisingLatency { .. } => 3,
     }
+}
+
+/// The counter `name` in a health report's counters.
+fn counter(counters: &[(String, u64)], name: &str) -> Option<u64> {
+    counters.iter().find(|(k, _)| k == name).map(|(_, v)| *v)
 }
 
 #[cfg(test)]

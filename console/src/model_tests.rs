@@ -1,6 +1,6 @@
 //! The console's model with simulated time.
 
-use dexmouse_protocol::net::{Header, JointFault};
+use dexmouse_protocol::net::{GloveSample, Header, JointFault};
 
 use super::*;
 
@@ -126,4 +126,109 @@ fn the_mode_hand_faults_and_the_arm_come_from_their_streams() {
     m.on_hand_state(ms(40), &hand);
     m.on_arm_state(ms(40), &arm(true, ""));
     assert!(m.snapshot(ms(50)).warnings.is_empty());
+}
+
+fn health_with(agent: &str, counters: &[(&str, u64)]) -> Health {
+    Health {
+        header: Header::default(),
+        agent: agent.into(),
+        link: LinkState::Up,
+        uptime_s: 1.0,
+        counters: counters.iter().map(|(k, v)| ((*k).to_owned(), *v)).collect(),
+    }
+}
+
+#[test]
+fn a_latency_warns_when_it_triples_its_lowest_but_not_while_the_agents_start() {
+    let mut m = RigModel::new();
+    let report = |m: &mut RigModel, t: u64, p99: u64| {
+        m.on_health(
+            ms(t * 1000),
+            &health_with("robot", &[("glove_to_hand_p50_us", 300), ("glove_to_hand_p99_us", p99)]),
+        )
+    };
+    // Start-up's slow first seconds: no warning, and not the baseline.
+    report(&mut m, 0, 90_000);
+    report(&mut m, 1, 40_000);
+    assert!(m.snapshot(ms(1500)).warnings.is_empty());
+    for t in 2..8 {
+        report(&mut m, t, 2_000);
+    }
+    let s = m.snapshot(ms(7500));
+    assert_eq!(s.latencies[0].what, "glove to hand");
+    assert_eq!((s.latencies[0].p50_us, s.latencies[0].p99_us, s.latencies[0].lowest_p99_us), (300, 2_000, 2_000));
+    assert!(s.warnings.is_empty());
+    // Three times its lowest, but under 5 ms: fine for a hand.
+    report(&mut m, 8, 4_500);
+    assert!(m.snapshot(ms(8500)).warnings.is_empty());
+    report(&mut m, 9, 12_000);
+    let w = m.snapshot(ms(9500)).warnings;
+    assert_eq!(w, [Warning::RisingLatency { what: "glove to hand".into(), p99_us: 12_000, lowest_us: 2_000 }]);
+    assert_eq!(w[0].to_string(), "glove to hand: p99 12.0 ms, 6x its lowest (2.0 ms)");
+}
+
+#[test]
+fn a_stream_without_a_configured_rate_is_held_to_its_usual_one() {
+    let mut m = RigModel::new();
+    for k in 0..400u64 {
+        m.on_stream(ms(k * 10), "hand/state", k);
+    }
+    let s = m.snapshot(ms(3990));
+    assert!((s.streams[0].nominal_hz.unwrap() - 100.0).abs() < 1.0, "{:?}", s.streams[0]);
+    assert!(s.warnings.is_empty());
+    for k in 0..100u64 {
+        m.on_stream(ms(4000 + k * 40), "hand/state", 400 + k);
+    }
+    assert!(
+        matches!(&m.snapshot(ms(7990)).warnings[..], [Warning::BelowRate { stream, .. }] if stream == "hand/state")
+    );
+}
+
+#[test]
+fn feedback_versions_clocks_and_the_recorders_status_are_shown() {
+    use dexmouse_net::recorder_status::{CurrentEpisode, RecorderStatus};
+    let mut m = RigModel::new();
+    let mut glove = GloveSample { header: Header::default(), device_id: 1, state: Default::default() };
+    for k in 0..10u64 {
+        glove.header.seq = k;
+        glove.state.feedback.engaged_mask = if k < 4 { 0b1 } else { 0 };
+        m.on_glove(ms(k * 10), &glove);
+    }
+    m.on_version("edge", "0.1.0");
+    m.on_clock("edge", -16_000);
+    // The recorder is idle: its stale link is no warning.
+    m.on_health(ms(90), &Health { link: LinkState::Stale, ..health_with("recorder", &[]) });
+    m.on_health(ms(90), &health_with("edge", &[]));
+    let status = RecorderStatus {
+        seq: 1,
+        stamp_ns: 0,
+        dataset: "d".into(),
+        current: Some(CurrentEpisode {
+            episode: 3,
+            task: "pick".into(),
+            elapsed_s: 1.5,
+            messages: 10,
+            gaps: 0,
+            outcome: None,
+        }),
+        episodes: 2,
+        successes: 2,
+        failures: 0,
+        last: None,
+        default_task: "pick".into(),
+    };
+    m.on_recorder_status(ms(95), status.clone());
+    let s = m.snapshot(ms(100));
+    let fb = s.feedback.clone().unwrap();
+    assert_eq!((fb.engaged_frames, fb.frames, fb.engaged_now, fb.released_now), (4, 10, false, false));
+    let edge = s.agents.iter().find(|a| a.agent == "edge").unwrap();
+    assert_eq!((edge.version.as_deref(), edge.clock_offset_ns), (Some("0.1.0"), Some(-16_000)));
+    assert_eq!(s.recorder, Some(status));
+    assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+    // The recorder's status stops: said so.
+    assert_eq!(m.snapshot(ms(3000)).warnings.last(), Some(&Warning::RecorderSilent { age: ms(2905) }));
+    // The snapshot travels to the browser as JSON, warnings as their text.
+    let json = serde_json::to_value(&s).unwrap();
+    assert_eq!(json["agents"][0]["agent"], "edge");
+    assert_eq!(json["recorder"]["current"]["episode"], 3);
 }

@@ -201,9 +201,13 @@ pub fn run(
     while !shutdown.is_triggered() {
         let now = start.elapsed();
         {
-            let s = lock(&shared);
-            agent.health(Instant::now(), s.core.link_state(now), || {
-                stat_counters(&s.core.counters(), glove_pub.sequenced(), feedback_decode_errors.count()).to_pairs()
+            let mut s = lock(&shared);
+            let link = s.core.link_state(now);
+            agent.health(Instant::now(), link, || {
+                let mut c =
+                    stat_counters(&s.core.counters(), glove_pub.sequenced(), feedback_decode_errors.count()).to_pairs();
+                s.core.force_loop_period.report_into("force_loop", &mut c);
+                c
             });
         }
 

@@ -5,7 +5,7 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use dexmouse_net::telemetry::LatencyHistogram;
+use dexmouse_net::telemetry::{LatencyHistogram, PeriodLatency};
 use dexmouse_protocol::PROTOCOL_VERSION;
 use dexmouse_protocol::link::{DeviceInfo, ForceFeedback, GloveMessage, GloveState, HostMessage};
 use dexmouse_protocol::net::{FeedbackCommand, LinkState};
@@ -214,6 +214,8 @@ pub struct EdgeCore {
     pub robot_to_port: LatencyHistogram,
     /// Glove frame → the glove reports having applied the feedback (the full force loop).
     pub force_loop: LatencyHistogram,
+    /// The same over the current health period (its p50 and p99 go into the health report).
+    pub force_loop_period: PeriodLatency,
     counters: EdgeCounters,
 }
 
@@ -240,6 +242,7 @@ impl EdgeCore {
             to_port: LatencyHistogram::default(),
             robot_to_port: LatencyHistogram::default(),
             force_loop: LatencyHistogram::default(),
+            force_loop_period: PeriodLatency::default(),
             counters: EdgeCounters::default(),
         }
     }
@@ -509,6 +512,7 @@ impl EdgeCore {
             self.in_flight.pop_front();
             if ahead == 0 {
                 self.force_loop.record_span_ns(stamp_ns, received_ns);
+                self.force_loop_period.record_span_ns(stamp_ns, received_ns);
                 break;
             }
         }

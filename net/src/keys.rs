@@ -17,6 +17,7 @@
 //! | `dexmouse/<rig>/config/<agent>` | queryable: the agent's configuration as JSON | every agent |
 //! | `dexmouse/<rig>/hand/info` | queryable: the hand's profile and joint names as JSON | robot |
 //! | `dexmouse/<rig>/recorder/episode` | queryable: episode control (`?action=start;task=…`) | recorder |
+//! | `dexmouse/<rig>/recorder/status` | `RecorderStatus` as JSON | recorder, once a second and on every change |
 
 use crate::NetError;
 
@@ -105,6 +106,11 @@ impl RigKeys {
     /// The recorder's episode control queryable.
     pub fn episode_control(&self) -> String {
         self.key("recorder/episode")
+    }
+
+    /// The recorder's status (`recorder_status::RecorderStatus`, JSON).
+    pub fn recorder_status(&self) -> String {
+        self.key("recorder/status")
     }
 
     /// The recorder's own channel of clock estimates (a topic in recordings, not published).

@@ -14,6 +14,7 @@
 //!   static replies and [`clock::ask`], one typed JSON query.
 //! - [`presence`]: liveliness tokens: which agents are up; clients wait for an agent before asking it.
 //! - [`status`]: the rig as one machine sees it (presence, health, rates, clocks), a pure model.
+//! - [`recorder_status`]: what the recorder publishes about its episodes, once a second and on every change.
 //! - [`contracts`]: the JSON replies of queryables (`hand/info`, `config/<agent>`, modes, episodes) and the names
 //!   in every agent's stats, as serde types shared by producer and reader.
 
@@ -22,6 +23,7 @@ pub mod clock;
 pub mod contracts;
 pub mod keys;
 pub mod presence;
+pub mod recorder_status;
 pub mod refusals;
 pub mod session;
 pub mod status;

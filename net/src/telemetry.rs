@@ -98,6 +98,29 @@ impl LatencyHistogram {
     }
 }
 
+/// A latency over one health period, for the health report: its median and 99th percentile go in as
+/// `<name>_p50_us` and `<name>_p99_us` (nothing when the period saw no sample), then it starts again. A console
+/// shows them live; the whole run's histogram stays in the agent's stats.
+#[derive(Debug, Clone, Default)]
+pub struct PeriodLatency(LatencyHistogram);
+
+impl PeriodLatency {
+    /// Records the latency from `from_ns` to `to_ns`, as [`LatencyHistogram::record_span_ns`].
+    pub fn record_span_ns(&mut self, from_ns: u64, to_ns: u64) {
+        self.0.record_span_ns(from_ns, to_ns);
+    }
+
+    /// Appends the period's p50 and p99 to `counters` as `<name>_p50_us`, `<name>_p99_us`, and starts a new period.
+    pub fn report_into(&mut self, name: &str, counters: &mut Vec<(String, u64)>) {
+        if let (Some(p50), Some(p99)) = (self.0.quantile_us(0.5), self.0.quantile_us(0.99)) {
+            counters.push((format!("{name}_p50_us"), p50));
+            counters.push((format!("{name}_p99_us"), p99));
+        }
+        self.0.0.hist.reset();
+        self.0.0.max = 0;
+    }
+}
+
 /// A histogram of non-negative `f64` values (a duration in µs, a distance in mm) with fixed memory: the values
 /// are counted as whole multiples of `resolution` in an HDR histogram with 3 significant digits up to `high`,
 /// plus the exact largest value.
@@ -273,6 +296,17 @@ pub fn peak_rss_mb() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
+/// The CPU time the process has used so far (user and system, all threads), in seconds, where the OS reports it
+/// (Linux: `/proc/self/stat`, in clock ticks of 1/100 s, the value of `CLK_TCK` on every Linux this runs on).
+pub fn cpu_time_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (in parentheses, which may hold spaces): utime and stime are fields 14 and 15.
+    let (_, rest) = stat.rsplit_once(')')?;
+    let mut fields = rest.split_ascii_whitespace().skip(11);
+    let (utime, stime): (u64, u64) = (fields.next()?.parse().ok()?, fields.next()?.parse().ok()?);
+    Some((utime + stime) as f64 / 100.0)
+}
+
 /// Publishes an agent's [`Health`] on `dexmouse/<rig>/health/<agent>` at most once a second.
 pub struct HealthReporter {
     publisher: TypedPublisher<Health>,
@@ -324,6 +358,23 @@ impl HealthReporter {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_period_latency_reports_its_own_period_then_starts_again() {
+        let mut p = PeriodLatency::default();
+        let mut c = Vec::new();
+        p.report_into("glove_to_hand", &mut c);
+        assert!(c.is_empty(), "nothing measured, nothing said");
+        for us in [100, 200, 300, 5000] {
+            p.record_span_ns(0, us * 1000);
+        }
+        p.report_into("glove_to_hand", &mut c);
+        assert_eq!(c, [("glove_to_hand_p50_us".to_owned(), 200), ("glove_to_hand_p99_us".to_owned(), 5000)]);
+        c.clear();
+        p.record_span_ns(0, 50_000);
+        p.report_into("x", &mut c);
+        assert_eq!(c, [("x_p50_us".to_owned(), 50), ("x_p99_us".to_owned(), 50)], "the old period is gone");
+    }
 
     #[test]
     fn quantiles_are_within_three_significant_digits() {
@@ -399,6 +450,12 @@ mod tests {
         let back = AgentStats::read(&dir).unwrap();
         assert_eq!(back.counters, s.counters);
         assert!(back.peak_rss_mb > 0.0);
+        let before = cpu_time_s().unwrap();
+        let t = std::time::Instant::now();
+        while t.elapsed() < Duration::from_millis(60) {
+            std::hint::black_box(t.elapsed());
+        }
+        assert!(cpu_time_s().unwrap() >= before + 0.02, "60 ms of work is counted");
         std::fs::remove_file(&dir).unwrap();
     }
 }

@@ -19,6 +19,8 @@
 //! - [`translate`], [`ros2`], [`dexmouse_msgs`]: what is written for each stream.
 //! - [`writer`]: one MCAP file. [`episode`]: the dataset folder and its index.
 //! - [`control`]: episode commands. [`read`], [`recover`], [`inspect`]: reading recordings back.
+//! - `status.rs`: the recorder's status on `recorder/status`, once a second and on every change, so every console
+//!   shows the same episode state.
 
 pub mod cdr;
 pub mod control;
@@ -29,6 +31,7 @@ pub mod read;
 mod recording;
 pub mod recover;
 pub mod ros2;
+mod status;
 pub mod translate;
 pub mod writer;
 
@@ -150,6 +153,7 @@ pub fn run(
         version: env!("CARGO_PKG_VERSION").into(),
     };
     let mut agent = AgentScaffold::start(session, &config.keys, AGENT, &description)?;
+    let status = status::StatusPublisher::declare(session, &config.keys)?;
     let (control_tx, control_rx) = channel::<control::Request>();
     let _control = control::serve(session, &config.keys, control_tx.clone())?;
     agent.announce(session)?;
@@ -196,6 +200,7 @@ pub fn run(
     if config.start_at_once {
         rec.start(None).map_err(|e| e.into_recorder_error(&config.out_dir))?;
     }
+    rec.status_publisher = Some(status);
     let mut result = write_loop(&mut rec, &rx, &control_rx, &probe_rx, &mut agent, &dropped, shutdown);
     drop(subscriber);
     // Write what is still queued, then finish the episode. After a failure (a full disk) the first error is the

@@ -15,6 +15,7 @@ use dexmouse_protocol::net::LinkState;
 
 use crate::control::{self, ControlError, EpisodeReply};
 use crate::episode::{Dataset, EpisodeEntry, Outcome};
+use crate::status::StatusPublisher;
 use crate::translate::{Record, SchemaRef, Translator};
 use crate::writer::{McapSink, Sample};
 use crate::{RecorderConfig, RecorderError, dexmouse_msgs, ros2};
@@ -60,6 +61,8 @@ pub(crate) struct Recorder<'a> {
     pub(crate) gaps: u64,
     /// Agents whose `config/<agent>` did not decode as their description (logged once each).
     pub(crate) misdescribed: std::collections::HashSet<String>,
+    /// Where the recorder's status goes (`recorder/status`).
+    pub(crate) status_publisher: Option<StatusPublisher>,
 }
 
 impl<'a> Recorder<'a> {
@@ -81,6 +84,7 @@ impl<'a> Recorder<'a> {
             episodes: 0,
             gaps: 0,
             misdescribed: Default::default(),
+            status_publisher: None,
         }
     }
 }
@@ -404,6 +408,10 @@ pub(crate) fn write_loop(
                 c.sink.flush()?;
             }
             last_flush = now;
+        }
+        let status = rec.status(unix_now_ns());
+        if let Some(publisher) = rec.status_publisher.as_mut() {
+            publisher.tick(now, unix_now_ns(), status);
         }
         let link = if rec.current.is_some() { LinkState::Up } else { LinkState::Stale };
         agent.health(now, link, || {

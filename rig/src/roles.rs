@@ -93,7 +93,7 @@ impl Role {
             Role::Tracker => &["wrist/pose"],
             Role::Camera => &["camera/*"],
             Role::Console => &["replay/command"],
-            Role::Recorder => &[],
+            Role::Recorder => &["recorder/status"],
             Role::Router => &["**"],
         }
     }

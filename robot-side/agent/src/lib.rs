@@ -50,7 +50,7 @@ use dexmouse_hand::{HandDriver, HandReading, JointLimit, SimHand, SimHandConfig,
 use dexmouse_net::contracts::{
     ArmDescription, FrameDescription, HandInfo, RobotCounters, RobotDescription, RobotLatency, RobotValues,
 };
-use dexmouse_net::telemetry::{AgentStats, LatencyHistogram};
+use dexmouse_net::telemetry::{AgentStats, LatencyHistogram, PeriodLatency};
 use dexmouse_net::typed::Received;
 use dexmouse_net::{AgentScaffold, NetError, Qos, RigKeys, Shutdown, TypedPublisher, subscribe, unix_now_ns};
 use dexmouse_protocol::glove::{ACTUATOR_COUNT, GloveChannel};
@@ -240,6 +240,8 @@ struct HandIo {
     /// When the glove frame at hand arrived here (Zenoh's receive callback), ns since the Unix epoch.
     received_ns: u64,
     glove_to_hand: LatencyHistogram,
+    /// The same over the current health period (its p50 and p99 go into the health report).
+    glove_to_hand_period: PeriodLatency,
     glove_to_robot: LatencyHistogram,
     robot_to_hand: LatencyHistogram,
 }
@@ -251,6 +253,7 @@ impl HandOutputs for HandIo {
         let (glove_seq, glove_stamp_ns) = match source {
             CommandSource::Glove(glove) => {
                 self.glove_to_hand.record_span_ns(glove.header.stamp_ns, written_ns);
+                self.glove_to_hand_period.record_span_ns(glove.header.stamp_ns, written_ns);
                 self.glove_to_robot.record_span_ns(glove.header.stamp_ns, self.received_ns);
                 self.robot_to_hand.record_span_ns(self.received_ns, written_ns);
                 (glove.state.seq, glove.header.stamp_ns)
@@ -378,6 +381,7 @@ fn run_hand<H: HandDriver + 'static>(
         states: Vec::with_capacity(1),
         received_ns: 0,
         glove_to_hand: LatencyHistogram::default(),
+        glove_to_hand_period: PeriodLatency::default(),
         glove_to_robot: LatencyHistogram::default(),
         robot_to_hand: LatencyHistogram::default(),
     };
@@ -488,7 +492,12 @@ fn run_hand<H: HandDriver + 'static>(
             let report = RobotMode { header: mode_pub.next_header(unix_now_ns()), mode, reason };
             let _ = mode_pub.put(&report);
         }
-        agent.health(Instant::now(), link, || counters(&lock(&shared)).to_pairs());
+        agent.health(Instant::now(), link, || {
+            let mut s = lock(&shared);
+            let mut c = counters(&s).to_pairs();
+            s.io.glove_to_hand_period.report_into("glove_to_hand", &mut c);
+            c
+        });
 
         let wait = (start + next_tick).saturating_duration_since(Instant::now()).min(Duration::from_millis(20));
         if in_callback {
