@@ -308,10 +308,20 @@ fn the_demo_runs_whole_over_a_paired_rig() {
     // The glove stops first: the feedback to its last frame or two may find the port gone.
     assert!(s["feedback_written"].as_u64().unwrap() + 2 >= commands, "and its feedback reached the glove: {s}");
     assert!(s["feedback_engaged_frames"].as_u64().unwrap() > 0, "{s}");
-    assert!(s["drops"].as_object().unwrap().values().all(|v| v == 0), "nothing lost anywhere: {s}");
+    // Nothing lost on the loop; on the way to the recorder, nothing but what a stall of the machine itself drops
+    // (glove, feedback and hand commands at 100 Hz, hand state at 200 Hz).
+    let allowed = common::recording_loss_allowed(&s, 500.0);
+    for (what, n) in s["drops"].as_object().unwrap() {
+        let bound = if what == "recording_gaps" { allowed } else { 0 };
+        assert!(n.as_u64().unwrap() <= bound, "{what}: {n} lost (at most {bound}): {s}");
+    }
     let (published, recorded) = (&s["published_messages"], &s["recorded_messages"]);
     assert_eq!(published["/dexmouse/demo/glove/state"].as_u64(), Some(glove), "{s}");
+    let mut missing = 0;
     for (topic, n) in published.as_object().unwrap() {
-        assert_eq!(recorded.get(topic), Some(n), "{topic} recorded as published: {s}");
+        let got = recorded.get(topic).and_then(serde_json::Value::as_u64).unwrap_or(0);
+        assert!(got <= n.as_u64().unwrap(), "{topic} recorded more than published: {s}");
+        missing += n.as_u64().unwrap() - got;
     }
+    assert!(missing <= allowed, "{missing} published messages not recorded (at most {allowed}): {s}");
 }

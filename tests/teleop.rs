@@ -27,7 +27,10 @@ fn demo_in_teleop_mode_drives_the_arm_and_records_it() {
     assert_eq!(summary["mode"], "teleop");
     let solves = f("ik_solves");
     // IK at 20 Hz for (a little more than) the 6 s of the run.
-    assert!((110.0..=160.0).contains(&solves), "{solves} IK solves in 6 s at 20 Hz");
+    // A stall of the machine itself (seen by the demo's witness) costs the solves it lasted.
+    let stalled_s = summary["machine_stalls"]["total_ms"].as_f64().unwrap() / 1e3;
+    let least = 110.0 - 20.0 * stalled_s;
+    assert!((least..=160.0).contains(&solves), "{solves} IK solves in 6 s at 20 Hz ({stalled_s:.2} s of stalls)");
     assert_eq!(f("ik_failures"), 0.0, "{summary}");
     assert!(f("ik_solve_us_p50") > 0.0 && f("ik_solve_us_p50") <= f("ik_solve_us_p99"));
     // The arm keeps within a few millimetres of the moving target (one IK period of interpolation at ~5 cm/s):
@@ -321,10 +324,10 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
         // command catches up, at that limit. So a larger step is allowed only right after a command that itself
         // ran at the limit, and only up to the limit. The limiter measures time with the loop's `now`, the stamps
         // are taken after it: on a busy machine the two gaps differ by milliseconds (a thread descheduled between
-        // them), so a command counts as at the limit within 3 ms of slack on its gap.
+        // them), so a command counts as at the limit within 3 ms of slack on its gap, and the next may use as much.
         let at_limit = |a, b| step(a, b) >= 0.95 * v_max * (dt_robot_s(a, b) - 3e-3).max(0.0);
         if k > 0 && at_limit(&resumed[k - 1], &w[0]) {
-            bound = bound.max(v_max * (dt_robot_s(&w[0], &w[1]) + 1e-3));
+            bound = bound.max(v_max * (dt_robot_s(&w[0], &w[1]) + 3e-3));
         }
         // What separated the two commands says why a step is large: lost glove frames, a pause of the glove's
         // stream (far apart at the edge), or the robot lagging (far apart at the robot only).

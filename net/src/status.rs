@@ -149,7 +149,7 @@ impl RigView {
 }
 
 /// Every counter's rate between two reports of one agent, per second of the reports' own stamps; a counter that
-/// went down (the agent restarted) has none.
+/// went down (the agent restarted) has none, and neither has a latency of the last period (not a count).
 fn rates(a: &Health, b: &Health) -> BTreeMap<String, f64> {
     let dt_s = b.header.stamp_ns.saturating_sub(a.header.stamp_ns) as f64 / 1e9;
     if dt_s <= 0.0 {
@@ -158,6 +158,7 @@ fn rates(a: &Health, b: &Health) -> BTreeMap<String, f64> {
     let before: BTreeMap<&str, u64> = a.counters.iter().map(|(k, v)| (k.as_str(), *v)).collect();
     b.counters
         .iter()
+        .filter(|(k, _)| !crate::telemetry::is_period_latency(k))
         .filter_map(|(k, v)| {
             let was = *before.get(k.as_str())?;
             (*v >= was).then(|| (k.clone(), (v - was) as f64 / dt_s))
@@ -198,14 +199,21 @@ mod tests {
     fn rates_come_from_two_reports_by_their_own_stamps() {
         let mut v = RigView::new();
         v.on_presence("edge", true, s(0.0));
-        v.on_health(health("edge", 10.0, &[("glove_frames", 1000), ("releases", 3)]), s(0.1));
+        v.on_health(
+            health("edge", 10.0, &[("glove_frames", 1000), ("releases", 3), ("glove_to_hand_p99_us", 300)]),
+            s(0.1),
+        );
         let first = &v.snapshot(s(0.2))[0];
         assert_eq!((first.state, first.rates_per_s.len()), (AgentState::Up, 0), "one report: no rates yet");
         // The second report arrived 0.3 s after the first but was taken 1.0 s after it: 100 frames in 1 s.
-        v.on_health(health("edge", 11.0, &[("glove_frames", 1100), ("releases", 3)]), s(0.4));
+        v.on_health(
+            health("edge", 11.0, &[("glove_frames", 1100), ("releases", 3), ("glove_to_hand_p99_us", 900)]),
+            s(0.4),
+        );
         let e = &v.snapshot(s(0.5))[0];
         assert_eq!(e.rates_per_s["glove_frames"], 100.0);
         assert_eq!(e.rates_per_s["releases"], 0.0);
+        assert!(!e.rates_per_s.contains_key("glove_to_hand_p99_us"), "a latency has no rate: {:?}", e.rates_per_s);
         assert_eq!(e.counters["glove_frames"], 1100);
         assert_eq!(e.link.as_deref(), Some("up"));
         assert!((e.health_age_s.unwrap() - 0.1).abs() < 1e-9);

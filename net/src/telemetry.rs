@@ -98,6 +98,12 @@ impl LatencyHistogram {
     }
 }
 
+/// Whether a health report's entry `name` is a [`PeriodLatency`]'s (`<name>_p50_us`, `<name>_p99_us`): a value of
+/// the last period, not a count, so it has no rate.
+pub fn is_period_latency(name: &str) -> bool {
+    name.ends_with("_p50_us") || name.ends_with("_p99_us")
+}
+
 /// A latency over one health period, for the health report: its median and 99th percentile go in as
 /// `<name>_p50_us` and `<name>_p99_us` (nothing when the period saw no sample), then it starts again. A console
 /// shows them live; the whole run's histogram stays in the agent's stats.

@@ -9,7 +9,7 @@
 //! | edge | glove state, replayed commands | glove feedback | | mode switch and stop, episode control |
 //! | robot | glove feedback, hand command and state, arm state, mode | glove state, wrist pose, replayed commands | mode switch, hand info | |
 //! | tracker | wrist pose | | | |
-//! | recorder | | everything of the rig | episode control | hand info |
+//! | recorder | its status (`recorder/status`) | everything of the rig | episode control | hand info |
 //! | camera | camera frames | hand state | | |
 //! | console | replayed commands | everything of the rig | | mode switch and stop, episode control, hand info |
 //! | router | everything (it relays for the others, which its own policy filters) | | | |

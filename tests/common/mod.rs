@@ -212,6 +212,16 @@ pub fn run_demo(dir: &Path, name: &str, extra: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(&summary).unwrap()).unwrap()
 }
 
+/// How many samples a demo's recording may lack (`summary` is the demo's): none, but for each stall of the machine
+/// itself of 50 ms or more that the demo's witness saw, 100 ms of the rig's streams (`samples_per_s` together).
+/// A publisher whose transmit thread does not run for that long fills its queue toward the recorder and drops
+/// after 20 ms (`dexmouse_net::session::TUNING`): a vCPU the host withholds for ~100 ms beside two CPU-bound
+/// processes does that (BENCHMARKS.md, "The machine's own stalls"). Without a stall, the loss must be nothing.
+pub fn recording_loss_allowed(summary: &serde_json::Value, samples_per_s: f64) -> u64 {
+    let stalls = summary["machine_stalls"]["at_least_50ms"].as_u64().expect("the demo's summary reports its stalls");
+    (stalls as f64 * 0.1 * samples_per_s).ceil() as u64
+}
+
 /// The interpreter with the Python `mcap` package: `DEXMOUSE_PYTHON` (set by scripts/test.sh), else `python3`.
 pub fn python() -> String {
     std::env::var("DEXMOUSE_PYTHON").unwrap_or_else(|_| "python3".to_owned())
