@@ -42,7 +42,10 @@ fn demo_in_teleop_mode_drives_the_arm_and_records_it() {
     assert!(p50 > 0.0 && p50 < 8.0, "tracking error p50 {p50} mm: {summary}");
     assert!(p99 < 40.0, "tracking error p99 {p99} mm: {summary}");
     assert!(f("arm_cycles") > 5000.0, "the arm loop ran at 1 kHz: {summary}");
-    assert_eq!(summary["hand_commands"], summary["glove_frames"], "the hand still follows every glove frame");
+    // The hand still follows every glove frame (the glove stops first: its last frame may still be on its way when
+    // the robot stops, as in tests/demo.rs).
+    let (commands, gloves) = (f("hand_commands"), f("glove_frames"));
+    assert!(commands <= gloves && commands + 1.0 >= gloves, "{commands} hand commands for {gloves} glove frames");
 
     let path = summary["recording"].as_str().unwrap();
     let out = std::process::Command::new(python())
