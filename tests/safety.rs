@@ -49,6 +49,7 @@ fn watch_glove(session: &dexmouse_net::Session, rig: &str) -> (Arc<Mutex<Vec<Glo
 
 #[test]
 fn killing_the_robot_releases_the_glove_within_200_ms() {
+    let witness = dexmouse_rt::stalls::StallWitness::start();
     let dir = TempDir::new("kill-robot");
     let (p_robot, p_edge, p_test) = (free_port(), free_port(), free_port());
     let robot = robot(&dir, "kill", p_robot, &[]);
@@ -87,7 +88,11 @@ fn killing_the_robot_releases_the_glove_within_200_ms() {
     edge.stop();
     let log = edge.log_text();
     assert_eq!(log.matches("the robot agent left the rig").count(), 1, "{log}");
-    assert!(log.matches("released the glove's force").count() <= 1, "one release at most by the timeout: {log}");
+    // A stall of the machine itself before the kill (a vCPU its host withheld for ~100 ms, seen by the witness)
+    // may have released it once more, as made: feedback stopped for the timeout.
+    let stalls = witness.finish().at_least(Duration::from_millis(50)) as usize;
+    let releases = log.matches("released the glove's force").count();
+    assert!(releases <= 1 + stalls, "one release at most by the timeout ({stalls} stalls of the machine): {log}");
 }
 
 #[test]
