@@ -81,6 +81,12 @@ impl LatencyHistogram {
         self.0.count()
     }
 
+    /// Forgets every latency recorded, keeping the memory.
+    pub fn reset(&mut self) {
+        self.0.hist.reset();
+        self.0.max = 0;
+    }
+
     /// The `q`-quantile (0..=1) in microseconds (see the type's accuracy), or `None` when empty.
     pub fn quantile_us(&self, q: f64) -> Option<u64> {
         self.0.quantile(q)
@@ -122,8 +128,7 @@ impl PeriodLatency {
             counters.push((format!("{name}_p50_us"), p50));
             counters.push((format!("{name}_p99_us"), p99));
         }
-        self.0.0.hist.reset();
-        self.0.0.max = 0;
+        self.0.reset();
     }
 }
 
