@@ -32,6 +32,9 @@ if [ "${#missing[@]}" -gt 0 ] && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/
     fi
 fi
 export DEXMOUSE_PYTHON="$PWD/$venv/bin/python"
+# Node.js packages: Foxglove's own WebSocket client, for the console's Foxglove server (tests/foxglove.rs).
+./scripts/node-tools.sh || echo "scripts/test.sh: the Node.js test tools are missing: tests/foxglove.rs will fail" >&2
+export DEXMOUSE_NODE_PATH="$PWD/target/node/node_modules"
 log=target/test-output.log
 status=0
 cargo test --workspace --no-fail-fast "$@" 2>&1 | tee "$log" || status=$?

@@ -91,6 +91,10 @@ pub struct DemoArgs {
     /// it the whole time: its page is at http://ADDR/, and the summary says what it cost.
     #[arg(long, value_name = "ADDR")]
     console_http: Option<std::net::SocketAddr>,
+    /// Also run the console with its Foxglove server (`dexmouse console --no-terminal --foxglove ADDR`), for the
+    /// Foxglove app at ws://ADDR (with `--console-http`, one console serves both).
+    #[arg(long, value_name = "ADDR")]
+    console_foxglove: Option<std::net::SocketAddr>,
 }
 
 /// The demo's camera: its name, and so its agent's.
@@ -429,24 +433,27 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         ["edge".into(), "--rig".into(), rig.clone(), "--port".into(), link.display().to_string(), "--realtime".into()];
     let mut edge = spawn("edge", &[&edge_args[..], &common("edge", p_edge, &[p_rec, p_robot])].concat(), &work)?;
     wait_healthy(&mut edge, &seen, startup, shutdown)?;
-    let console = match args.console_http {
-        Some(addr) => {
-            let console_args = [
-                "console".into(),
-                "--rig".into(),
-                rig.clone(),
-                "--no-terminal".into(),
-                "--http".into(),
-                addr.to_string(),
-            ];
-            let console_net = common("console", free_port()?, &[p_rec, p_robot, p_edge]);
-            let console = spawn("console", &[&console_args[..], &console_net].concat(), &work)?;
-            wait_device(startup, || std::net::TcpStream::connect(addr).is_ok())
-                .with_context(|| format!("the console did not serve http://{addr}/"))?;
-            eprintln!("dexmouse demo: the console's page is at http://{addr}/");
-            Some(console)
+    let console = if args.console_http.is_some() || args.console_foxglove.is_some() {
+        let mut console_args = vec!["console".into(), "--rig".into(), rig.clone(), "--no-terminal".into()];
+        for (flag, addr) in [("--http", args.console_http), ("--foxglove", args.console_foxglove)] {
+            if let Some(addr) = addr {
+                console_args.extend([flag.to_owned(), addr.to_string()]);
+            }
         }
-        None => None,
+        let console_net = common("console", free_port()?, &[p_rec, p_robot, p_edge]);
+        let console = spawn("console", &[&console_args[..], &console_net].concat(), &work)?;
+        for (what, addr) in
+            [("page at http://", args.console_http), ("Foxglove server at ws://", args.console_foxglove)]
+        {
+            if let Some(addr) = addr {
+                wait_device(startup, || std::net::TcpStream::connect(addr).is_ok())
+                    .with_context(|| format!("the console did not serve its {what}{addr}"))?;
+                eprintln!("dexmouse demo: the console's {what}{addr}");
+            }
+        }
+        Some(console)
+    } else {
+        None
     };
     let tracker = if teleop {
         let tracker_args = ["sim-tracker".into(), "--rig".into(), rig.clone()];

@@ -100,11 +100,11 @@ pub struct Summary {
     /// What the demo's stall witness saw while the agents ran: times a CPU did not run a real-time thread for
     /// 20 ms or more (`dexmouse_rt::stalls`).
     pub machine_stalls: MachineStalls,
-    /// With `--console-http`: what the console counted and cost.
+    /// With `--console-http` or `--console-foxglove`: what the console counted and cost.
     pub console: Option<ConsoleFigures>,
 }
 
-/// The console's figures over the demo (`--console-http`).
+/// The console's figures over the demo (`--console-http`, `--console-foxglove`).
 #[derive(Debug, Serialize)]
 pub struct ConsoleFigures {
     /// Samples it took in.
@@ -115,6 +115,10 @@ pub struct ConsoleFigures {
     pub cpu_s: f64,
     /// Its peak memory, MiB.
     pub peak_rss_mb: f64,
+    /// With `--console-foxglove`: messages sent on to subscribed Foxglove channels.
+    pub foxglove_forwarded: Option<u64>,
+    /// With `--console-foxglove`: samples its Foxglove bridge dropped because its queue was full.
+    pub foxglove_dropped: Option<u64>,
 }
 
 /// The machine's own stalls during the demo, as its witness saw them (one real-time thread pinned to each CPU).
@@ -261,6 +265,8 @@ pub(super) fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentSt
                 dropped: c.counter("dropped")?,
                 cpu_s: c.value("cpu_s")?,
                 peak_rss_mb: c.peak_rss_mb,
+                foxglove_forwarded: c.counters.get("foxglove_forwarded").copied(),
+                foxglove_dropped: c.counters.get("foxglove_dropped").copied(),
             }),
             None => None,
         },
@@ -336,6 +342,9 @@ pub(super) fn print_summary(s: &Summary) {
             "  console        {} samples taken in, {} dropped; {:.2} s of CPU, peak {:.1} MiB",
             c.received, c.dropped, c.cpu_s, c.peak_rss_mb
         );
+        if let (Some(forwarded), Some(dropped)) = (c.foxglove_forwarded, c.foxglove_dropped) {
+            println!("  foxglove       {forwarded} messages to subscribed channels, {dropped} samples dropped");
+        }
     }
     if let (Some(solves), Some(failures)) = (s.ik_solves, s.ik_failures) {
         let f = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.1}"));

@@ -66,7 +66,7 @@ enum Command {
     /// List the agents of a rig that are up, with version, health, rates and clock offset, from any machine.
     Status(rig_cli::StatusArgs),
     /// The operator's console: every agent, stream rate, latency and the episode at a glance, with the recorder's
-    /// keys (and `--http`: the same in a browser).
+    /// keys (`--http`: the same in a browser; `--foxglove`: the live rig in the Foxglove app).
     Console(console_cli::ConsoleArgs),
     /// Emergency stop: the robot holds (arm stopped, hand held, glove force released) until a mode is asked again.
     Stop(rig_cli::StopArgs),

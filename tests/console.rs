@@ -15,41 +15,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use common::{Proc, TempDir, endpoint, free_port, python, s, wait_for};
+use common::{Proc, Rig, TempDir, console_rig as rig, dataset_index as index, free_port, python, s, wait_for};
 use serde_json::Value;
 
 const WAIT: Duration = Duration::from_secs(60);
-
-/// The demo's agents on rig `rig`, meshed through the edge's listener.
-struct Rig {
-    _agents: Vec<Proc>,
-    /// What a client of the rig passes (`--connect ... --no-multicast-scouting`).
-    net: Vec<String>,
-    data: PathBuf,
-}
-
-fn rig(dir: &Path, rig: &str) -> Rig {
-    let entry = free_port();
-    let off = "--no-multicast-scouting".to_owned();
-    let link = dir.join("glove").display().to_string();
-    let connect = vec!["--connect".to_owned(), endpoint(entry), off.clone()];
-    let mut agents = vec![Proc::spawn("sim-glove", dir, &s(&["sim-glove", "--link", &link, "--realtime"]))];
-    let edge = s(&["edge", "--rig", rig, "--port", &link, "--listen", &endpoint(entry), &off]);
-    agents.push(Proc::spawn("edge", dir, &edge));
-    agents.push(Proc::spawn("robot", dir, &[s(&["robot", "--rig", rig]), connect.clone()].concat()));
-    let data = dir.join("data");
-    let record = s(&["record", "--rig", rig, "--out", data.to_str().unwrap(), "--wait", "--task", "pick"]);
-    agents.push(Proc::spawn("recorder", dir, &[record, connect.clone()].concat()));
-    Rig { _agents: agents, net: connect, data }
-}
-
-fn index(data: &Path) -> Vec<Value> {
-    std::fs::read_to_string(data.join("index.jsonl"))
-        .unwrap_or_default()
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect()
-}
 
 /// A tmux server of the test's own, so nothing of the user's is touched; killed on drop.
 struct Tmux {

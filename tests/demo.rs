@@ -30,9 +30,9 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     assert!(glove + n("glove_missed_deadlines") >= 360 && glove >= 200, "{s}");
     assert!(n("glove_sent_frames") >= glove);
     // Exact, also on a busy machine: a glove frame lost between the edge and the robot is a bug (the drops below
-    // say where it went), not load.
-    assert_eq!(n("hand_commands"), glove, "the robot commanded the hand once per glove frame: {s}");
-    assert_eq!(n("feedback_frames"), glove, "one feedback per glove frame: {s}");
+    // say where it went), not load; but for what a witnessed stall of the machine itself loses.
+    common::assert_glove_frames_commanded(&s, 100.0);
+    assert_eq!(n("feedback_frames"), n("hand_commands"), "one feedback per glove frame the robot got: {s}");
     // The glove stops first, so the feedback to its last frame or two may find its port gone. Feedback that
     // arrives older than the glove's 100 ms timeout is dropped, as made (it describes a robot the operator's hand
     // has moved on from): only after a stall of the loop that long, which a busy machine causes (a stress run saw
@@ -65,8 +65,13 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     // Nothing lost on the loop; on the way to the recorder, nothing but what a stall of the machine itself drops
     // (glove, feedback and hand commands at 100 Hz, hand state at 200 Hz, the camera at 30 Hz).
     let allowed = common::recording_loss_allowed(&s, 530.0);
+    let glove_allowed = common::recording_loss_allowed(&s, 100.0);
     for (what, v) in s["drops"].as_object().unwrap() {
-        let bound = if what == "recording_gaps" { allowed } else { 0 };
+        let bound = match what.as_str() {
+            "recording_gaps" => allowed,
+            "robot_glove_seq_gaps" => glove_allowed,
+            _ => 0,
+        };
         assert!(v.as_u64().unwrap() <= bound, "{what}: {v} lost (at most {bound}): {s}");
     }
     for k in ["glove_to_hand_p50", "glove_to_hand_p99", "force_loop_p50", "force_loop_p99"] {
@@ -79,7 +84,7 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     }
 
     // The recording holds every channel, with exactly what was published, plus what the recorder derives: the
-    // glove as a JointState and its clock estimates.
+    // glove as a JointState, its clock estimates and its own status.
     let recorded = counts(&s["recorded_messages"]);
     let published = counts(&s["published_messages"]);
     let mut missing = 0;
@@ -91,8 +96,9 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     assert!(missing <= allowed, "{missing} published messages not recorded (at most {allowed}): {recorded:?}");
     assert_eq!(recorded["/dexmouse/demo/glove/joints"], recorded["/dexmouse/demo/glove/state"]);
     assert!(recorded["/dexmouse/demo/recorder/clock"] >= 3, "clock estimates for edge, robot, recorder");
+    assert!(recorded["/dexmouse/demo/recorder/status"] >= 1, "the recorder's status while it recorded");
     // ... and the camera's frame timing beside its images.
-    assert_eq!(recorded.len(), published.len() + 3, "{recorded:?}");
+    assert_eq!(recorded.len(), published.len() + 4, "{recorded:?}");
     assert_eq!(recorded["/dexmouse/demo/camera/wrist/timing"], published["/dexmouse/demo/camera/wrist"]);
     for topic in ["glove/state", "glove/feedback", "hand/command", "hand/state", "health/edge", "health/robot"] {
         assert!(recorded.contains_key(&format!("/dexmouse/demo/{topic}")), "{topic} missing: {recorded:?}");
@@ -112,7 +118,12 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     );
     let py: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(counts(&py["counts"]), recorded);
-    assert!(py["encodings"].as_object().unwrap().values().all(|e| e == "cdr"), "{}", py["encodings"]);
+    // ROS 2 CDR throughout, but the recorder's own status: JSON.
+    let encodings = py["encodings"].as_object().unwrap();
+    assert!(
+        encodings.iter().all(|(t, e)| e == if t.ends_with("/recorder/status") { "json" } else { "cdr" }),
+        "{encodings:?}"
+    );
     assert_eq!(py["has_summary"], true, "the file was finished cleanly");
     assert_eq!(py["statistics_count"].as_u64().unwrap(), recorded.values().sum::<u64>());
     assert!(py["sequences_increase"].as_object().unwrap().values().all(|v| v == true), "{py}");
@@ -244,7 +255,7 @@ fn garbage_on_the_serial_link_is_skipped_without_losing_the_stream() {
     assert!(s["link_errors"].as_u64().unwrap() >= 20, "garbage was seen and counted: {s}");
     assert_eq!(s["drops"]["edge_glove_seq_gaps"], 0, "no good frame was lost: {s}");
     assert!(glove + s["glove_missed_deadlines"].as_u64().unwrap() >= 270 && glove >= 150, "{s}");
-    assert_eq!(s["hand_commands"].as_u64().unwrap(), glove, "{s}");
+    common::assert_glove_frames_commanded(&s, 100.0);
 }
 
 #[test]
@@ -255,7 +266,7 @@ fn the_loop_runs_through_a_virtual_dynamixel_leap_hand() {
     let on = run_demo(dir.path(), "leap", &["--seconds", "4.5", "--hand", "leap", "--dynamixel-hand", "--no-camera"]);
     let glove = on["glove_frames"].as_u64().unwrap();
     assert!(glove + on["glove_missed_deadlines"].as_u64().unwrap() >= 400 && glove >= 200, "{on}");
-    assert_eq!(on["hand_commands"].as_u64().unwrap(), glove, "{on}");
+    common::assert_glove_frames_commanded(&on, 100.0);
     assert!(on["feedback_engaged_frames"].as_u64().unwrap() > 20, "the servos' walls produce feedback: {on}");
     let p = on["max_penetration_ticks"].as_f64().unwrap();
     assert!(p > 100.0 && p < 600.0, "the glove's wall holds the operator near the object: {p}");

@@ -7,6 +7,7 @@ import json
 import sys
 
 from mcap.reader import make_reader
+from mcap_json import JsonDecoderFactory
 from mcap_ros2.decoder import DecoderFactory
 
 
@@ -42,7 +43,7 @@ def fields(topic, msg):
 def main(path, decode):
     counts, encodings, sequences, decoded = {}, {}, {}, {}
     with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()] if decode else [])
+        reader = make_reader(f, decoder_factories=[DecoderFactory(), JsonDecoderFactory()] if decode else [])
         summary = reader.get_summary()
         metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
         if decode:

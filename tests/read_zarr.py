@@ -14,6 +14,7 @@ import imagecodecs.numcodecs
 import numpy as np
 import zarr
 from mcap.reader import make_reader
+from mcap_json import JsonDecoderFactory
 from mcap_ros2.decoder import DecoderFactory
 
 imagecodecs.numcodecs.register_codecs()
@@ -50,7 +51,7 @@ def main(export, dataset):
         steps.extend(np.diff(ts[start:end]).tolist())
         streams = {}
         with open(f"{dataset}/episode-{e['episode']:06d}.mcap", "rb") as f:
-            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            reader = make_reader(f, decoder_factories=[DecoderFactory(), JsonDecoderFactory()])
             for _s, channel, message, msg in reader.iter_decoded_messages(log_time_order=False):
                 topic = channel.topic.split("/", 3)[3]
                 if topic in ("hand/command", "hand/state"):

@@ -1,5 +1,5 @@
 //! The operator's console: the live rig at a glance, and episode and mode control, from the laptop, over SSH or
-//! in a browser.
+//! in a browser, or in the Foxglove app.
 //!
 //! A Zenoh peer that only observes `dexmouse/<rig>/**` and acts only through the agents' own queryables: the
 //! recorder still owns the episodes (it publishes their state on `recorder/status`), the robot its mode.
@@ -12,7 +12,10 @@
 //!   the shared snapshot; [`live::Control`] carries out actions.
 //! - [`tui`]: the terminal view (ratatui) and the recorder's keys, with letter aliases for the arrows.
 //! - [`http`]: one embedded page with live updates (Server-Sent Events) and buttons for the same actions.
+//! - [`foxglove_server`]: the live rig for the Foxglove app, with the MCAP files' topics, schemas and bytes, and
+//!   the same actions as services.
 
+pub mod foxglove_server;
 pub mod http;
 pub mod live;
 pub mod model;
@@ -32,6 +35,10 @@ pub struct ConsoleConfig {
     pub keys: RigKeys,
     /// Serve the web page here.
     pub http: Option<SocketAddr>,
+    /// Serve the rig to the Foxglove app here.
+    pub foxglove: Option<SocketAddr>,
+    /// Messages the Foxglove server holds for each client before it drops that client's oldest.
+    pub foxglove_backlog: usize,
     /// Draw the terminal view (else run until shutdown without one, e.g. as a service with `--http`).
     pub terminal: bool,
 }
@@ -45,13 +52,17 @@ pub enum ConsoleError {
     /// The web page's server failed.
     #[error(transparent)]
     Http(#[from] http::HttpError),
+    /// The Foxglove server failed.
+    #[error(transparent)]
+    Foxglove(#[from] foxglove_server::FoxgloveError),
     /// The terminal failed.
     #[error("the terminal view failed: {0}")]
     Terminal(std::io::Error),
 }
 
 /// Runs the console on `session` until `shutdown`, `q` in the terminal view, or Ctrl-C; returns what it counted
-/// (samples received, dropped because its queue was full, undecodable; its CPU time and peak memory).
+/// (samples received, dropped because its queue was full, undecodable; with `--foxglove`, messages forwarded to
+/// subscribed channels and samples dropped or left untranslated on the way; its CPU time).
 pub fn run(
     config: ConsoleConfig,
     session: &dexmouse_net::Session,
@@ -60,6 +71,17 @@ pub fn run(
     let live = live::Live::start(session, &config.keys, shutdown)?;
     let control = live::Control::new(session, &config.keys);
     let rig = config.keys.rig().to_owned();
+    let foxglove = match config.foxglove {
+        Some(addr) => Some(foxglove_server::FoxgloveServer::start(
+            session,
+            &config.keys,
+            addr,
+            config.foxglove_backlog,
+            &control,
+            shutdown,
+        )?),
+        None => None,
+    };
     let web = match config.http {
         Some(addr) => {
             let bound = http::bind(addr)?;
@@ -89,6 +111,18 @@ pub fn run(
     for (name, n) in [("received", &c.received), ("dropped", &c.dropped), ("undecodable", &c.undecodable)] {
         stats.counters.insert(name.to_owned(), n.load(std::sync::atomic::Ordering::Relaxed));
     }
+    if let Some(f) = &foxglove {
+        let c = f.counters();
+        for (name, n) in [
+            ("foxglove_forwarded", &c.forwarded),
+            ("foxglove_dropped", &c.dropped),
+            ("foxglove_unwatched", &c.unwatched),
+            ("foxglove_channel_errors", &c.channel_errors),
+        ] {
+            stats.counters.insert(name.to_owned(), n.load(std::sync::atomic::Ordering::Relaxed));
+        }
+    }
+    drop(foxglove);
     drop(live);
     stats.values.insert("cpu_s".to_owned(), dexmouse_net::telemetry::cpu_time_s().unwrap_or(0.0));
     result?;

@@ -20,7 +20,8 @@
 //! - [`writer`]: one MCAP file. [`episode`]: the dataset folder and its index.
 //! - [`control`]: episode commands. [`read`], [`recover`], [`inspect`]: reading recordings back.
 //! - `status.rs`: the recorder's status on `recorder/status`, once a second and on every change, so every console
-//!   shows the same episode state.
+//!   shows the same episode state; each one published during an episode is also recorded in it (the recorder's
+//!   own subscriber never receives it), as the console's Foxglove server shows it live.
 
 pub mod cdr;
 pub mod control;
@@ -39,7 +40,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{TrySendError, channel, sync_channel};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use dexmouse_net::AgentScaffold;
 use dexmouse_net::clock::{probe_all, query_all};
@@ -53,6 +54,9 @@ use writer::Sample;
 
 /// The agent's name in health reports.
 pub const AGENT: &str = dexmouse_net::keys::agents::RECORDER;
+
+/// How often the recorder asks the robot for the hand's joint names (`hand/info`) until it answers.
+pub const HAND_INFO_RETRY: Duration = Duration::from_millis(250);
 
 /// How the recorder runs.
 #[derive(Debug, Clone)]
@@ -171,13 +175,18 @@ pub fn run(
         let (session, keys, stop, interval) =
             (session.clone(), config.keys.clone(), shutdown.clone(), config.clock_interval);
         std::thread::spawn(move || {
-            let mut have_names = false;
+            // The hand's joint names are asked for every HAND_INFO_RETRY until the robot answers (they name the
+            // hand's JointStates from the first one), the clocks every `interval`.
+            let (mut have_names, mut next_clocks) = (false, Instant::now());
             loop {
-                if let Ok(e) = probe_all(&session, &keys, 5, Duration::from_millis(200))
-                    && !e.is_empty()
-                    && probe_tx.send(Probe::Clocks(e)).is_err()
-                {
-                    break;
+                if Instant::now() >= next_clocks {
+                    next_clocks = Instant::now() + interval;
+                    if let Ok(e) = probe_all(&session, &keys, 5, Duration::from_millis(200))
+                        && !e.is_empty()
+                        && probe_tx.send(Probe::Clocks(e)).is_err()
+                    {
+                        break;
+                    }
                 }
                 if !have_names {
                     let info = query_all(&session, &keys.hand_info(), Duration::from_millis(200)).unwrap_or_default();
@@ -185,7 +194,8 @@ pub fn run(
                         have_names = probe_tx.send(Probe::Hand { profile, names }).is_ok();
                     }
                 }
-                if stop.sleep(interval) {
+                let wake = if have_names { next_clocks } else { next_clocks.min(Instant::now() + HAND_INFO_RETRY) };
+                if stop.sleep_until(wake) {
                     break;
                 }
             }

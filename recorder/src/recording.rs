@@ -16,9 +16,9 @@ use dexmouse_protocol::net::LinkState;
 use crate::control::{self, ControlError, EpisodeReply};
 use crate::episode::{Dataset, EpisodeEntry, Outcome};
 use crate::status::StatusPublisher;
-use crate::translate::{Record, SchemaRef, Translator};
+use crate::translate::Translator;
 use crate::writer::{McapSink, Sample};
-use crate::{RecorderConfig, RecorderError, dexmouse_msgs, ros2};
+use crate::{RecorderConfig, RecorderError};
 
 /// What the prober thread hands the writer.
 pub(crate) enum Probe {
@@ -215,16 +215,20 @@ impl Recorder<'_> {
     }
 
     fn write_clock(&mut self, sink: &mut McapSink, agent: &str, e: &ClockEstimate) -> Result<(), RecorderError> {
-        let rec = Record {
-            topic: format!("/{}", self.config.keys.recorder_clock()),
-            schema: Some(SchemaRef::from(&dexmouse_msgs::CLOCK_ESTIMATE)),
-            message_encoding: ros2::MESSAGE_ENCODING.to_owned(),
-            data: dexmouse_msgs::clock_estimate(agent, e),
-            seq: None,
-            stamp_ns: Some(e.at_ns),
-            source: None,
-        };
-        sink.write(&rec, e.at_ns, e.at_ns)
+        sink.write(&self.translator.clock_estimate(agent, e), e.at_ns, e.at_ns)
+    }
+
+    /// Records the recorder's own status (`json`, what it just published) in the current episode, as the
+    /// console's Foxglove server shows it live: the recorder's own subscriber never receives it.
+    fn record_status(&mut self, json: Vec<u8>) -> Result<(), RecorderError> {
+        let Some(c) = self.current.as_mut() else { return Ok(()) };
+        let received_ns = unix_now_ns();
+        let key = self.config.keys.recorder_status();
+        let encoding = dexmouse_net::zenoh::bytes::Encoding::APPLICATION_JSON.to_string();
+        for rec in self.translator.translate(&Sample { key, encoding, payload: json, received_ns }) {
+            c.sink.write(&rec, received_ns, received_ns)?;
+        }
+        Ok(())
     }
 
     pub(crate) fn on_probe(&mut self, p: Probe) -> Result<(), RecorderError> {
@@ -410,8 +414,8 @@ pub(crate) fn write_loop(
             last_flush = now;
         }
         let status = rec.status(unix_now_ns());
-        if let Some(publisher) = rec.status_publisher.as_mut() {
-            publisher.tick(now, unix_now_ns(), status);
+        if let Some(json) = rec.status_publisher.as_mut().and_then(|p| p.tick(now, unix_now_ns(), status)) {
+            rec.record_status(json)?;
         }
         let link = if rec.current.is_some() { LinkState::Up } else { LinkState::Stale };
         agent.health(now, link, || {

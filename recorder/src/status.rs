@@ -46,16 +46,17 @@ impl StatusPublisher {
         Ok(Self { publisher, seq: 0, last: None, failed: false })
     }
 
-    /// Publishes `status` (its `seq` and `stamp_ns` filled in here) if it is due at `now`.
-    pub(crate) fn tick(&mut self, now: Instant, stamp_ns: u64, mut status: RecorderStatus) {
+    /// Publishes `status` (its `seq` and `stamp_ns` filled in here) if it is due at `now`; returns the JSON it
+    /// published (the recorder records it in the current episode).
+    pub(crate) fn tick(&mut self, now: Instant, stamp_ns: u64, mut status: RecorderStatus) -> Option<Vec<u8>> {
         if !due(now, self.last.as_ref().map(|(at, s)| (*at, s)), &status) {
-            return;
+            return None;
         }
         self.seq += 1;
         (status.seq, status.stamp_ns) = (self.seq, stamp_ns);
         // Numbers and strings only: serializing cannot fail.
         let json = serde_json::to_vec(&status).unwrap_or_default();
-        match self.publisher.put(json).wait() {
+        match self.publisher.put(json.clone()).wait() {
             Ok(()) => self.failed = false,
             Err(e) if !self.failed => {
                 self.failed = true;
@@ -64,6 +65,7 @@ impl StatusPublisher {
             Err(_) => {}
         }
         self.last = Some((now, status));
+        Some(json)
     }
 }
 

@@ -12,9 +12,15 @@
 //! | `arm/state` | `arm/state`, `arm/command` and `arm/tip` | `sensor_msgs/msg/JointState` (measured, commanded), `geometry_msgs/msg/PoseStamped` |
 //! | `robot/mode` | the same | `dexmouse_msgs/msg/RobotMode` |
 //! | `health/<agent>` | the same | `dexmouse_msgs/msg/Health` |
+//! | JSON (`application/json`), e.g. `recorder/status` | the same, raw | none; message encoding `json` |
 //! | anything else | the same, raw | none; the sample's encoding as message encoding |
+//!
+//! The recorder's clock estimates ([`Translator::clock_estimate`]) go on `recorder/clock`
+//! (`dexmouse_msgs/msg/ClockEstimate`). The console's Foxglove server translates with the same [`Translator`], so
+//! live topics, schemas and bytes are those of the files.
 
 use dexmouse_net::RigKeys;
+use dexmouse_net::clock::ClockEstimate;
 use dexmouse_net::keys::publisher_of;
 use dexmouse_protocol::codec::decode;
 use dexmouse_protocol::net::{
@@ -100,6 +106,20 @@ impl Translator {
             self.hand_names.clone()
         } else {
             (0..n).map(|i| format!("joint_{i}")).collect()
+        }
+    }
+
+    /// The record of one clock estimate of `agent` (on the recorder's, or the console's, clock), on
+    /// `recorder/clock`.
+    pub fn clock_estimate(&self, agent: &str, e: &ClockEstimate) -> Record {
+        Record {
+            topic: format!("/{}", self.keys.recorder_clock()),
+            schema: Some(SchemaRef::from(&dexmouse_msgs::CLOCK_ESTIMATE)),
+            message_encoding: ros2::MESSAGE_ENCODING.to_owned(),
+            data: dexmouse_msgs::clock_estimate(agent, e),
+            seq: None,
+            stamp_ns: Some(e.at_ns),
+            source: None,
         }
     }
 
@@ -195,12 +215,46 @@ impl Translator {
             vec![Record {
                 topic,
                 schema: None,
-                message_encoding: s.encoding.clone(),
+                message_encoding: raw_encoding(&s.encoding).to_owned(),
                 data: s.payload.clone(),
                 seq: None,
                 stamp_ns: None,
                 source: None,
             }]
         })
+    }
+}
+
+/// The MCAP message encoding of a raw sample's Zenoh encoding: JSON is MCAP's well-known `json` (which Foxglove
+/// and every MCAP tool decode); anything else stays as the sample said.
+pub fn raw_encoding(zenoh_encoding: &str) -> &str {
+    let media = zenoh_encoding.split(';').next().unwrap_or_default();
+    if media == "application/json" { "json" } else { zenoh_encoding }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn json_samples_are_recorded_as_mcaps_json_and_other_raw_samples_keep_their_encoding() {
+        let keys = RigKeys::new("t").unwrap();
+        let t = Translator::new(keys.clone());
+        let sample = |key: String, encoding: &str| Sample {
+            key,
+            encoding: encoding.to_owned(),
+            payload: br#"{"seq":1}"#.to_vec(),
+            received_ns: 5,
+        };
+        let status = t.translate(&sample(keys.recorder_status(), "application/json"));
+        assert_eq!(status.len(), 1);
+        assert_eq!(
+            (status[0].topic.as_str(), status[0].message_encoding.as_str()),
+            ("/dexmouse/t/recorder/status", "json")
+        );
+        assert_eq!((status[0].schema, status[0].seq, &status[0].data[..]), (None, None, &br#"{"seq":1}"#[..]));
+        assert_eq!(t.translate(&sample(keys.recorder_status(), "application/json;x"))[0].message_encoding, "json");
+        assert_eq!(t.translate(&sample("dexmouse/t/x".to_owned(), "text/plain"))[0].message_encoding, "text/plain");
+        assert_eq!(raw_encoding("zenoh/bytes"), "zenoh/bytes");
     }
 }

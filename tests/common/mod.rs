@@ -222,7 +222,61 @@ pub fn recording_loss_allowed(summary: &serde_json::Value, samples_per_s: f64) -
     (stalls as f64 * 0.1 * samples_per_s).ceil() as u64
 }
 
+/// Asserts that the robot commanded the hand once per glove frame of the demo whose summary is `s`, and the glove
+/// ran at `glove_hz`: exactly, but for what a stall of the machine itself that the demo's witness saw lost between
+/// the edge and the robot (the same 100 ms of the stream per stall as [`recording_loss_allowed`]; the robot counts
+/// them as sequence gaps). Without a stall a lost frame is a bug, not load. Returns the frames lost.
+pub fn assert_glove_frames_commanded(s: &serde_json::Value, glove_hz: f64) -> u64 {
+    let n = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} missing in {s}"));
+    let (glove, commands) = (n("glove_frames"), n("hand_commands"));
+    let allowed = recording_loss_allowed(s, glove_hz);
+    let gaps = s["drops"]["robot_glove_seq_gaps"].as_u64().expect("the robot's glove gaps");
+    assert!(commands <= glove, "more hand commands than glove frames: {s}");
+    assert!(
+        glove - commands <= allowed && gaps <= allowed,
+        "the robot commanded the hand once per glove frame, but for {allowed} frames a stall may lose: {commands} \
+         commands for {glove} frames, {gaps} gaps: {s}"
+    );
+    glove - commands
+}
+
 /// The interpreter with the Python `mcap` package: `DEXMOUSE_PYTHON` (set by scripts/test.sh), else `python3`.
 pub fn python() -> String {
     std::env::var("DEXMOUSE_PYTHON").unwrap_or_else(|_| "python3".to_owned())
+}
+
+/// The demo's agents on one rig, each its own process (the simulated glove on a pseudo-terminal, the edge, the
+/// robot with its simulated hand, the recorder waiting for episode commands, task `pick`), meshed through the
+/// edge's listener: what the console's tests watch.
+pub struct Rig {
+    _agents: Vec<Proc>,
+    /// What a client of the rig passes (`--connect ... --no-multicast-scouting`).
+    pub net: Vec<String>,
+    /// The recorder's dataset.
+    pub data: PathBuf,
+}
+
+/// Starts [`Rig`] `rig` in `dir`.
+pub fn console_rig(dir: &Path, rig: &str) -> Rig {
+    let entry = free_port();
+    let off = "--no-multicast-scouting".to_owned();
+    let link = dir.join("glove").display().to_string();
+    let connect = vec!["--connect".to_owned(), endpoint(entry), off.clone()];
+    let mut agents = vec![Proc::spawn("sim-glove", dir, &s(&["sim-glove", "--link", &link, "--realtime"]))];
+    let edge = s(&["edge", "--rig", rig, "--port", &link, "--listen", &endpoint(entry), &off]);
+    agents.push(Proc::spawn("edge", dir, &edge));
+    agents.push(Proc::spawn("robot", dir, &[s(&["robot", "--rig", rig]), connect.clone()].concat()));
+    let data = dir.join("data");
+    let record = s(&["record", "--rig", rig, "--out", data.to_str().unwrap(), "--wait", "--task", "pick"]);
+    agents.push(Proc::spawn("recorder", dir, &[record, connect.clone()].concat()));
+    Rig { _agents: agents, net: connect, data }
+}
+
+/// The entries of a dataset's `index.jsonl`.
+pub fn dataset_index(data: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(data.join("index.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
 }
