@@ -12,7 +12,7 @@
 //   {"report": true, "payloads": true}       -> the same, and "payloads":{topic: [sha256[:16] of each message]}
 //   {"call": NAME, "request": {...}}         -> {"event":"reply", "service": NAME, "ok": bool, "response": text}
 //   {"quit": true}                           -> exits 0
-// On SIGTERM it prints one last report (the counts only) and exits 0.
+// On SIGTERM, and when the server closes the connection, it prints one last report (the counts only).
 // It also says {"event":"open"} once connected, {"event":"serverInfo", ...} and {"event":"error", ...}.
 "use strict";
 
@@ -60,7 +60,11 @@ function readerFor(channel) {
 
 client.on("open", () => say({ event: "open" }));
 client.on("error", (e) => say({ event: "error", message: String(e && e.message ? e.message : e) }));
-client.on("close", () => say({ event: "close" }));
+// When the server goes away (the demo of scripts/bench-console.sh ends), the counts as they stand, then Node exits.
+client.on("close", () => {
+  say({ event: "close" });
+  say({ event: "report", decoded, failed });
+});
 client.on("serverInfo", (info) => say({ event: "serverInfo", name: info.name, capabilities: info.capabilities, metadata: info.metadata }));
 client.on("advertise", (list) => {
   for (const channel of list) {
