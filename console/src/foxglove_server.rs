@@ -38,8 +38,8 @@ use crate::live::{Action, Control, PROBE_EVERY};
 /// Samples waiting for the bridge's thread: seconds of a 1 kHz rig. Beyond it, samples are dropped and counted.
 pub const QUEUE: usize = 16_384;
 
-/// Messages the server holds for one client, by default, before it drops that client's oldest (about a second
-/// of a 1 kHz rig's streams).
+/// Messages the server holds for one client, by default, before it drops that client's oldest (about two seconds
+/// of the 1 kHz demo's streams, some 4,200 messages a second).
 pub const MESSAGE_BACKLOG: usize = 8_192;
 
 /// The Foxglove front end's errors.
