@@ -176,8 +176,10 @@ fn the_simulated_tracker_streams_poses_health_and_its_clock_to_a_rust_peer() {
             // The circle's speed is about 0.03 m/s: a step is bounded by the time it took (longer when the machine
             // itself stalled the bridge: 80 ms beside two CPU-bound processes), never a jump.
             assert!(step < 0.005 + 0.1 * dt && step / dt < 0.1, "a jump of {step} m in {dt} s at pose {i}");
+            // The wrist turns at most 0.55 rad/s (±20 degrees every 4 s): a turn is bounded by the time it took too.
             let dot: f64 = (0..4).map(|k| p.orientation_xyzw[k] * q.orientation_xyzw[k]).sum();
-            assert!(dot.abs() > 0.9999, "the wrist turned by more than 1.6 degrees at pose {i}");
+            let turn_rad = 2.0 * dot.abs().min(1.0).acos();
+            assert!(turn_rad < 0.028 + 0.6 * dt, "the wrist turned {turn_rad} rad in {dt} s at pose {i}");
         }
     }
     assert!(extent[1] - extent[0] > 0.05, "the wrist hardly moved: x in {extent:?}");
