@@ -337,9 +337,11 @@ fn the_loop_runs_through_a_simulated_inspire_hand_over_modbus_rtu() {
     assert!(on["feedback_engaged_frames"].as_u64().unwrap() > 20, "the object stops the fingers: feedback: {on}");
     // The bus cycle (about 13 ms) is longer than the glove's period: the hand follows the newest frame, and every
     // frame is either commanded or superseded, none lost.
-    // (The glove stops first: its last frame may still be on its way when the robot stops.)
+    // (The glove stops first: its last frame may still be on its way when the robot stops; more of them after a
+    // stall of the machine itself that the demo's witness saw, as far as tests/common allows for a stall.)
     let (commands, superseded) = (on["hand_commands"].as_u64().unwrap(), on["glove_superseded"].as_u64().unwrap());
-    assert!(commands + superseded + 2 >= glove, "{on}");
+    let in_flight = 2 + common::recording_loss_allowed(&on, 100.0);
+    assert!(commands + superseded + in_flight >= glove, "{on}");
     assert!(commands > 150, "{commands} commands in 4.5 s");
     // Feedback through the slower hand still holds the operator's fingers near the object: against the same grasp
     // without feedback (about 870 ticks past; with it, 370 on a quiet machine and 570 beside two busy processes).
