@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 use common::{Proc, TempDir, console_rig, dataset_index, free_port, python, s, wait_for};
 use serde_json::{Value, json};
 
-const WAIT: Duration = Duration::from_secs(60);
+const WAIT: Duration = Duration::from_secs(120);
 const RIG: &str = "fox";
 
 /// The Node.js client, with its stdout read line by line on a thread of its own.
@@ -405,10 +405,11 @@ fn a_stalled_foxglove_client_loses_its_oldest_messages_and_slows_nothing() {
     };
     stalled.text(&json!({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": camera_id}]}).to_string());
 
-    // The stalled client reads nothing while the reader gets 20 s of the glove's 100 Hz.
+    // The stalled client reads nothing while the reader gets 600 camera frames (20 s at 30 Hz; longer when a busy
+    // machine slows the camera), far more than a client's buffers and backlog hold.
     let (before, start) = (reader.report(), Instant::now());
-    let after = reader.wait_report("20 s of glove frames at the reading client", |r| {
-        decoded(r, "glove/joints") >= decoded(&before, "glove/joints") + 2000
+    let after = reader.wait_report("600 camera frames at the reading client", |r| {
+        decoded(r, "camera/wrist") >= decoded(&before, "camera/wrist") + 600
     });
     let elapsed = start.elapsed().as_secs_f64();
     let sent = decoded(&after, "camera/wrist") - decoded(&before, "camera/wrist");

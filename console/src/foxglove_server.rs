@@ -304,7 +304,7 @@ impl FoxgloveServer {
                         payload: sample.payload().to_bytes().into_owned(),
                         received_ns: unix_now_ns(),
                     };
-                    hand_over(&tx, &counters, Input::Sample(s));
+                    let _ = hand_over(&tx, &counters, Input::Sample(s));
                 })
                 .wait()
                 .map_err(|source| NetError::Zenoh { context: "subscribing to the rig".into(), source })?
@@ -349,11 +349,19 @@ impl Drop for FoxgloveServer {
     }
 }
 
-fn hand_over(tx: &SyncSender<Input>, counters: &BridgeCounters, input: Input) {
-    if let Err(TrySendError::Full(_)) = tx.try_send(input)
-        && counters.dropped.fetch_add(1, Ordering::Relaxed) == 0
-    {
-        tracing::warn!("the Foxglove bridge's queue is full: dropping samples (counted); the rig is not slowed");
+/// Hands `input` to the bridge's thread; false if its queue was full (dropped and counted).
+fn hand_over(tx: &SyncSender<Input>, counters: &BridgeCounters, input: Input) -> bool {
+    match tx.try_send(input) {
+        Ok(()) => true,
+        Err(TrySendError::Full(_)) => {
+            if counters.dropped.fetch_add(1, Ordering::Relaxed) == 0 {
+                tracing::warn!(
+                    "the Foxglove bridge's queue is full: dropping samples (counted); the rig is not slowed"
+                );
+            }
+            false
+        }
+        Err(TrySendError::Disconnected(_)) => false,
     }
 }
 
@@ -382,8 +390,8 @@ fn probe_loop(
         if !have_names {
             let info = query_all(session, &keys.hand_info(), Duration::from_millis(200)).unwrap_or_default();
             if let Some(info) = info.first().and_then(|(_, b)| serde_json::from_slice::<HandInfo>(b).ok()) {
-                hand_over(tx, counters, Input::HandNames(info.joint_names));
-                have_names = true;
+                // Asked again if the bridge's queue was full: the names must not be lost with a sample.
+                have_names = hand_over(tx, counters, Input::HandNames(info.joint_names));
             }
         }
         if Instant::now() >= next_clocks {
@@ -391,7 +399,7 @@ fn probe_loop(
             if let Ok(estimates) = probe_all(session, keys, 3, Duration::from_millis(200))
                 && !estimates.is_empty()
             {
-                hand_over(tx, counters, Input::Clocks(estimates));
+                let _ = hand_over(tx, counters, Input::Clocks(estimates));
             }
         }
         let retry = Instant::now() + dexmouse_recorder::HAND_INFO_RETRY;
