@@ -298,12 +298,7 @@ impl FoxgloveServer {
             session
                 .declare_subscriber(keys.all())
                 .callback(move |sample| {
-                    let s = Sample {
-                        key: sample.key_expr().as_str().to_owned(),
-                        encoding: sample.encoding().to_string(),
-                        payload: sample.payload().to_bytes().into_owned(),
-                        received_ns: unix_now_ns(),
-                    };
+                    let s = Sample::arrived(&sample);
                     let _ = hand_over(&tx, &counters, Input::Sample(s));
                 })
                 .wait()

@@ -47,7 +47,7 @@ use dexmouse_net::clock::{probe_all, query_all};
 use dexmouse_net::contracts::{RecorderCounters, RecorderDescription};
 use dexmouse_net::telemetry::AgentStats;
 use dexmouse_net::zenoh::Wait;
-use dexmouse_net::{NetError, RigKeys, Shutdown, unix_now_ns};
+use dexmouse_net::{NetError, RigKeys, Shutdown};
 use episode::Dataset;
 use recording::{Probe, Recorder, hand_info, write_loop};
 use writer::Sample;
@@ -132,12 +132,7 @@ pub fn run(
     let subscriber = session
         .declare_subscriber(config.keys.all())
         .callback(move |sample| {
-            let s = Sample {
-                key: sample.key_expr().as_str().to_owned(),
-                encoding: sample.encoding().to_string(),
-                payload: sample.payload().to_bytes().into_owned(),
-                received_ns: unix_now_ns(),
-            };
+            let s = Sample::arrived(&sample);
             if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) = tx.try_send(s) {
                 cb_dropped.fetch_add(1, Ordering::Relaxed);
                 if !cb_logged.swap(true, Ordering::Relaxed) {

@@ -23,6 +23,18 @@ pub struct Sample {
     pub received_ns: u64,
 }
 
+impl Sample {
+    /// A copy of a Zenoh sample as it arrives now (`received_ns` = now): what a subscription's callback queues.
+    pub fn arrived(sample: &dexmouse_net::zenoh::sample::Sample) -> Self {
+        Self {
+            key: sample.key_expr().as_str().to_owned(),
+            encoding: sample.encoding().to_string(),
+            payload: sample.payload().to_bytes().into_owned(),
+            received_ns: dexmouse_net::unix_now_ns(),
+        }
+    }
+}
+
 struct Channel {
     id: u16,
     next_seq: u32,
