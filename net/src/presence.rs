@@ -120,19 +120,44 @@ pub fn wait_for(
     })
 }
 
-/// How long a query that no queryable took may take to come back empty: a query nobody received ends at once, one
-/// that an agent received ends with its reply or at the timeout. Only the first kind is sent again.
-const UNANSWERED_AT_ONCE: Duration = Duration::from_millis(250);
+/// How much earlier than its timeout a query must end to count as ended without an agent: Zenoh ends a query
+/// that nobody received (no queryable, or one the access policy denied, which Zenoh answers with an empty final
+/// since 1.3) as soon as the routers say so, and one that an agent received with its reply or at the timeout, never
+/// before it. The slack only absorbs the timer's own imprecision; on a loaded machine an empty end may take
+/// seconds, and it still ended early.
+const TIMER_SLACK: Duration = Duration::from_millis(50);
 
-/// How long queries to a present agent may keep coming back empty at once before [`ask_agent`] gives up: its
-/// declarations have long arrived by then, so the query is not served, or the access policy denies it.
+/// How long queries to a present agent may keep coming back empty before their timeout before [`ask_agent`] gives
+/// up: its declarations have long arrived by then, so the query is not served, or the access policy denies it.
 const UNANSWERED_FOR: Duration = Duration::from_secs(2);
+
+/// What [`ask_agent`] does with a query that came back without an answer after `took`, sent with `budget` to
+/// spare, `asking_for` after the first query.
+#[derive(Debug, PartialEq, Eq)]
+enum Empty {
+    /// It ended before its timeout (no agent received it): send it again.
+    Again,
+    /// It ended before its timeout, and has done so for [`UNANSWERED_FOR`]: unanswered.
+    Unanswered,
+    /// It ran out its timeout: nothing answered.
+    TimedOut,
+}
+
+fn after_empty(took: Duration, budget: Duration, asking_for: Duration) -> Empty {
+    if took + TIMER_SLACK >= budget {
+        Empty::TimedOut
+    } else if asking_for >= UNANSWERED_FOR {
+        Empty::Unanswered
+    } else {
+        Empty::Again
+    }
+}
 
 /// Asks `agent` of `keys`' rig on `selector` as [`ask`] does, once it is present (waiting for it at most
 /// `timeout`, then `timeout` for the answer). Right after the token arrives, a peer may not have seen the agent's
-/// queryables yet (through a router the declarations travel separately): a query that came back empty at once,
-/// so no agent received it, is sent again until one answers or `timeout` runs out; a query an agent received is
-/// never sent twice. Queries that keep coming back empty at once for [`UNANSWERED_FOR`] end in
+/// queryables yet (through a router the declarations travel separately): a query that came back empty before its
+/// timeout, so no agent received it, is sent again until one answers or `timeout` runs out; a query an agent
+/// received is never sent twice. Queries that keep coming back empty early for [`UNANSWERED_FOR`] end in
 /// [`AskError::Unanswered`]. `who` names the agent in the errors.
 pub fn ask_agent<T: serde::de::DeserializeOwned>(
     session: &zenoh::Session,
@@ -148,16 +173,13 @@ pub fn ask_agent<T: serde::de::DeserializeOwned>(
     let deadline = start + timeout;
     loop {
         let sent = Instant::now();
-        match ask(session, selector, payload.clone(), deadline.saturating_duration_since(sent), who) {
-            Err(AskError::NoReply { who, key, .. })
-                if sent.elapsed() < UNANSWERED_AT_ONCE && start.elapsed() >= UNANSWERED_FOR =>
-            {
-                return Err(AskError::Unanswered { who, key, waited: start.elapsed() });
-            }
-            Err(AskError::NoReply { .. }) if sent.elapsed() < UNANSWERED_AT_ONCE && Instant::now() < deadline => {
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            Err(AskError::NoReply { who, key, .. }) => return Err(AskError::NoReply { who, key, timeout }),
+        let budget = deadline.saturating_duration_since(sent);
+        match ask(session, selector, payload.clone(), budget, who) {
+            Err(AskError::NoReply { who, key, .. }) => match after_empty(sent.elapsed(), budget, start.elapsed()) {
+                Empty::Again => std::thread::sleep(Duration::from_millis(20)),
+                Empty::Unanswered => return Err(AskError::Unanswered { who, key, waited: start.elapsed() }),
+                Empty::TimedOut => return Err(AskError::NoReply { who, key, timeout }),
+            },
             other => return other,
         }
     }
@@ -176,5 +198,18 @@ mod tests {
         assert_eq!(agent_of(&keys, "dexmouse/lab/presence/"), None);
         assert_eq!(agent_of(&keys, "dexmouse/lab/presence/a/b"), None);
         assert_eq!(agent_of(&keys, "dexmouse/lab/health/robot"), None);
+    }
+
+    #[test]
+    fn an_empty_end_before_the_timeout_is_sent_again_then_unanswered_however_slow() {
+        let ms = Duration::from_millis;
+        // At once, or after 3 s on a loaded machine: both ended before their 5 s, so no agent received them.
+        assert_eq!(after_empty(ms(2), ms(5000), ms(2)), Empty::Again);
+        assert_eq!(after_empty(ms(3000), ms(5000), ms(1900)), Empty::Again);
+        assert_eq!(after_empty(ms(3000), ms(5000), ms(3000)), Empty::Unanswered);
+        // Ran out its budget (or its timer fired a hair early): an agent had it and said nothing.
+        assert_eq!(after_empty(ms(5000), ms(5000), ms(5000)), Empty::TimedOut);
+        assert_eq!(after_empty(ms(4990), ms(5000), ms(4990)), Empty::TimedOut);
+        assert_eq!(after_empty(ms(900), ms(900), ms(4100)), Empty::TimedOut);
     }
 }
