@@ -297,17 +297,39 @@ fn collect_strings(v: &Value, out: &mut Vec<String>) {
     }
 }
 
-/// A WebSocket client of our own, as small as the protocol allows, so it can stall: a receive buffer as small as
-/// the kernel allows, and it reads only when told.
+/// The stalled client's TCP window: what the server may have sent it beyond what it read.
+const STALLED_WINDOW: u32 = 4096;
+
+/// Bounds the TCP window `stream` advertises to `bytes` (`TCP_WINDOW_CLAMP`; raised again, the window opens at
+/// once). A small receive buffer (`SO_RCVBUF`) would bound it too, but for good: with a window that small, the
+/// peer's send buffer (up to 4 MB) drains at the pace of delayed acknowledgements, over a minute.
+#[allow(unsafe_code)] // one setsockopt that nix does not name
+fn window_clamp(stream: &TcpStream, bytes: u32) {
+    use std::os::fd::AsRawFd;
+    let value = libc::c_int::try_from(bytes).unwrap();
+    // SAFETY: a valid socket, and a pointer to a c_int of the size given.
+    let rc = unsafe {
+        libc::setsockopt(
+            stream.as_raw_fd(),
+            libc::IPPROTO_TCP,
+            libc::TCP_WINDOW_CLAMP,
+            (&raw const value).cast(),
+            std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    assert_eq!(rc, 0, "TCP_WINDOW_CLAMP: {}", std::io::Error::last_os_error());
+}
+
+/// A WebSocket client of our own, as small as the protocol allows, so it can stall: a TCP window of
+/// [`STALLED_WINDOW`] while it stalls, and it reads only when told.
 struct RawClient {
     stream: TcpStream,
 }
 
 impl RawClient {
     fn connect(port: u16) -> Self {
-        use nix::sys::socket::{setsockopt, sockopt};
         let mut stream = TcpStream::connect(("127.0.0.1", port)).unwrap();
-        setsockopt(&stream, sockopt::RcvBuf, &2048).unwrap();
+        window_clamp(&stream, STALLED_WINDOW);
         write!(
             stream,
             "GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n\
@@ -323,6 +345,11 @@ impl RawClient {
         }
         assert!(String::from_utf8_lossy(&head).contains(" 101 "), "{}", String::from_utf8_lossy(&head));
         Self { stream }
+    }
+
+    /// Lets the socket's window open again (to 4 MB).
+    fn unstall(&mut self) {
+        window_clamp(&self.stream, 4 << 20);
     }
 
     /// The next frame: (opcode, payload). The server's frames are unmasked and unfragmented.
@@ -417,7 +444,9 @@ fn a_stalled_foxglove_client_loses_its_oldest_messages_and_slows_nothing() {
     // The reading client (and so the console and the rig) kept the glove's rate, or most of it on a busy machine.
     assert!(glove_hz > 60.0, "the reading client got the glove at {glove_hz:.0} Hz beside a stalled client");
 
-    // The stalled client reads again: what its buffers held, then the newest, not everything in between.
+    // The stalled client reads again, its window open: what its buffers held, then the newest, not everything in
+    // between.
+    stalled.unstall();
     let resume_ns = common::now_ns();
     let (mut got, mut last_ns, mut largest_gap_ns) = (0u64, 0u64, 0u64);
     while last_ns < resume_ns {

@@ -315,10 +315,19 @@ impl Rig {
             std::thread::sleep(Duration::from_millis(10));
         }
         if !(fed && commanded) {
+            // Each process's links coming and going (all of them), then its last lines.
             let tail = |p: &Proc| {
                 let log = p.log_text();
+                let links: Vec<&str> =
+                    log.lines().filter(|l| l.contains(" link up ") || l.contains(" link down ")).collect();
                 let lines: Vec<&str> = log.lines().collect();
-                format!("{} log (last lines):\n{}", p.name, lines[lines.len().saturating_sub(15)..].join("\n"))
+                format!(
+                    "{} links:\n{}\n{} log (last lines):\n{}",
+                    p.name,
+                    links.join("\n"),
+                    p.name,
+                    lines[lines.len().saturating_sub(15)..].join("\n")
+                )
             };
             let robot = self.robot.as_ref().map(tail).unwrap_or_default();
             panic!(
