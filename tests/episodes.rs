@@ -13,6 +13,7 @@ use common::{
 };
 use dexmouse_net::RigKeys;
 use dexmouse_protocol::net::Health;
+use dexmouse_rt::stalls::StallWitness;
 use nix::sys::signal::Signal;
 use serde_json::Value;
 
@@ -56,7 +57,9 @@ fn episodes_are_started_stopped_marked_and_discarded_from_another_process() {
     // The robot holds: a holding robot says nothing about how data is collected, so the recorder's own
     // --collection-mode is what each episode records (a following robot's live mode would replace it, whenever its
     // once-a-second report arrives; tests/teleop.rs checks that).
-    let robot_args = s(&["robot", "--rig", "ep", "--start-mode", "hold"]);
+    // Both at the agents' raised priority, as the demo runs them (and the robot's service unit): at nice 0 beside
+    // CPU-bound processes a transmit thread waits its turn for longer than its queue holds the 200 Hz hand state.
+    let robot_args = s(&["robot", "--rig", "ep", "--start-mode", "hold", "--realtime"]);
     let _robot = Proc::spawn("robot", dir.path(), &[robot_args, net_args(p_robot, &[])].concat());
     let data = dir.path().join("data");
     let data_s = data.display().to_string();
@@ -64,7 +67,17 @@ fn episodes_are_started_stopped_marked_and_discarded_from_another_process() {
         "recorder",
         dir.path(),
         &[
-            s(&["record", "--rig", "ep", "--out", &data_s, "--wait", "--collection-mode", "teleoperation"]),
+            s(&[
+                "record",
+                "--rig",
+                "ep",
+                "--out",
+                &data_s,
+                "--wait",
+                "--collection-mode",
+                "teleoperation",
+                "--realtime",
+            ]),
             net_args(p_rec, &[p_robot]),
         ]
         .concat(),
@@ -77,11 +90,15 @@ fn episodes_are_started_stopped_marked_and_discarded_from_another_process() {
         ok.then_some(out)
     });
     assert!(started.contains("\"episode\":1"), "{started}");
+    // Episode 1's hand state has no gap but for what a stall of the machine itself drops (100 ms of the 200 Hz
+    // stream per stall of 50 ms or more that the witness sees).
+    let witness = StallWitness::start();
     let (ok, _, err) = episode(p_rec, &["start"]);
     assert!(!ok && err.contains("already recording"), "{err}");
     // 250 messages written: more than 1.2 s of the robot's 200 Hz hand state.
     let recorded = health.wait_counter(WAIT, "recorded", 250);
     let (ok, out, err) = episode(p_rec, &["stop", "--outcome", "success"]);
+    let stalls = witness.finish();
     assert!(ok, "{err}");
     assert!(out.contains("\"outcome\":\"success\""), "{out}");
     let (ok, _, err) = episode(p_rec, &["stop"]);
@@ -105,7 +122,8 @@ fn episodes_are_started_stopped_marked_and_discarded_from_another_process() {
     let streams = entries[0]["streams"].as_object().unwrap();
     let hand = &streams["/dexmouse/ep/hand/state"];
     assert!(hand["count"].as_u64().unwrap() > 150, "1.2 s of 200 Hz hand state: {hand}");
-    assert_eq!(hand["gaps"], 0);
+    let allowed = stalls.at_least(Duration::from_millis(50)) * 20;
+    assert!(hand["gaps"].as_u64().unwrap() <= allowed, "hand state lost (at most {allowed}): {hand}; {stalls:?}");
     assert!(entries[0]["duration_s"].as_f64().unwrap() > 1.0);
     assert!(data.join("episode-000001.mcap").exists() && data.join("episode-000003.mcap").exists());
     assert!(!data.join("episode-000002.mcap").exists(), "the discarded episode is gone");
