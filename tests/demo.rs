@@ -300,6 +300,9 @@ fn check_camera(s: &Value, py: &Value) {
     let images = py["decoded"]["/dexmouse/demo/camera/wrist"].as_array().unwrap();
     let timing = py["decoded"]["/dexmouse/demo/camera/wrist/timing"].as_array().unwrap();
     assert_eq!((images.len() as u64, timing.len() as u64), (frames, frames));
+    // Drawn, encoded and received within 100 ms, plus whatever stalls of the machine itself its witness saw (a
+    // stress run: 205 ms).
+    let capture_bound_ns = 100_000_000 + (s["machine_stalls"]["total_ms"].as_f64().unwrap() * 1e6) as u64;
     for (image, t) in images.iter().zip(timing) {
         assert_eq!((image["format"].as_str(), image["frame_id"].as_str()), (Some("jpeg"), Some("wrist")));
         assert_eq!(image["jpeg_markers"], true, "a whole JPEG");
@@ -307,9 +310,10 @@ fn check_camera(s: &Value, py: &Value) {
         assert_eq!(image["stamp_ns"], t["stamp_ns"], "one capture stamp for both");
         let (capture, received) = (t["stamp_ns"].as_u64().unwrap(), t["received_ns"].as_u64().unwrap());
         assert!(
-            capture <= received && received - capture < 100_000_000,
-            "drawn and encoded in {} ns",
-            received - capture
+            capture <= received && received - capture < capture_bound_ns,
+            "drawn and encoded in {} ns (at most {capture_bound_ns}; the machine's stalls {})",
+            received - capture,
+            s["machine_stalls"]
         );
         assert!(t["log_time"].as_u64().unwrap() >= t["publish_time"].as_u64().unwrap(), "logged after its capture");
     }

@@ -43,9 +43,15 @@ fn demo_in_teleop_mode_drives_the_arm_and_records_it() {
     assert!(p99 < 40.0, "tracking error p99 {p99} mm: {summary}");
     assert!(f("arm_cycles") > 5000.0, "the arm loop ran at 1 kHz: {summary}");
     // The hand still follows every glove frame (the glove stops first: its last frame may still be on its way when
-    // the robot stops, as in tests/demo.rs).
+    // the robot stops, as in tests/demo.rs), but for what a stall of the machine its witness saw loses (100 ms of
+    // the stream each, as the other demo tests allow).
     let (commands, gloves) = (f("hand_commands"), f("glove_frames"));
-    assert!(commands <= gloves && commands + 1.0 >= gloves, "{commands} hand commands for {gloves} glove frames");
+    let allowed = common::recording_loss_allowed(&summary, 100.0) as f64;
+    assert!(
+        commands <= gloves && commands + 1.0 + allowed >= gloves,
+        "{commands} hand commands for {gloves} glove frames (1 in flight and {allowed} for stalls allowed): {}",
+        summary["machine_stalls"]
+    );
 
     let path = summary["recording"].as_str().unwrap();
     let out = std::process::Command::new(python())
