@@ -59,7 +59,7 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     // counts those stalls, and each release while streaming must have one.
     let stalls = &s["machine_stalls"];
     assert!(
-        n("feedback_releases_while_streaming") <= stalls["at_least_50ms"].as_u64().unwrap(),
+        n("feedback_releases_while_streaming") <= common::demo_stalls(&s),
         "releases while the glove streamed without as many stalls of the machine: {s}"
     );
     // Nothing lost on the loop; on the way to the recorder, nothing but what a stall of the machine itself drops
@@ -77,11 +77,7 @@ fn the_loop_runs_and_the_recording_holds_every_channel() {
     // Under 100 ms, the glove's feedback timeout; but a stall of the machine itself holds up the frames of its
     // length together (10 frames of a 100 ms stall, more than 1 % of a 4 s run's), so with one the p99 may be
     // that much longer.
-    let stall_us = if stalls["at_least_50ms"].as_u64().unwrap() > 0 {
-        (stalls["longest_ms"].as_f64().unwrap() * 1e3) as u64
-    } else {
-        0
-    };
+    let stall_us = if common::demo_stalls(&s) > 0 { (stalls["longest_ms"].as_f64().unwrap() * 1e3) as u64 } else { 0 };
     for k in ["glove_to_hand_p50", "glove_to_hand_p99", "force_loop_p50", "force_loop_p99"] {
         let us = s["latency_us"][k].as_u64().unwrap();
         let bound = if k.ends_with("p99") { 100_000 + stall_us } else { 100_000 };
@@ -282,7 +278,7 @@ fn the_loop_runs_through_a_virtual_dynamixel_leap_hand() {
     // witness saw stops the feedback long enough for the glove to release (705 in a stress run): then the bound
     // is 800, still short of no wall at all.
     let p = on["max_penetration_ticks"].as_f64().unwrap();
-    let bound = if on["machine_stalls"]["at_least_50ms"].as_u64().unwrap() > 0 { 800.0 } else { 600.0 };
+    let bound = if common::demo_stalls(&on) > 0 { 800.0 } else { 600.0 };
     assert!(
         p > 100.0 && p < bound,
         "the glove's wall holds the operator near the object: {p} (at most {bound}; the machine's stalls {})",
@@ -375,8 +371,7 @@ fn the_loop_runs_through_a_simulated_inspire_hand_over_modbus_rtu() {
     let (p, p_off) = (on["max_penetration_ticks"].as_f64().unwrap(), off["max_penetration_ticks"].as_f64().unwrap());
     // A stall of the machine itself (the witness's, 100 ms beside two CPU-bound processes) holds the 13 ms bus
     // cycle and the wall with it: then 0.9.
-    let stalled = on["machine_stalls"]["at_least_50ms"].as_u64().unwrap() > 0;
-    let bound = if stalled { 0.9 } else { 0.8 };
+    let bound = if common::demo_stalls(&on) > 0 { 0.9 } else { 0.8 };
     assert!(p > 100.0 && p < bound * p_off, "the glove's wall holds the operator near the object: {p} vs {p_off}");
     // The hand's state comes over Modbus RTU at the driver's loop rate (60 Hz), every read counted.
     let states = on["recorded_messages"]["/dexmouse/demo/hand/state"].as_u64().unwrap();

@@ -218,7 +218,16 @@ pub fn run_demo(dir: &Path, name: &str, extra: &[&str]) -> serde_json::Value {
 /// after 20 ms (`dexmouse_net::session::TUNING`): a vCPU the host withholds for ~100 ms beside two CPU-bound
 /// processes does that (BENCHMARKS.md, "The machine's own stalls"). Without a stall, the loss must be nothing.
 pub fn recording_loss_allowed(summary: &serde_json::Value, samples_per_s: f64) -> u64 {
-    let stalls = summary["machine_stalls"]["at_least_50ms"].as_u64().expect("the demo's summary reports its stalls");
+    stall_loss_allowed(demo_stalls(summary), samples_per_s)
+}
+
+/// The stalls of the machine itself of 50 ms or more that a demo's witness saw (`summary` is the demo's).
+pub fn demo_stalls(summary: &serde_json::Value) -> u64 {
+    summary["machine_stalls"]["at_least_50ms"].as_u64().expect("the demo's summary reports its stalls")
+}
+
+/// What `stalls` stalls of 50 ms or more may lose of a stream of `samples_per_s`: 100 ms of it each.
+pub fn stall_loss_allowed(stalls: u64, samples_per_s: f64) -> u64 {
     (stalls as f64 * 0.1 * samples_per_s).ceil() as u64
 }
 
