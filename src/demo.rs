@@ -139,6 +139,7 @@ fn virtual_hand_args(hand: &str, link: &Path) -> anyhow::Result<Vec<String>> {
         driver.baud_bps.to_string(),
         "--link".into(),
         link.display().to_string(),
+        "--realtime".into(),
     ];
     for (joint, contact) in driver.joints.iter().zip(dexmouse_robot::object_contacts_rad(&profile, 0.5)) {
         if let Some(rad) = contact {

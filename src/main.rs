@@ -139,6 +139,10 @@ struct SimServosArgs {
     /// An object stops servo ID at TICKS (moving from its start toward TICKS), e.g. 5:2600 (repeatable).
     #[arg(long = "wall", value_name = "ID:TICKS")]
     walls: Vec<String>,
+    /// Raise the process's priority (nice −10), as the demo does: the simulator stands for servos, which answer on
+    /// time whatever the laptop is doing.
+    #[arg(long)]
+    realtime: bool,
     /// Write the bus's counters as JSON here when it stops.
     #[arg(long, value_name = "FILE")]
     stats: Option<PathBuf>,
@@ -464,6 +468,7 @@ fn sim_servos(args: SimServosArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         servo.set_load(Some(Box::new(Wall { position_ticks: ticks, stiffness_ma_per_tick: 200.0, blocks_increasing })));
     }
     let mut bus = VirtualBus::new(servos, args.baud);
+    raise_priority(args.realtime, "the virtual servo bus");
     let mut pty = Pty::open(args.link.as_deref()).context("exposing the bus")?;
     pty.set_timeout(Duration::from_millis(1))?;
     println!("servo bus: {}", pty.host_path().display());

@@ -24,7 +24,8 @@ fn an_agents_clock_offset_is_measured_within_a_millisecond() {
     let port = free_port();
     let offset_ns: i64 = 50_000_000;
     let log = std::fs::File::create(dir.path().join("robot.log")).unwrap();
-    let mut args = s(&["robot", "--rig", "clock", "--hand", "leap"]);
+    // With --realtime, as the README runs the agents beside other work.
+    let mut args = s(&["robot", "--rig", "clock", "--hand", "leap", "--realtime"]);
     args.extend(net_args(port, &[]));
     let mut robot = dexmouse().args(&args).env(CLOCK_OFFSET_ENV, offset_ns.to_string()).stderr(log).spawn().unwrap();
     let session = zenoh_args(free_port(), &[port]).open().unwrap();
@@ -43,7 +44,7 @@ fn an_agents_clock_offset_is_measured_within_a_millisecond() {
     });
     let within_bound = |e: &ClockEstimate| (e.offset_ns - offset_ns).unsigned_abs() <= e.rtt_ns / 2 + 1;
     assert!(within_bound(&first), "estimated {first:?}, injected {offset_ns} ns: beyond half the round trip");
-    wait_for(Duration::from_secs(10), "hand states", || (states.lock().unwrap().len() >= 100).then_some(()));
+    wait_for(Duration::from_secs(30), "hand states", || (states.lock().unwrap().len() >= 100).then_some(()));
     // Probed until one of 8 probes returns within 2 ms (at once on an idle machine; a busy one needs a few
     // rounds): that estimate is within a millisecond.
     let estimate = wait_for(Duration::from_secs(20), "a clock probe with a round trip under 2 ms", || {
@@ -86,7 +87,7 @@ fn recorded_streams_line_up_although_the_robots_clock_is_off() {
     let dir = TempDir::new("clock-rec");
     let (p_robot, p_rec) = (free_port(), free_port());
     let offset_ns: i64 = -80_000_000;
-    let mut args = s(&["robot", "--rig", "skew", "--hand", "leap"]);
+    let mut args = s(&["robot", "--rig", "skew", "--hand", "leap", "--realtime"]);
     args.extend(net_args(p_robot, &[]));
     let mut robot = dexmouse()
         .args(&args)
@@ -95,7 +96,7 @@ fn recorded_streams_line_up_although_the_robots_clock_is_off() {
         .spawn()
         .unwrap();
     let data = dir.path().join("data");
-    let mut rec_args = s(&["record", "--rig", "skew", "--out", &data.display().to_string()]);
+    let mut rec_args = s(&["record", "--rig", "skew", "--out", &data.display().to_string(), "--realtime"]);
     rec_args.extend(net_args(p_rec, &[p_robot]));
     let mut recorder = common::Proc::spawn("recorder", dir.path(), &rec_args);
     // Until the recorder reports (in its health) having written 2.5 s of the robot's 200 Hz hand states: by then

@@ -24,11 +24,12 @@ with sync_playwright() as p:
     expect(page.locator("#conn")).to_have_text("live")
     for agent in ["edge", "robot", "recorder"]:
         expect(page.locator(f'tr[data-agent="{agent}"] td').nth(1)).to_have_text("up")
-    # The glove's 100 Hz, or most of it on a busy machine.
-    page.wait_for_function(
+    # The glove's 100 Hz, or most of it on a busy machine: the rate the wait saw (read once, not again after it, as
+    # the cell may change between two reads).
+    glove_hz = page.wait_for_function(
         '''() => { const td = document.querySelector('tr[data-stream="glove/state"] td:nth-child(2)');
-                 return td && parseFloat(td.textContent) > 50; }''', timeout=60_000)
-    glove_hz = float(page.locator('tr[data-stream="glove/state"] td').nth(1).text_content())
+                 const hz = td ? parseFloat(td.textContent) : 0;
+                 return hz > 50 ? hz : false; }''', timeout=60_000).json_value()
     expect(page.locator("#mode")).to_contain_text("attached")
     expect(page.locator("#episode")).to_contain_text("idle; 0 episodes")
     # Hold on to a cell: updated in place, it stays the same element while its text changes.

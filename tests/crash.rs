@@ -24,7 +24,7 @@ fn a_killed_recording_is_recovered_losing_at_most_a_second() {
     let seen = Arc::new(Mutex::new(Vec::new()));
     let sink = seen.clone();
     let _sub = subscribe::<HandState, _>(&session, &RigKeys::new("crash").unwrap().hand_state(), move |rx| {
-        sink.lock().unwrap().push(rx.received_ns);
+        sink.lock().unwrap().push(rx.msg.header.stamp_ns);
     })
     .unwrap();
     wait_for(Duration::from_secs(20), "the robot's hand states", || (!seen.lock().unwrap().is_empty()).then_some(()));
@@ -46,6 +46,11 @@ fn a_killed_recording_is_recovered_losing_at_most_a_second() {
     recorder.signal(Signal::SIGKILL);
     let killed_ns = now_ns();
     let file = std::fs::read_dir(&out).unwrap().next().unwrap().unwrap().path();
+    // Counted by the robot's stamps (one machine, one clock), once this test has one stamped after the kill: then
+    // it has what the robot published before it, however late a busy machine ran this test's subscriber.
+    wait_for(Duration::from_secs(20), "a hand state stamped after the kill", || {
+        seen.lock().unwrap().iter().any(|&t| t > killed_ns).then_some(())
+    });
 
     let recovered = dir.path().join("recovered.mcap");
     let status = dexmouse().arg("recover").arg(&file).arg("-o").arg(&recovered).output().unwrap();
@@ -63,8 +68,8 @@ fn a_killed_recording_is_recovered_losing_at_most_a_second() {
     let py: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
     assert_eq!(py["has_summary"], true);
     let recorded = py["counts"]["/dexmouse/crash/hand/state"].as_u64().unwrap();
-    // The robot's hand state at 200 Hz: at most what arrived here until the kill, and at least what arrived while
-    // the episode's file existed, less at most one second of it.
+    // The robot's hand state at 200 Hz: at most what it published until the kill, and at least what it published
+    // while the episode's file existed, less at most one second of it.
     let seen = seen.lock().unwrap().clone();
     let published = seen.iter().filter(|&&t| t < killed_ns).count() as u64;
     let during = seen.iter().filter(|&&t| t > started_ns && t < killed_ns).count() as u64;

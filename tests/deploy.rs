@@ -83,7 +83,7 @@ fn the_peer_pair_talks_over_tls_with_its_bundles() {
         .callback(move |s| sink.lock().unwrap().push(s.payload().to_bytes().into_owned()))
         .wait()
         .unwrap();
-    wait_for(Duration::from_secs(10), "the laptop's put to reach the robot", || {
+    wait_for(Duration::from_secs(30), "the laptop's put to reach the robot", || {
         // Best-effort, as the real-time streams are: it takes the datagram link.
         laptop
             .put("dexmouse/deploy-test/glove/state", vec![1u8, 2, 3])
@@ -96,7 +96,7 @@ fn the_peer_pair_talks_over_tls_with_its_bundles() {
     assert_eq!(got.lock().unwrap()[0], vec![1, 2, 3]);
     // Two links to the robot, both under its certificate: the TLS stream and the QUIC datagram link, which is the
     // one the best-effort put took.
-    let links: Vec<_> = wait_for(Duration::from_secs(10), "both links to the robot", || {
+    let links: Vec<_> = wait_for(Duration::from_secs(30), "both links to the robot", || {
         let links: Vec<_> = laptop.info().links().wait().collect();
         (links.len() == 2).then_some(links)
     });

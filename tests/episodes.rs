@@ -154,7 +154,7 @@ fn episodes_are_started_stopped_marked_and_discarded_from_another_process() {
     );
     wait_for(WAIT, "the new recorder's first episode", || data.join("episode-000004.mcap").exists().then_some(()));
     again.signal(Signal::SIGINT);
-    assert!(wait_exit(&mut again.child, Duration::from_secs(10)).success());
+    assert!(wait_exit(&mut again.child, Duration::from_secs(30)).success());
     assert_eq!(index(&data).last().unwrap()["id"], 4);
 }
 

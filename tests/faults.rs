@@ -105,11 +105,17 @@ fn loss(name: &str, link: Link, p: f64) {
     let witness = StallWitness::start();
     std::thread::sleep(LOSS); // the fault's duration
     let off_ns = now_ns();
-    let stalls = witness.finish().at_least(STALL);
+    let seen = witness.finish();
+    let stalls = seen.at_least(STALL);
+    // Each stall of the machine may cost a stream about 100 ms (what the transmit queues hold), of the window's
+    // share, and holds up the frames behind it for as long as it lasts.
+    let stall_share = stalls as f64 * 0.1 / LOSS.as_secs_f64();
+    let stall_ms = if stalls > 0 { seen.longest.as_secs_f64() * 1e3 } else { 0.0 };
     let counts = rig.net.counts().since(&before);
     let dropped = rig.net.heal();
-    // The session goes on by itself once the loss ends.
-    rig.wait_loop("after the loss");
+    // The session goes on by itself once the loss ends; over TCP alone that may take a backed-off retransmission
+    // or a lease's expiry and a new link (the comparison's point), so it gets longer.
+    rig.wait_loop_within("after the loss", if link.datagram() { WAIT } else { 4 * WAIT });
     let robot = window(&rig.robot_health, on_ns, off_ns, "robot");
     let edge = window(&rig.edge_health, on_ns, off_ns, "edge");
     let (latencies, commands_got, commands_sent) = glove_to_hand_ms(&rig.commands, on_ns, off_ns);
@@ -173,13 +179,21 @@ fn loss(name: &str, link: Link, p: f64) {
             ),
         );
     }
+    let least = 0.75 - stall_share;
     for s in &streams {
-        goals.require(s.fraction() >= 0.75, format!("{} keeps at least 75 %: {:.1} %", s.name, s.fraction() * 100.0));
+        goals.require(
+            s.fraction() >= least,
+            format!("{} keeps at least {:.1} %: {:.1} %", s.name, least * 100.0, s.fraction() * 100.0),
+        );
     }
     goals.aim(g2h.p99 < 20.0, format!("glove->hand p99 under 20 ms: {:.2} ms", g2h.p99));
+    let p99_bound = BUSY_GLOVE_TO_HAND_P99_MS + stall_ms;
     goals.require(
-        g2h.p99 < BUSY_GLOVE_TO_HAND_P99_MS,
-        format!("glove->hand p99 under {BUSY_GLOVE_TO_HAND_P99_MS} ms (a busy machine's bound): {:.2} ms", g2h.p99),
+        g2h.p99 < p99_bound,
+        format!(
+            "glove->hand p99 under {p99_bound:.0} ms (a busy machine's bound, and the longest stall): {:.2} ms",
+            g2h.p99
+        ),
     );
     // With 20 % loss each way, ten round trips lost in a row (what the 100 ms timeouts take) happen about once in
     // 30,000 frames. What else stops the feedback is the glove's own stream pausing (the glove or its serial link

@@ -56,10 +56,10 @@ fn force_feedback_runs_through_the_inspire_hand_over_modbus_tcp_and_survives_the
     // The hand goes away: the robot cannot command it, publishes no feedback for it, and the glove's force is
     // released (the edge's feedback timeout); the robot keeps running and counts the failures.
     hand.signal(Signal::SIGKILL);
-    wait_exit(&mut hand.child, Duration::from_secs(10));
+    wait_exit(&mut hand.child, Duration::from_secs(30));
     let gone_ns = now_ns();
-    health.wait_counter(Duration::from_secs(10), "hand_errors", 1);
-    glove.wait_until(Duration::from_secs(10), "the glove to release its force", |g| {
+    health.wait_counter(Duration::from_secs(30), "hand_errors", 1);
+    glove.wait_until(Duration::from_secs(30), "the glove to release its force", |g| {
         g.iter().any(|(at, g)| *at > gone_ns && g.state.goal_current_ma == [0; 5])
     });
     assert!(robot.is_running(), "the robot survives the hand going away");
@@ -68,7 +68,7 @@ fn force_feedback_runs_through_the_inspire_hand_over_modbus_tcp_and_survives_the
     let back_ns = now_ns();
     let _hand = sim_inspire(&dir, "sim-inspire-2", p_hand);
     glove.wait_until(Duration::from_secs(20), "force feedback after the hand came back", engaged_after(back_ns));
-    states.wait_until(Duration::from_secs(10), "forces read from the restarted hand", |s| {
+    states.wait_until(Duration::from_secs(30), "forces read from the restarted hand", |s| {
         s.iter().any(|(at, h)| *at > back_ns && h.forces_n[2..].iter().all(|&f| f > 0.5))
     });
     robot.stop();

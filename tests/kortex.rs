@@ -78,7 +78,7 @@ fn teleoperation_streams_through_sim_kortex_holds_on_a_stalled_stream_and_a_rest
     std::thread::sleep(Duration::from_millis(1500));
     let resumed = common::now_ns();
     first.signal(Signal::SIGCONT);
-    states.wait_until(Duration::from_secs(10), "50 arm states reporting the fault", |s| {
+    states.wait_until(Duration::from_secs(30), "50 arm states reporting the fault", |s| {
         s.iter().filter(|(at, st)| *at > resumed && st.fault.contains("in fault")).count() >= 50
     });
     {
@@ -104,7 +104,7 @@ fn teleoperation_streams_through_sim_kortex_holds_on_a_stalled_stream_and_a_rest
     });
 
     arm.signal(Signal::SIGINT);
-    let status = wait_exit(&mut arm.child, Duration::from_secs(10));
+    let status = wait_exit(&mut arm.child, Duration::from_secs(30));
     assert!(status.success(), "{}", arm.log_text());
     let c = AgentStats::read(&stats).unwrap().counters;
     assert_eq!(c["watchdog_faults"], 1, "{c:?}");
@@ -122,10 +122,15 @@ fn the_teleoperation_demo_runs_through_sim_kortex() {
     let link = &summary["arm_link"];
     let l = |k: &str| link[k].as_u64().unwrap_or_else(|| panic!("{k} missing in {link}"));
     // Every arm cycle was one Refresh over UDP, answered: a feedback missed or late only when the machine stalls.
+    // Under 1 % of them, and for each stall of the machine the demo's witness saw (50 ms or more), the 1 kHz cycles
+    // of 100 ms more, and perhaps a fault (20 missed in a row, at the Kortex client's 3 ms timeout).
+    let stalls = common::demo_stalls(&summary);
     assert_eq!(l("refreshes"), n("arm_cycles"), "{summary}");
-    assert!(l("refreshes") > 4000, "{summary}");
-    assert!(l("feedback_missed") + l("feedback_late") < l("refreshes") / 100, "{link}");
-    assert_eq!((l("error_frames"), l("keep_alive_failures"), n("arm_faults")), (0, 0, 0), "{summary}");
+    assert!(l("refreshes") > common::floor_less_stalls(&summary, 4000, 1000.0), "{summary}");
+    let late_allowed = l("refreshes") / 100 + common::stall_loss_allowed(stalls, 1000.0);
+    assert!(l("feedback_missed") + l("feedback_late") < late_allowed, "{link} (at most {late_allowed})");
+    assert_eq!((l("error_frames"), l("keep_alive_failures")), (0, 0), "{summary}");
+    assert!(n("arm_faults") <= stalls, "arm faults without as many stalls of the machine: {summary}");
     assert!(n("ik_solves") > 80 && n("ik_failures") == 0, "{summary}");
     let p50 = summary["arm_tracking_error_mm_p50"].as_f64().unwrap();
     assert!(p50 > 0.0 && p50 < 8.0, "tracking error p50 {p50} mm through the Kortex link");

@@ -299,24 +299,24 @@ fn the_demo_runs_whole_over_a_paired_rig() {
     let s = common::run_demo(dir.path(), "tls", &["--seconds", "3", "--tls"]);
     assert_eq!(s["transport"], "tls");
     let glove = s["glove_frames"].as_u64().unwrap();
-    assert!(glove >= 150, "{s}");
+    assert!(glove >= common::floor_less_stalls(&s, 150, 100.0), "{s}");
     // As exact as over plain TCP (tests/demo.rs): every glove frame commanded the hand, and the recording holds
     // everything that was published. Until the TLS link was patched (third_party/zenoh-link-tls, tests/tls_links.rs)
     // links failed under traffic both ways, and a few best-effort samples were lost each time.
     // (But for what a witnessed stall of the machine itself loses: tests/common.)
     common::assert_glove_frames_commanded(&s, 100.0);
-    let commands = s["hand_commands"].as_u64().unwrap();
-    // The glove stops first: the feedback to its last frame or two may find the port gone.
-    assert!(s["feedback_written"].as_u64().unwrap() + 2 >= commands, "and its feedback reached the glove: {s}");
+    assert_eq!(s["feedback_frames"], s["hand_commands"], "one feedback per glove frame the robot got: {s}");
+    common::assert_feedback_written(&s);
     assert!(s["feedback_engaged_frames"].as_u64().unwrap() > 0, "{s}");
-    // Nothing lost on the loop; on the way to the recorder, nothing but what a stall of the machine itself drops
-    // (glove, feedback and hand commands at 100 Hz, hand state at 200 Hz).
+    // Nothing lost on the loop but what a stall of the machine itself drops (the glove's stream to the robot, the
+    // feedback's back); on the way to the recorder, the same (glove, feedback and hand commands at 100 Hz, hand
+    // state at 200 Hz).
     let allowed = common::recording_loss_allowed(&s, 500.0);
     let glove_allowed = common::recording_loss_allowed(&s, 100.0);
     for (what, n) in s["drops"].as_object().unwrap() {
         let bound = match what.as_str() {
             "recording_gaps" => allowed,
-            "robot_glove_seq_gaps" => glove_allowed,
+            "robot_glove_seq_gaps" | "feedback_lost" => glove_allowed,
             _ => 0,
         };
         assert!(n.as_u64().unwrap() <= bound, "{what}: {n} lost (at most {bound}): {s}");

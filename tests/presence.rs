@@ -90,7 +90,17 @@ fn every_client_reaches_its_agent_through_a_third_process_in_each_topology() {
         let mode: Value = serde_json::from_str(&ok(&rig, &name, &["mode"])).unwrap();
         assert_eq!(mode["mode"], "attached", "{topology:?}");
 
-        let status: Value = serde_json::from_str(&ok(&rig, &name, &["status", "--json"])).unwrap();
+        // `status` lists what it saw within its wait; an agent's second health report (its rates) may come later
+        // on a busy machine, so it is asked again until all three are up with the robot's rates.
+        let status: Value = wait_for(WAIT, "all three agents up in `status`, the robot with rates", || {
+            let (done, out, _) = client(&rig, &name, &["status", "--json"]);
+            let status: Value = serde_json::from_str(&out).ok().filter(|_| done)?;
+            let agents = status["agents"].as_array()?;
+            let complete = agents.len() == 3
+                && agents.iter().all(|a| a["state"] == "up")
+                && agents.iter().any(|a| a["rates_per_s"]["hand_states"].as_f64().is_some());
+            complete.then_some(status)
+        });
         let agents = status["agents"].as_array().unwrap();
         let names: Vec<&str> = agents.iter().map(|a| a["agent"].as_str().unwrap()).collect();
         assert_eq!(names, ["edge", "recorder", "robot"], "{topology:?}: {status}");
@@ -102,7 +112,10 @@ fn every_client_reaches_its_agent_through_a_third_process_in_each_topology() {
         let robot = &agents[2];
         let hand_rate = robot["rates_per_s"]["hand_states"].as_f64().unwrap();
         assert!(hand_rate > 50.0, "the simulated hand's 200 Hz state, measured over two reports: {robot}");
-        let table = ok(&rig, &name, &["status"]);
+        let table = wait_for(WAIT, "`status` showing 3 of 3 agents up with rates", || {
+            let (done, table, _) = client(&rig, &name, &["status"]);
+            (done && table.contains("3 of 3 agents up") && table.contains("hand_states")).then_some(table)
+        });
         assert!(table.contains("3 of 3 agents up") && table.contains("hand_states"), "{table}");
 
         // The emergency stop holds the robot until a mode is asked again.

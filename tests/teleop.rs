@@ -21,6 +21,7 @@ const WAIT: Duration = Duration::from_secs(20);
 
 #[test]
 fn demo_in_teleop_mode_drives_the_arm_and_records_it() {
+    let _alone = common::rig_alone();
     let dir = TempDir::new("demo-teleop");
     let summary = run_demo(dir.path(), "teleop", &["--mode", "teleop", "--seconds", "6"]);
     let f = |k: &str| summary[k].as_f64().unwrap_or_else(|| panic!("{k} missing in {summary}"));
@@ -242,6 +243,7 @@ fn assert_arm_never_jumps(states: &[ArmState]) {
 
 #[test]
 fn modes_switch_live_while_the_glove_moves_without_jumps() {
+    let _alone = common::rig_alone();
     let witness = StallWitness::start();
     let r = rig("modes", &[]);
     assert_eq!(r.mode(None).unwrap()["mode"], "attached");
@@ -285,7 +287,10 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
     // none after. 30 glove frames later (300 ms at 100 Hz) they are all in.
     let gloves = r.wait_gloves(r.gloves.len(), 30, "after the switch to hold");
     let hand_before = r.hand_commands();
-    assert!(hand_before - hand_at_switch <= 10, "{} hand commands after hold", hand_before - hand_at_switch);
+    // (And those a stall of the machine held up on their way here: 100 ms of the stream per stall.)
+    let in_flight = 10 + common::stall_loss_allowed(witness.stalls().at_least(Duration::from_millis(50)), 100.0);
+    let after_hold = (hand_before - hand_at_switch) as u64;
+    assert!(after_hold <= in_flight, "{after_hold} hand commands after hold (at most {in_flight})");
     // The hold is watched for 100 glove frames (1 s at 100 Hz, longer on a busy machine), and until the arm has
     // stood still for 50 of its states.
     r.wait_gloves(gloves, 100, "while holding");
@@ -376,6 +381,7 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
 
 #[test]
 fn a_stale_or_lost_pose_stops_the_arm_and_it_resumes_without_a_jump() {
+    let _alone = common::rig_alone();
     // The tracker loses tracking from 4 s to 5.5 s after it starts.
     let mut r = rig("stale", &["--lose-tracking-at", "4", "--lose-tracking-for", "1.5"]);
     r.mode(Some("teleop")).unwrap();

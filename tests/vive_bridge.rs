@@ -122,7 +122,8 @@ fn the_simulated_tracker_streams_poses_health_and_its_clock_to_a_rust_peer() {
         .unwrap();
 
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let args = ["--simulate", "--connect", &endpoint, "--rig", "vive", "--rate-hz", "100", "--duration-s", "4"];
+    // 8 s: long enough for the clock probes below to find a quiet moment on a busy machine.
+    let args = ["--simulate", "--connect", &endpoint, "--rig", "vive", "--rate-hz", "100", "--duration-s", "8"];
     let mut b = bridge(&dir, &args);
     wait_for(Duration::from_secs(30), "the first wrist pose", || {
         if let Ok(Some(status)) = b.child.try_wait() {
@@ -130,11 +131,13 @@ fn the_simulated_tracker_streams_poses_health_and_its_clock_to_a_rust_peer() {
         }
         (!poses.lock().unwrap().is_empty()).then_some(())
     });
-    // The bridge's clock is 50 ms ahead of ours (injected): its clock queryable must say so.
-    let estimate = wait_for(Duration::from_secs(10), "the bridge's clock to answer", || {
-        probe(&session, &keys.clock("tracker"), 8, Duration::from_millis(500)).unwrap()
+    // The bridge's clock is 50 ms ahead of ours (injected): its clock queryable must say so. Probed until a round
+    // trip under 5 ms (a stall of the bridge, a process at normal priority, stretches one on a busy machine), so
+    // the estimate is good to 2.5 ms.
+    let estimate = wait_for(Duration::from_secs(20), "the bridge's clock to answer within 5 ms", || {
+        probe(&session, &keys.clock("tracker"), 8, Duration::from_millis(500)).unwrap().filter(|e| e.rtt_ns < 5_000_000)
     });
-    let config = query_all(&session, &keys.config("tracker"), Duration::from_secs(2)).unwrap();
+    let config = query_all(&session, &keys.config("tracker"), Duration::from_secs(5)).unwrap();
     let status = wait_exit(&mut b.child, Duration::from_secs(30));
     assert!(status.success(), "the bridge exited with {status}: {}", text(&b.log));
     assert!(text(&b.log).contains("stopped"), "{}", text(&b.log));
@@ -187,7 +190,13 @@ fn the_simulated_tracker_streams_poses_health_and_its_clock_to_a_rust_peer() {
     let mut lag: Vec<i64> =
         poses.iter().map(|rx| rx.received_ns as i64 - estimate.to_local_ns(rx.msg.header.stamp_ns) as i64).collect();
     lag.sort_unstable();
-    assert!((-2_000_000..10_000_000).contains(&lag[lag.len() / 2]), "median lag {} ns", lag[lag.len() / 2]);
+    // (To within the estimate's error, half its round trip.)
+    let error_ns = (estimate.rtt_ns / 2 + 1_000_000).max(2_000_000) as i64;
+    assert!(
+        (-error_ns..10_000_000).contains(&lag[lag.len() / 2]),
+        "median lag {} ns (±{error_ns})",
+        lag[lag.len() / 2]
+    );
 
     let healths = healths.lock().unwrap();
     assert!(healths.len() >= 2, "{healths:?}");
@@ -227,7 +236,7 @@ fn the_bridge_waits_for_its_peer_and_stops_cleanly_on_ctrl_c() {
     let _sub = subscribe::<WristPose, _>(&session, &keys.wrist_pose(), move |_| *sink.lock().unwrap() += 1).unwrap();
     wait_for(Duration::from_secs(15), "poses once the peer is up", || (*count.lock().unwrap() >= 50).then_some(()));
     nix::sys::signal::kill(nix::unistd::Pid::from_raw(b.child.id() as i32), nix::sys::signal::Signal::SIGINT).unwrap();
-    let status = wait_exit(&mut b.child, Duration::from_secs(10));
+    let status = wait_exit(&mut b.child, Duration::from_secs(30));
     let log = text(&b.log);
     assert!(status.success(), "exited with {status} after SIGINT: {log}");
     assert_eq!(log.matches("cannot open the Zenoh session").count(), 1, "logged once, not every retry: {log}");

@@ -3,8 +3,8 @@
 //!
 //! Frames come on a fixed schedule of `fps` slots; the device counter is the slot's number, so a slot the
 //! camera could not serve in time (a busy machine) is a gap in the counter, as a real camera's dropped frame is.
-//! The capture stamp is the instant the image was drawn (the simulated exposure); the receive stamp is after its
-//! encoding.
+//! The capture stamp is the slot's time (the simulated exposure, on the camera's own schedule, however late a busy
+//! machine gets to drawing it); the receive stamp is after its encoding.
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -101,13 +101,17 @@ impl CameraSource for SimCamera {
             self.slot = self.slot.max(due);
             let slot = self.slot;
             self.slot += 1;
-            if shutdown.sleep_until(start + period.mul_f64(slot as f64)) {
+            let slot_at = start + period.mul_f64(slot as f64);
+            if shutdown.sleep_until(slot_at) {
                 return Ok(None);
             }
             if self.config.drop_every.is_some_and(|n| slot % n == n - 1) {
                 continue;
             }
-            let capture_ns = unix_now_ns();
+            // Exposed at its slot's time, as a camera's own clock exposes on its schedule however late the host
+            // gets to the frame (a busy machine wakes this thread late): the stamp is the slot's, not the wake-up's.
+            let late_ns = u64::try_from(slot_at.elapsed().as_nanos()).unwrap_or(u64::MAX);
+            let capture_ns = unix_now_ns().saturating_sub(late_ns);
             let joints = self.joints();
             draw_scene(&mut self.rgb, self.config.width, self.config.height, &joints, slot);
             let data = encode_jpeg(&self.rgb, self.config.width, self.config.height, self.config.quality)?;
@@ -132,7 +136,7 @@ impl CameraSource for SimCamera {
     }
 
     fn stamp_meaning(&self) -> &'static str {
-        "sim: when the image was drawn (the simulated exposure), on the Unix clock"
+        "sim: the frame's slot on the camera's schedule (the simulated exposure), on the Unix clock"
     }
 }
 

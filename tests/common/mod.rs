@@ -66,7 +66,7 @@ impl Proc {
     /// Sends SIGINT and waits for a clean exit.
     pub fn stop(&mut self) {
         self.signal(nix::sys::signal::Signal::SIGINT);
-        let status = wait_exit(&mut self.child, Duration::from_secs(10));
+        let status = wait_exit(&mut self.child, Duration::from_secs(30));
         assert!(status.success(), "{} exited with {status}; log:\n{}", self.name, self.log_text());
     }
 
@@ -226,9 +226,41 @@ pub fn demo_stalls(summary: &serde_json::Value) -> u64 {
     summary["machine_stalls"]["at_least_50ms"].as_u64().expect("the demo's summary reports its stalls")
 }
 
+/// At least `floor` of a stream of `samples_per_s` that a demo's simulated device sends, less what it could not
+/// send while the machine stalled (all the stalls the demo's witness saw, `summary`'s `machine_stalls.total_ms`).
+pub fn floor_less_stalls(summary: &serde_json::Value, floor: u64, samples_per_s: f64) -> u64 {
+    let stalled_s =
+        summary["machine_stalls"]["total_ms"].as_f64().expect("the demo's summary reports its stalls") / 1e3;
+    floor.saturating_sub((stalled_s * samples_per_s).ceil() as u64)
+}
+
 /// What `stalls` stalls of 50 ms or more may lose of a stream of `samples_per_s`: 100 ms of it each.
 pub fn stall_loss_allowed(stalls: u64, samples_per_s: f64) -> u64 {
     (stalls as f64 * 0.1 * samples_per_s).ceil() as u64
+}
+
+/// Asserts that the edge of the demo whose summary is `s` wrote the robot's feedback to the glove: each message the
+/// robot published, but for those lost on the way (the summary's `drops.feedback_lost`, bounded by the caller with
+/// the other drops) and those the edge dropped as older than the glove's 100 ms timeout, as made (it describes a
+/// robot the operator's hand has moved on from). Those only after a stall of the loop that long, which a busy
+/// machine causes (a stress run saw glove frames reach the robot 119 ms late, and 32 feedbacks dropped), and at
+/// most a tenth. The glove stops first, so the feedback to its last frame or two may find its port gone.
+pub fn assert_feedback_written(s: &serde_json::Value) {
+    let n = |k: &str| s[k].as_u64().unwrap_or_else(|| panic!("{k} missing in {s}"));
+    let (stale, lost) = (n("feedback_stale"), s["drops"]["feedback_lost"].as_u64().expect("feedback_lost"));
+    assert!(
+        n("feedback_written") + stale + lost + 2 >= n("feedback_frames"),
+        "the edge wrote every feedback to the glove, or dropped it as too old: {s}"
+    );
+    if stale > 0 {
+        let stall_us = ["glove_to_robot_max", "robot_to_port_max", "feedback_to_port_max"]
+            .iter()
+            .map(|k| s["latency_us"][k].as_u64().unwrap_or(0))
+            .max()
+            .unwrap_or(0);
+        assert!(stall_us >= 50_000, "{stale} feedbacks too old without a stall of the loop: {s}");
+        assert!(stale * 10 <= n("feedback_frames"), "more than a tenth of the feedback too old: {s}");
+    }
 }
 
 /// Asserts that the robot commanded the hand once per glove frame of the demo whose summary is `s`, and the glove
@@ -272,11 +304,13 @@ pub fn console_rig(dir: &Path, rig: &str) -> Rig {
     let link = dir.join("glove").display().to_string();
     let connect = vec!["--connect".to_owned(), endpoint(entry), off.clone()];
     let mut agents = vec![Proc::spawn("sim-glove", dir, &s(&["sim-glove", "--link", &link, "--realtime"]))];
-    let edge = s(&["edge", "--rig", rig, "--port", &link, "--listen", &endpoint(entry), &off]);
+    // The agents with --realtime, as the README runs them (the consoles' tests watch the rig's rates).
+    let edge = s(&["edge", "--rig", rig, "--port", &link, "--listen", &endpoint(entry), &off, "--realtime"]);
     agents.push(Proc::spawn("edge", dir, &edge));
-    agents.push(Proc::spawn("robot", dir, &[s(&["robot", "--rig", rig]), connect.clone()].concat()));
+    agents.push(Proc::spawn("robot", dir, &[s(&["robot", "--rig", rig, "--realtime"]), connect.clone()].concat()));
     let data = dir.join("data");
-    let record = s(&["record", "--rig", rig, "--out", data.to_str().unwrap(), "--wait", "--task", "pick"]);
+    let record =
+        s(&["record", "--rig", rig, "--out", data.to_str().unwrap(), "--wait", "--task", "pick", "--realtime"]);
     agents.push(Proc::spawn("recorder", dir, &[record, connect.clone()].concat()));
     Rig { _agents: agents, net: connect, data }
 }

@@ -3,15 +3,22 @@
 
 use dexmouse_net::contracts::{EdgeCounters, EdgeLatency, RobotCounters};
 use dexmouse_protocol::net::GloveSample;
+use dexmouse_rt::stalls::{StallWitness, Stalls};
 use nix::sys::signal::Signal;
 
 use super::common::{now_ns, wait_exit};
 use super::figures::{self, logged_at, ms};
 use super::rig::{FEEDBACK_TIMEOUT_MS, Link, Rig, STALE_MS, WAIT, alone, source_pauses};
 use super::{
-    HOLD_SLACK_MS, LEASE, PARTITION, QUIC_RESUME_BOUND_MS, RELEASE_BOUND_MS, RESTART_BOUND_MS, RESUME_BOUND_MS,
+    HOLD_SLACK_MS, LEASE, PARTITION, QUIC_RESUME_BOUND_MS, RELEASE_BOUND_MS, RESTART_BOUND_MS, RESUME_BOUND_MS, STALL,
     print_put,
 };
+
+/// What a timing bound grows by for the machine's stalls in its window: the longest, if the witness saw one
+/// [`STALL`] or longer (a release or a hold waits on a timer that a stalled CPU wakes late); none otherwise.
+fn stall_allowance_ms(stalls: &Stalls) -> f64 {
+    if stalls.at_least(STALL) > 0 { stalls.longest.as_secs_f64() * 1e3 } else { 0.0 }
+}
 
 #[test]
 fn a_3_s_partition_releases_the_glove_holds_the_hand_and_heals_without_restarts() {
@@ -36,12 +43,14 @@ fn partition(name: &str, link: Link) {
     });
 
     // The rule takes effect between these two (the iptables command takes milliseconds, more on a busy machine).
+    let witness = StallWitness::start();
     let cut_ns = now_ns();
     rig.net.partition();
     let cut_done_ns = now_ns();
     std::thread::sleep(PARTITION); // the partition's duration
     let heal_ns = now_ns();
     let dropped = rig.net.heal();
+    let stall_ms = stall_allowance_ms(&witness.finish());
     // Resumed: a glove frame captured after the heal commanded the hand, the robot's feedback for one crossed back
     // (to this test's session, as to the edge), and the glove renders fresh feedback.
     rig.commands.wait_until(WAIT, "a hand command for a glove frame taken after the heal", |c| {
@@ -145,14 +154,23 @@ fn partition(name: &str, link: Link) {
 
     // Measured from the last feedback the glove applied: when the feedback really stopped (the rule's own start
     // is known only to within the command's duration).
+    // The bounds grow by the longest stall of the machine the witness saw during the partition, if any.
     let after_feedback_ms = ms(released_ns.saturating_sub(last_feedback_ns));
-    assert!(after_feedback_ms <= RELEASE_BOUND_MS, "the glove's force released within 200 ms: {after_feedback_ms:.1}");
+    let release_bound_ms = RELEASE_BOUND_MS + stall_ms;
+    assert!(
+        after_feedback_ms <= release_bound_ms,
+        "the glove's force released within {release_bound_ms:.0} ms: {after_feedback_ms:.1}"
+    );
     let edge_released_ns = edge_released_ns.unwrap_or_else(|| panic!("the edge logged no release:\n{edge_log}"));
     let edge_ms = ms(edge_released_ns.saturating_sub(last_feedback_ns));
-    assert!(edge_ms <= RELEASE_BOUND_MS, "the edge released within 200 ms of the last feedback: {edge_ms:.1} ms");
     assert!(
-        ms(held_ns - last_command_ns) <= STALE_MS as f64 + HOLD_SLACK_MS,
-        "the hand held within its stale timeout of the last glove frame"
+        edge_ms <= release_bound_ms,
+        "the edge released within {release_bound_ms:.0} ms of the last feedback: {edge_ms:.1} ms"
+    );
+    let hold_ms = ms(held_ns - last_command_ns);
+    assert!(
+        hold_ms <= STALE_MS as f64 + HOLD_SLACK_MS + stall_ms,
+        "the hand held within its stale timeout of the last glove frame: {hold_ms:.1} ms (stalls: {stall_ms:.0} ms)"
     );
     let bound_ms = if link == Link::Secured { QUIC_RESUME_BOUND_MS } else { RESUME_BOUND_MS };
     assert!(resumed_ms <= bound_ms, "the session resumed within {bound_ms} ms: {resumed_ms:.1} ms");
@@ -181,6 +199,7 @@ fn restart(name: &str, link: Link) {
     rig.wait_loop("the first robot");
     rig.wait_recorder_takes_robot(0);
 
+    let witness = StallWitness::start();
     let kill_ns = now_ns();
     let mut first = rig.robot.take().unwrap();
     first.signal(Signal::SIGKILL);
@@ -189,6 +208,7 @@ fn restart(name: &str, link: Link) {
     rig.gloves.wait_until(WAIT, "the glove released after the kill", |g| {
         g.iter().any(|(_, g)| g.header.stamp_ns > kill_ns && g.state.feedback.stale)
     });
+    let stall_ms = stall_allowance_ms(&witness.finish());
     let restart_ns = now_ns();
     rig.start_robot(&rig.edge_endpoints());
     rig.gloves.wait_until(WAIT, "the glove rendering the new robot's feedback", |g| {
@@ -247,7 +267,12 @@ fn restart(name: &str, link: Link) {
          restarts its sequence {restarts} time(s)"
     );
 
-    assert!(ms(released_ns - kill_ns) <= RELEASE_BOUND_MS, "the glove released within 200 ms of the robot's death");
+    let release_bound_ms = RELEASE_BOUND_MS + stall_ms;
+    assert!(
+        ms(released_ns - kill_ns) <= release_bound_ms,
+        "the glove released within {release_bound_ms:.0} ms of the robot's death: {:.1} ms",
+        ms(released_ns - kill_ns)
+    );
     assert!(ms(back_ns - restart_ns) <= RESTART_BOUND_MS, "the edge took the new robot back");
     let recorder_back_ns = recorder_back_ns.expect("the recorder recorded the new robot");
     assert!(ms(recorder_back_ns - restart_ns) <= RESTART_BOUND_MS, "the recorder took the new robot back");

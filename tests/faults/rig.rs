@@ -305,14 +305,25 @@ impl Rig {
     /// Waits until the loop runs across the network: the edge writes 50 more feedback messages to the glove, and
     /// this test's session receives 50 more hand commands from the robot.
     pub fn wait_loop(&self, when: &str) {
+        self.wait_loop_within(when, WAIT)
+    }
+
+    /// [`Rig::wait_loop`] with a deadline of its own: after a fault on TCP alone, a link whose retransmission timer
+    /// backed off, or one Zenoh closes at its lease and dials again, may take longer than [`WAIT`] to carry the
+    /// streams again. It is a wait for an event, so a longer deadline costs nothing when the loop comes back sooner.
+    pub fn wait_loop_within(&self, when: &str, wait: Duration) {
         let written = self.edge_health.counter("feedback_written").unwrap_or(0);
         let n = self.commands.len();
-        let deadline = Instant::now() + WAIT;
+        let started = Instant::now();
+        let deadline = started + wait;
         let (mut fed, mut commanded) = (false, false);
         while !(fed && commanded) && Instant::now() < deadline {
             fed = fed || self.edge_health.counter("feedback_written").unwrap_or(0) >= written + 50;
             commanded = commanded || self.commands.len() >= n + 50;
             std::thread::sleep(Duration::from_millis(10));
+        }
+        if fed && commanded && started.elapsed() > WAIT {
+            println!("  {when}: the loop ran again after {:.1} s", started.elapsed().as_secs_f64());
         }
         if !(fed && commanded) {
             // Each process's links coming and going (all of them), then its last lines.
@@ -331,7 +342,7 @@ impl Rig {
             };
             let robot = self.robot.as_ref().map(tail).unwrap_or_default();
             panic!(
-                "{when}: within {WAIT:?} the edge {} 50 more feedback messages and this test {} 50 more hand \
+                "{when}: within {wait:?} the edge {} 50 more feedback messages and this test {} 50 more hand \
                  commands\n{robot}\n{}\n{}",
                 if fed { "wrote" } else { "did not write" },
                 if commanded { "received" } else { "did not receive" },
@@ -345,7 +356,9 @@ impl Rig {
     /// messages a second between two of its reports, against about 200 (the edge's glove state and its
     /// JointState) without them and 600 with (hand state at 200 Hz, hand commands and feedback at 100 Hz).
     pub fn wait_recorder_takes_robot(&self, after_ns: u64) {
-        self.recorder_health.wait_until(WAIT, "the recorder to record the robot's streams (300 messages/s)", |s| {
+        // Three times [`WAIT`]: after a fault, QUIC's connections to the recorder recover on their own schedule
+        // (later than the edge's in some runs); a wait for an event costs nothing more when it comes sooner.
+        self.recorder_health.wait_until(3 * WAIT, "the recorder to record the robot's streams (300 messages/s)", |s| {
             s.windows(2).any(|w| {
                 let (a, b) = (&w[0].1, &w[1].1);
                 let dt_s = b.header.stamp_ns.saturating_sub(a.header.stamp_ns) as f64 / 1e9;
