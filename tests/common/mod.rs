@@ -304,13 +304,14 @@ pub fn console_rig(dir: &Path, rig: &str) -> Rig {
     let link = dir.join("glove").display().to_string();
     let connect = vec!["--connect".to_owned(), endpoint(entry), off.clone()];
     let mut agents = vec![Proc::spawn("sim-glove", dir, &s(&["sim-glove", "--link", &link, "--realtime"]))];
-    // The agents with --realtime, as the README runs them (the consoles' tests watch the rig's rates).
-    let edge = s(&["edge", "--rig", rig, "--port", &link, "--listen", &endpoint(entry), &off, "--realtime"]);
+    // The agents at the console's own priority (no --realtime): raised above it (nice −10), beside the other
+    // test's rig and its camera, a service call's reply through the console (nice 0) took longer than its 3 s in
+    // a stress run (2026-12-24), probably the console starved.
+    let edge = s(&["edge", "--rig", rig, "--port", &link, "--listen", &endpoint(entry), &off]);
     agents.push(Proc::spawn("edge", dir, &edge));
-    agents.push(Proc::spawn("robot", dir, &[s(&["robot", "--rig", rig, "--realtime"]), connect.clone()].concat()));
+    agents.push(Proc::spawn("robot", dir, &[s(&["robot", "--rig", rig]), connect.clone()].concat()));
     let data = dir.join("data");
-    let record =
-        s(&["record", "--rig", rig, "--out", data.to_str().unwrap(), "--wait", "--task", "pick", "--realtime"]);
+    let record = s(&["record", "--rig", rig, "--out", data.to_str().unwrap(), "--wait", "--task", "pick"]);
     agents.push(Proc::spawn("recorder", dir, &[record, connect.clone()].concat()));
     Rig { _agents: agents, net: connect, data }
 }
