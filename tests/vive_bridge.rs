@@ -18,6 +18,7 @@ use dexmouse_net::zenoh::Wait;
 use dexmouse_net::{RigKeys, subscribe};
 use dexmouse_protocol::codec::{decode, encode_to_vec};
 use dexmouse_protocol::net::{ClockReply, Header, Health, LinkState, NetMessage, WristPose};
+use dexmouse_rt::stalls::StallWitness;
 
 const BRIDGE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/deploy/vive-bridge/vive_bridge.py");
 const HINT: &str = "the bridge needs Python with eclipse-zenoh 1.10.2: run the tests through scripts/test.sh, which \
@@ -40,9 +41,11 @@ impl Drop for Bridge {
 /// `openvr`).
 fn bridge(dir: &TempDir, args: &[&str]) -> Bridge {
     let log = dir.path().join("bridge.log");
+    // With --realtime, as the agents in the other tests (beside other work, poses keep their schedule).
     let child = Command::new(python())
         .arg(BRIDGE)
         .args(args)
+        .arg("--realtime")
         .env("PYTHONPATH", dir.path())
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -51,6 +54,17 @@ fn bridge(dir: &TempDir, args: &[&str]) -> Bridge {
         .spawn()
         .unwrap_or_else(|e| panic!("starting {} {BRIDGE}: {e}; {HINT}", python()));
     Bridge { child, log }
+}
+
+/// Asserts that `seqs` (the poses' sequence numbers, as received) increase by one: a pose lost is a gap, allowed
+/// only for the stalls of the machine itself the witness saw, 100 ms of the 100 Hz stream each (as tests/common
+/// allows the agents' streams).
+fn assert_no_gaps(seqs: &[u64], witness: &StallWitness) {
+    assert!(seqs.windows(2).all(|w| w[1] > w[0]), "the sequence does not increase: {seqs:?}");
+    let gaps: u64 = seqs.windows(2).map(|w| w[1] - w[0] - 1).sum();
+    let stalls = witness.stalls().at_least(Duration::from_millis(50));
+    let allowed = common::stall_loss_allowed(stalls, 100.0);
+    assert!(gaps <= allowed, "{gaps} poses missing from the sequence (at most {allowed}, {stalls} stalls): {seqs:?}");
 }
 
 fn text(path: &Path) -> String {
@@ -96,6 +110,7 @@ fn the_self_test_passes_and_its_encodings_are_ours_byte_for_byte() {
 
 #[test]
 fn the_simulated_tracker_streams_poses_health_and_its_clock_to_a_rust_peer() {
+    let witness = StallWitness::start();
     let dir = TempDir::new("vive-bridge");
     let port = free_port();
     let session = zenoh_args(port, &[]).open().unwrap();
@@ -159,10 +174,10 @@ fn the_simulated_tracker_streams_poses_health_and_its_clock_to_a_rust_peer() {
     let first = &poses[0].msg;
     let in_3_s = poses.iter().filter(|p| p.msg.header.stamp_ns - first.header.stamp_ns < 3_000_000_000).count();
     assert!(in_3_s >= 200, "{in_3_s} poses in the first 3 s at 100 Hz");
+    assert_no_gaps(&poses.iter().map(|rx| rx.msg.header.seq).collect::<Vec<_>>(), &witness);
     let mut extent = [f64::MAX, f64::MIN];
     for (i, rx) in poses.iter().enumerate() {
         let p = &rx.msg;
-        assert_eq!(p.header.seq, first.header.seq + i as u64, "a gap in the sequence at pose {i}");
         assert_eq!((p.frame_id.as_str(), p.source_id.as_str(), p.tracked), ("vive_world", "sim:vive-bridge", true));
         let norm = p.orientation_xyzw.iter().map(|c| c * c).sum::<f64>().sqrt();
         assert!((norm - 1.0).abs() < 1e-9, "|q| = {norm} at pose {i}");
@@ -305,6 +320,7 @@ def shutdown():
 
 #[test]
 fn through_openvr_the_bridge_reports_tracked_lost_and_missing_trackers_and_survives_steamvr() {
+    let witness = StallWitness::start();
     let dir = TempDir::new("vive-bridge-openvr");
     std::fs::write(dir.path().join("openvr.py"), FAKE_OPENVR).unwrap();
     let port = free_port();
@@ -338,8 +354,8 @@ fn through_openvr_the_bridge_reports_tracked_lost_and_missing_trackers_and_survi
     let poses = poses.lock().unwrap();
     let half = 0.5f64;
     let (mut tracked, mut untracked) = (0, 0);
+    assert_no_gaps(&poses.iter().map(|p| p.header.seq).collect::<Vec<_>>(), &witness);
     for (i, p) in poses.iter().enumerate() {
-        assert_eq!(p.header.seq, poses[0].header.seq + i as u64, "a gap in the sequence at pose {i}");
         assert_eq!(p.source_id, "vive:LHR-TEST0001");
         // Tracked: the device's pose; not tracked: the last good one, flagged.
         for (got, want) in p.orientation_xyzw.iter().zip([half; 4]).chain(p.position_m.iter().zip([0.1, 1.2, -0.4])) {

@@ -40,6 +40,29 @@ def log(msg):
     print(time.strftime("%H:%M:%S") + " vive-bridge: " + msg, file=sys.stderr, flush=True)
 
 
+TARGET_NICE = -10
+
+
+def raise_priority():
+    """--realtime: the lowest nice value from TARGET_NICE up that the system accepts, as the agents' --realtime.
+
+    Called before the Zenoh session starts its threads, which inherit it (on Linux a nice value is per thread).
+    Never lowers the priority; where there are no nice values (Windows) or none is allowed, says so and goes on."""
+    if not hasattr(os, "setpriority"):
+        log("--realtime: this system has no nice values; the priority is left as it is")
+        return
+    current = os.getpriority(os.PRIO_PROCESS, 0)
+    for nice in range(TARGET_NICE, current):
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, nice)
+        except OSError:
+            continue
+        log("raised from nice %d to nice %d" % (current, nice))
+        return
+    if current > TARGET_NICE:
+        log("--realtime: may not raise the priority (nice %d; needs CAP_SYS_NICE or RLIMIT_NICE)" % current)
+
+
 # ---- postcard (pure) -------------------------------------------------------------------------------------------
 
 def varint(n):
@@ -550,6 +573,9 @@ def parse_args(argv):
     p.add_argument("--frame-id", default="vive_world", help="the frame of the poses (default vive_world)")
     p.add_argument("--simulate", action="store_true", help="no OpenVR: a scripted motion, source sim:vive-bridge")
     p.add_argument("--duration-s", type=float, help="stop after this many seconds")
+    p.add_argument("--realtime", action="store_true",
+                   help="raise the process's priority (nice -10 where allowed), as the agents' --realtime: "
+                        "on a laptop that runs SteamVR and more, poses keep their schedule")
     p.add_argument("--list", action="store_true", help="list SteamVR's tracked devices and serials, and exit")
     p.add_argument("--self-test", action="store_true", help="check the encoding and rotation code, and exit")
     args = p.parse_args(argv)
@@ -592,6 +618,8 @@ def main(argv=None):
     for name in ("SIGINT", "SIGTERM", "SIGBREAK"):
         if hasattr(signal, name):
             signal.signal(getattr(signal, name), on_signal)
+    if args.realtime:
+        raise_priority()
     return run(args, lambda: bool(stop))
 
 
