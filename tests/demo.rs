@@ -232,7 +232,14 @@ fn force_feedback_limits_penetration() {
     // processes and the rest of the suite). Feedback that works takes at least 30 % off; none or broken takes none.
     // A stall of the machine the demo's witness saw stops the feedback long enough for the glove to release (as in
     // the LEAP and Inspire demos below): then at least 20 %.
-    let ratio = if common::demo_stalls(&on) > 0 { 0.8 } else { 0.7 };
+    // And one that stops the feedback for the glove's timeout releases the force (as in the Inspire demo below).
+    let (stalls, releases) = (common::demo_stalls(&on), on["feedback_releases_while_streaming"].as_u64().unwrap());
+    assert!(releases <= stalls, "releases while the glove streamed without as many stalls of the machine: {on}");
+    let ratio = match (stalls, releases) {
+        (0, _) => 0.7,
+        (_, 0) => 0.8,
+        _ => 0.9,
+    };
     assert!(
         p_on < ratio * p_off,
         "feedback must limit penetration: {p_on} with vs {p_off} without (at most {ratio}×):\n{on}\n{off}"
@@ -395,9 +402,21 @@ fn the_loop_runs_through_a_simulated_inspire_hand_over_modbus_rtu() {
     );
     let (p, p_off) = (on["max_penetration_ticks"].as_f64().unwrap(), off["max_penetration_ticks"].as_f64().unwrap());
     // A stall of the machine itself (the witness's, 100 ms beside two CPU-bound processes) holds the 13 ms bus
-    // cycle and the wall with it: then 0.9.
-    let bound = if common::demo_stalls(&on) > 0 { 0.9 } else { 0.8 };
-    assert!(p > 100.0 && p < bound * p_off, "the glove's wall holds the operator near the object: {p} vs {p_off}");
+    // cycle and the wall with it: then 0.9. One that stops the feedback for the glove's 100 ms timeout releases the
+    // force (the safety behaviour; each such release has its stall, checked here too), and the operator's finger
+    // goes through the wall until the feedback is back (a stress run: 826 against 868): then only less than none.
+    let (stalls, releases) = (common::demo_stalls(&on), on["feedback_releases_while_streaming"].as_u64().unwrap());
+    assert!(releases <= stalls, "releases while the glove streamed without as many stalls of the machine: {on}");
+    let bound = match (stalls, releases) {
+        (0, _) => 0.8,
+        (_, 0) => 0.9,
+        _ => 1.0,
+    };
+    assert!(
+        p > 100.0 && p < bound * p_off,
+        "the glove's wall holds the operator near the object: {p} vs {p_off} (at most {bound}×; {stalls} stalls, \
+         {releases} releases while streaming): {on}"
+    );
     // The hand's state comes over Modbus RTU at the driver's loop rate (60 Hz), every read counted.
     let states = on["recorded_messages"]["/dexmouse/demo/hand/state"].as_u64().unwrap();
     assert!(states > 150, "{states} hand states in 4.5 s");
