@@ -230,16 +230,9 @@ fn force_feedback_limits_penetration() {
     // Idle, feedback stops the finger at 421 ticks against 919 without (0.46); how soon it stops depends on the
     // force loop's latency, which a busy machine stretches (572 against 919, 0.62, measured beside two CPU-bound
     // processes and the rest of the suite). Feedback that works takes at least 30 % off; none or broken takes none.
-    // A stall of the machine the demo's witness saw stops the feedback long enough for the glove to release (as in
-    // the LEAP and Inspire demos below): then at least 20 %.
-    // And one that stops the feedback for the glove's timeout releases the force (as in the Inspire demo below).
-    let (stalls, releases) = (common::demo_stalls(&on), on["feedback_releases_while_streaming"].as_u64().unwrap());
-    assert!(releases <= stalls, "releases while the glove streamed without as many stalls of the machine: {on}");
-    let ratio = match (stalls, releases) {
-        (0, _) => 0.7,
-        (_, 0) => 0.8,
-        _ => 0.9,
-    };
+    // A stall of the machine the demo's witness saw stretches it further: then at least 20 %; one that stops the
+    // feedback for the glove's timeout releases the force (as in the Inspire demo below): then at least 10 %.
+    let ratio = common::penetration_ratio(&on, 0.7, 0.8, 0.9);
     assert!(
         p_on < ratio * p_off,
         "feedback must limit penetration: {p_on} with vs {p_off} without (at most {ratio}×):\n{on}\n{off}"
@@ -405,17 +398,10 @@ fn the_loop_runs_through_a_simulated_inspire_hand_over_modbus_rtu() {
     // cycle and the wall with it: then 0.9. One that stops the feedback for the glove's 100 ms timeout releases the
     // force (the safety behaviour; each such release has its stall, checked here too), and the operator's finger
     // goes through the wall until the feedback is back (a stress run: 826 against 868): then only less than none.
-    let (stalls, releases) = (common::demo_stalls(&on), on["feedback_releases_while_streaming"].as_u64().unwrap());
-    assert!(releases <= stalls, "releases while the glove streamed without as many stalls of the machine: {on}");
-    let bound = match (stalls, releases) {
-        (0, _) => 0.8,
-        (_, 0) => 0.9,
-        _ => 1.0,
-    };
+    let bound = common::penetration_ratio(&on, 0.8, 0.9, 1.0);
     assert!(
         p > 100.0 && p < bound * p_off,
-        "the glove's wall holds the operator near the object: {p} vs {p_off} (at most {bound}×; {stalls} stalls, \
-         {releases} releases while streaming): {on}"
+        "the glove's wall holds the operator near the object: {p} vs {p_off} (at most {bound}×): {on}"
     );
     // The hand's state comes over Modbus RTU at the driver's loop rate (60 Hz), every read counted.
     let states = on["recorded_messages"]["/dexmouse/demo/hand/state"].as_u64().unwrap();

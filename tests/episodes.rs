@@ -122,7 +122,7 @@ fn episodes_are_started_stopped_marked_and_discarded_from_another_process() {
     let streams = entries[0]["streams"].as_object().unwrap();
     let hand = &streams["/dexmouse/ep/hand/state"];
     assert!(hand["count"].as_u64().unwrap() > 150, "1.2 s of 200 Hz hand state: {hand}");
-    let allowed = common::stall_loss_allowed(stalls.at_least(Duration::from_millis(50)), 200.0);
+    let allowed = common::stall_loss_allowed(stalls.at_least(common::STALL), 200.0);
     assert!(hand["gaps"].as_u64().unwrap() <= allowed, "hand state lost (at most {allowed}): {hand}; {stalls:?}");
     assert!(entries[0]["duration_s"].as_f64().unwrap() > 1.0);
     assert!(data.join("episode-000001.mcap").exists() && data.join("episode-000003.mcap").exists());

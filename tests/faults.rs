@@ -65,7 +65,7 @@ const BUSY_GLOVE_TO_HAND_P99_MS: f64 = 150.0;
 const RELEASE_BOUND_MS: f64 = 200.0;
 /// A stall of the machine this long or longer (a CPU that did not run the witness's real-time thread) can hold up
 /// the feedback for the glove's 100 ms timeout, together with the rest of the loop.
-const STALL: Duration = Duration::from_millis(50);
+const STALL: Duration = common::STALL;
 /// The robot holds at its stale timeout plus one hand-loop tick (5 ms at 200 Hz); allowed on a busy machine.
 const HOLD_SLACK_MS: f64 = 50.0;
 /// After a partition heals, the datagram path carries fresh samples again within this (measured 20 to 70 ms, also
@@ -110,7 +110,7 @@ fn loss(name: &str, link: Link, p: f64) {
     // Each stall of the machine may cost a stream about 100 ms (what the transmit queues hold), of the window's
     // share, and holds up the frames behind it for as long as it lasts.
     let stall_share = stalls as f64 * 0.1 / LOSS.as_secs_f64();
-    let stall_ms = if stalls > 0 { seen.longest.as_secs_f64() * 1e3 } else { 0.0 };
+    let stall_ms = common::longest_stall_ms(&seen);
     let counts = rig.net.counts().since(&before);
     let dropped = rig.net.heal();
     // The session goes on by itself once the loss ends; over TCP alone that may take a backed-off retransmission

@@ -76,9 +76,7 @@ fn killing_the_robot_releases_the_glove_within_200_ms() {
     let delay_ms = (released.header.stamp_ns - killed_ns) as f64 / 1e6;
     // Within 200 ms, and the longest stall of the machine itself the witness saw, if any (the release waits on
     // timers and a frame of the glove's that a withheld CPU runs late).
-    let seen_stalls = witness.stalls();
-    let stall_ms =
-        if seen_stalls.at_least(Duration::from_millis(50)) > 0 { seen_stalls.longest.as_secs_f64() * 1e3 } else { 0.0 };
+    let stall_ms = common::longest_stall_ms(&witness.stalls());
     assert!(
         delay_ms < 200.0 + stall_ms,
         "force released {delay_ms:.1} ms after the robot died (stalls: {stall_ms:.0} ms)"

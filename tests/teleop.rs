@@ -265,7 +265,7 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
     // counted by the witness, a real-time thread on each CPU): at most one let-go per such stall.
     assert!(teleop[10].engaged, "the clutch engaged");
     let let_go = teleop[10..].windows(2).filter(|w| w[0].engaged && !w[1].engaged).count() as u64;
-    let stalls = witness.stalls().at_least(Duration::from_millis(50));
+    let stalls = witness.stalls().at_least(common::STALL);
     assert!(let_go <= stalls, "the clutch let go {let_go} times in teleoperation, with {stalls} stalls of the machine");
     // Engaging does not move the arm (from where it stood before); then the arm follows the moving tracker.
     let first = &all[engaged.saturating_sub(1)].commanded_rad;
@@ -288,7 +288,7 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
     let gloves = r.wait_gloves(r.gloves.len(), 30, "after the switch to hold");
     let hand_before = r.hand_commands();
     // (And those a stall of the machine held up on their way here: 100 ms of the stream per stall.)
-    let in_flight = 10 + common::stall_loss_allowed(witness.stalls().at_least(Duration::from_millis(50)), 100.0);
+    let in_flight = 10 + common::stall_loss_allowed(witness.stalls().at_least(common::STALL), 100.0);
     let after_hold = (hand_before - hand_at_switch) as u64;
     assert!(after_hold <= in_flight, "{after_hold} hand commands after hold (at most {in_flight})");
     // The hold is watched for 100 glove frames (1 s at 100 Hz, longer on a busy machine), and until the arm has

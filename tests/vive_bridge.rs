@@ -62,7 +62,7 @@ fn bridge(dir: &TempDir, args: &[&str]) -> Bridge {
 fn assert_no_gaps(seqs: &[u64], witness: &StallWitness) {
     assert!(seqs.windows(2).all(|w| w[1] > w[0]), "the sequence does not increase: {seqs:?}");
     let gaps: u64 = seqs.windows(2).map(|w| w[1] - w[0] - 1).sum();
-    let stalls = witness.stalls().at_least(Duration::from_millis(50));
+    let stalls = witness.stalls().at_least(common::STALL);
     let allowed = common::stall_loss_allowed(stalls, 100.0);
     assert!(gaps <= allowed, "{gaps} poses missing from the sequence (at most {allowed}, {stalls} stalls): {seqs:?}");
 }

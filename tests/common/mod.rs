@@ -234,6 +234,31 @@ pub fn floor_less_stalls(summary: &serde_json::Value, floor: u64, samples_per_s:
     floor.saturating_sub((stalled_s * samples_per_s).ceil() as u64)
 }
 
+/// A stall of the machine itself this long or longer, as the tests count their witnesses' stalls.
+pub const STALL: Duration = Duration::from_millis(50);
+
+/// What a timing bound grows by for the stalls a witness saw in its window: the longest, if one was [`STALL`] or
+/// longer (a release or a hold waits on a timer that a stalled CPU wakes late); nothing otherwise.
+pub fn longest_stall_ms(stalls: &dexmouse_rt::stalls::Stalls) -> f64 {
+    if stalls.at_least(STALL) > 0 { stalls.longest.as_secs_f64() * 1e3 } else { 0.0 }
+}
+
+/// The share of the same grasp's penetration without feedback under which the glove's wall must hold the
+/// operator's finger in the demo whose summary is `on`: `quiet` without a stall its witness saw; `stalled` with
+/// stalls but no release of the glove's force while it streamed; `released` after such a release (the safety
+/// behaviour when feedback stops for the glove's 100 ms timeout, which lets the finger through the wall until the
+/// feedback is back). Asserts that each release while streaming had its stall.
+pub fn penetration_ratio(on: &serde_json::Value, quiet: f64, stalled: f64, released: f64) -> f64 {
+    let stalls = demo_stalls(on);
+    let releases = on["feedback_releases_while_streaming"].as_u64().expect("the demo's summary reports its releases");
+    assert!(releases <= stalls, "releases while the glove streamed without as many stalls of the machine: {on}");
+    match (stalls, releases) {
+        (0, _) => quiet,
+        (_, 0) => stalled,
+        _ => released,
+    }
+}
+
 /// What `stalls` stalls of 50 ms or more may lose of a stream of `samples_per_s`: 100 ms of it each.
 pub fn stall_loss_allowed(stalls: u64, samples_per_s: f64) -> u64 {
     (stalls as f64 * 0.1 * samples_per_s).ceil() as u64

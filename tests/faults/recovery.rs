@@ -3,22 +3,16 @@
 
 use dexmouse_net::contracts::{EdgeCounters, EdgeLatency, RobotCounters};
 use dexmouse_protocol::net::GloveSample;
-use dexmouse_rt::stalls::{StallWitness, Stalls};
+use dexmouse_rt::stalls::StallWitness;
 use nix::sys::signal::Signal;
 
-use super::common::{now_ns, wait_exit};
+use super::common::{longest_stall_ms, now_ns, wait_exit};
 use super::figures::{self, logged_at, ms};
 use super::rig::{FEEDBACK_TIMEOUT_MS, Link, Rig, STALE_MS, WAIT, alone, source_pauses};
 use super::{
-    HOLD_SLACK_MS, LEASE, PARTITION, QUIC_RESUME_BOUND_MS, RELEASE_BOUND_MS, RESTART_BOUND_MS, RESUME_BOUND_MS, STALL,
+    HOLD_SLACK_MS, LEASE, PARTITION, QUIC_RESUME_BOUND_MS, RELEASE_BOUND_MS, RESTART_BOUND_MS, RESUME_BOUND_MS,
     print_put,
 };
-
-/// What a timing bound grows by for the machine's stalls in its window: the longest, if the witness saw one
-/// [`STALL`] or longer (a release or a hold waits on a timer that a stalled CPU wakes late); none otherwise.
-fn stall_allowance_ms(stalls: &Stalls) -> f64 {
-    if stalls.at_least(STALL) > 0 { stalls.longest.as_secs_f64() * 1e3 } else { 0.0 }
-}
 
 #[test]
 fn a_3_s_partition_releases_the_glove_holds_the_hand_and_heals_without_restarts() {
@@ -50,7 +44,7 @@ fn partition(name: &str, link: Link) {
     std::thread::sleep(PARTITION); // the partition's duration
     let heal_ns = now_ns();
     let dropped = rig.net.heal();
-    let stall_ms = stall_allowance_ms(&witness.finish());
+    let stall_ms = longest_stall_ms(&witness.finish());
     // Resumed: a glove frame captured after the heal commanded the hand, the robot's feedback for one crossed back
     // (to this test's session, as to the edge), and the glove renders fresh feedback.
     rig.commands.wait_until(WAIT, "a hand command for a glove frame taken after the heal", |c| {
@@ -208,7 +202,7 @@ fn restart(name: &str, link: Link) {
     rig.gloves.wait_until(WAIT, "the glove released after the kill", |g| {
         g.iter().any(|(_, g)| g.header.stamp_ns > kill_ns && g.state.feedback.stale)
     });
-    let stall_ms = stall_allowance_ms(&witness.finish());
+    let stall_ms = longest_stall_ms(&witness.finish());
     let restart_ns = now_ns();
     rig.start_robot(&rig.edge_endpoints());
     rig.gloves.wait_until(WAIT, "the glove rendering the new robot's feedback", |g| {
