@@ -17,7 +17,7 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::{Duration, Instant};
 
-use common::{Proc, TempDir, console_rig, dataset_index, free_port, python, s, wait_for};
+use common::{Proc, TempDir, console_rig, console_rig_edge, dataset_index, free_port, python, s, wait_for};
 use serde_json::{Value, json};
 
 const WAIT: Duration = Duration::from_secs(120);
@@ -92,10 +92,26 @@ impl Client {
         let start = Instant::now();
         loop {
             let r = self.report();
+            // A subscription the server refused ("Unknown channel ID") would never deliver: said at once.
+            let errors: Vec<&Value> =
+                r["statuses"].as_array().into_iter().flatten().filter(|s| s["level"].as_u64() >= Some(2)).collect();
+            assert!(errors.is_empty(), "{what}: the server reported errors to the client: {errors:?}");
             if ok(&r) {
                 return r;
             }
-            assert!(start.elapsed() < WAIT, "{what}: not in {WAIT:?}; decoded: {}", r["decoded"]);
+            assert!(
+                start.elapsed() < WAIT,
+                "{what}: not in {WAIT:?}; decoded: {}; not decoded: {}; channels advertised: {:?}; last: {}",
+                r["decoded"],
+                r["failed"],
+                r["channels"]
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .map(|c| format!("{} ({})", c["topic"], c["encoding"]))
+                    .collect::<Vec<_>>(),
+                r["last"].to_string().chars().take(2000).collect::<String>()
+            );
             std::thread::sleep(Duration::from_millis(200));
         }
     }
@@ -157,7 +173,8 @@ fn handshake(port: u16, subprotocol: &str) -> String {
 #[test]
 fn a_foxglove_client_gets_the_recordings_channels_and_bytes_and_its_service_calls_run_the_rig() {
     let dir = TempDir::new("foxglove");
-    let rig = console_rig(dir.path(), RIG);
+    // The glove and the edge first; the robot and the recorder once the client is connected (below).
+    let mut rig = console_rig_edge(dir.path(), RIG);
     let port = free_port();
     let stats = dir.path().join("console-stats.json");
     let args = [
@@ -178,6 +195,9 @@ fn a_foxglove_client_gets_the_recordings_channels_and_bytes_and_its_service_call
     let info = client.next("serverInfo");
     assert_eq!(info["metadata"]["rig"], RIG, "{info}");
     assert!(info["capabilities"].as_array().unwrap().contains(&json!("services")), "{info}");
+    // The robot's and the recorder's channels are made while the client is connected: each is advertised to it
+    // and subscribed by it at once (the SDK's advertisement race, third_party/foxglove/README.md).
+    rig.start_robot_and_recorder(dir.path(), RIG);
     // ... and the hand's joints named as the robot names them (its `hand/info`), as in the files.
     let live = client.wait_report("the glove, the hand (its joints named) and every agent's health, decoded", |r| {
         let first_joint = r["last"][format!("/dexmouse/{RIG}/hand/command")]["name"][0].as_str().unwrap_or("joint_0");

@@ -8,7 +8,8 @@
 // one JSON object per line, and answers on stdout, one JSON object per line:
 //   {"report": true}                         -> {"event":"report", "channels":[...], "services":[...],
 //                                                "decoded":{topic: n}, "failed":{topic: n},
-//                                                "samples":{topic: first decoded message}}
+//                                                "samples":{topic: first decoded message},
+//                                                "statuses":[the server's status messages: {level, message}]}
 //   {"report": true, "payloads": true}       -> the same, and "payloads":{topic: [sha256[:16] of each message]}
 //   {"call": NAME, "request": {...}}         -> {"event":"reply", "service": NAME, "ok": bool, "response": text}
 //   {"quit": true}                           -> exits 0
@@ -42,6 +43,7 @@ const failed = {};
 const payloads = {};
 const samples = {};
 const last = {};
+const statuses = []; // the server's status messages ({level, message}; level 2 is an error), in order
 const services = new Map(); // name -> id
 const pending = new Map(); // call id -> service name
 let nextCall = 1;
@@ -65,6 +67,8 @@ client.on("close", () => {
   say({ event: "close" });
   say({ event: "report", decoded, failed });
 });
+// A refused subscription ("Unknown channel ID") or any other complaint of the server's, kept for the report.
+client.on("status", (s) => statuses.push({ level: s.level, message: s.message }));
 client.on("serverInfo", (info) => say({ event: "serverInfo", name: info.name, capabilities: info.capabilities, metadata: info.metadata }));
 client.on("advertise", (list) => {
   for (const channel of list) {
@@ -124,7 +128,7 @@ readline.createInterface({ input: process.stdin }).on("line", (line) => {
         topic: c.topic, encoding: c.encoding, schemaName: c.schemaName, schemaEncoding: c.schemaEncoding || "", schema: c.schema,
       })),
       services: [...services.keys()],
-      decoded, failed, samples, last,
+      decoded, failed, samples, last, statuses,
       payloads: cmd.payloads ? payloads : undefined,
     });
   } else if (cmd.call) {

@@ -19,7 +19,7 @@ pub fn dexmouse() -> Command {
     c
 }
 
-/// A fresh folder under the system's temp dir, removed on drop.
+/// A fresh folder under the system's temp dir, removed on drop (kept when the test fails).
 pub struct TempDir(pub PathBuf);
 
 impl TempDir {
@@ -36,7 +36,12 @@ impl TempDir {
 
 impl Drop for TempDir {
     fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
+        // Kept when the test fails, for a look at its logs, files and stats.
+        if std::thread::panicking() {
+            eprintln!("kept the failing test's directory {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
     }
 }
 
@@ -79,8 +84,18 @@ impl Drop for Proc {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+        // A failing test shows what its processes said last (cargo prints it with the failure).
+        if std::thread::panicking() {
+            let text = self.log_text();
+            let lines: Vec<&str> = text.lines().collect();
+            let tail = &lines[lines.len().saturating_sub(LOG_TAIL_LINES)..];
+            eprintln!("--- the last {} lines of {}'s log ---\n{}", tail.len(), self.name, tail.join("\n"));
+        }
     }
 }
+
+/// How much of each process's log a failing test prints.
+const LOG_TAIL_LINES: usize = 25;
 
 pub fn wait_exit(child: &mut Child, timeout: Duration) -> std::process::ExitStatus {
     let deadline = Instant::now() + timeout;
@@ -324,6 +339,14 @@ pub struct Rig {
 
 /// Starts [`Rig`] `rig` in `dir`.
 pub fn console_rig(dir: &Path, rig: &str) -> Rig {
+    let mut r = console_rig_edge(dir, rig);
+    r.start_robot_and_recorder(dir, rig);
+    r
+}
+
+/// The first half of [`console_rig`]: the simulated glove and the edge (which the others connect to), for a client
+/// that is to be there before the rest of the rig ([`Rig::start_robot_and_recorder`]).
+pub fn console_rig_edge(dir: &Path, rig: &str) -> Rig {
     let entry = free_port();
     let off = "--no-multicast-scouting".to_owned();
     let link = dir.join("glove").display().to_string();
@@ -334,11 +357,16 @@ pub fn console_rig(dir: &Path, rig: &str) -> Rig {
     // a stress run (2026-12-24), probably the console starved.
     let edge = s(&["edge", "--rig", rig, "--port", &link, "--listen", &endpoint(entry), &off]);
     agents.push(Proc::spawn("edge", dir, &edge));
-    agents.push(Proc::spawn("robot", dir, &[s(&["robot", "--rig", rig]), connect.clone()].concat()));
-    let data = dir.join("data");
-    let record = s(&["record", "--rig", rig, "--out", data.to_str().unwrap(), "--wait", "--task", "pick"]);
-    agents.push(Proc::spawn("recorder", dir, &[record, connect.clone()].concat()));
-    Rig { _agents: agents, net: connect, data }
+    Rig { _agents: agents, net: connect, data: dir.join("data") }
+}
+
+impl Rig {
+    /// The second half of [`console_rig`]: the robot and the recorder, connected to the edge.
+    pub fn start_robot_and_recorder(&mut self, dir: &Path, rig: &str) {
+        self._agents.push(Proc::spawn("robot", dir, &[s(&["robot", "--rig", rig]), self.net.clone()].concat()));
+        let record = s(&["record", "--rig", rig, "--out", self.data.to_str().unwrap(), "--wait", "--task", "pick"]);
+        self._agents.push(Proc::spawn("recorder", dir, &[record, self.net.clone()].concat()));
+    }
 }
 
 /// The entries of a dataset's `index.jsonl`.
