@@ -7,16 +7,23 @@
 #   within 1.1x at p50 and 1.5x at p99.
 # Then each hop over a paired rig (demo --tls: mutual TLS and access control) against plain TCP, as a ratio, and
 # with the datagram twin (demo --datagram: udp/, or QUIC datagrams with --tls) against the stream link alone.
-# Usage: scripts/latency.sh [SECONDS]   (demo length per rate, default 20)
+# With ROUNDS > 1 the floor and the plain-TCP demos are run that many times, one round after the other (floor, 100 Hz,
+# 1 kHz), and the verdict is on each hop's median ratio over the rounds: on a shared machine one run's ratio moves by
+# more than the targets' margins.
+# Usage: scripts/latency.sh [SECONDS] [ROUNDS]   (demo length per rate, default 20; rounds, default 1)
 # Exit status: 0 if every hop passes, 1 otherwise. The figures stay in target/latency/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-20}
+rounds=${2:-1}
 out=target/latency
 mkdir -p "$out"
-rm -f "$out"/floor.json "$out"/demo-*.json
+rm -f "$out"/floor*.json "$out"/demo-*.json
 
 cargo build --release --quiet
+# The floor's two processes with the Zenoh runtime the demo gives its agents (dexmouse_net::session::
+# ZENOH_RUNTIME_AGENTS), unless the caller sets one; at the default priority, two processes on an idle machine.
+export ZENOH_RUNTIME="${ZENOH_RUNTIME:-(tx: (worker_threads: 2))}"
 cargo bench --quiet --bench zenoh_floor -- --rates 100:2000,1000:5000 --json "$out/floor.json"
 for rate in 100 1000; do
     for transport in tcp tls udp quic; do
@@ -35,9 +42,23 @@ for rate in 100 1000; do
     done
 done
 
-python3 - "$out" <<'PY'
-import json, sys
-out = sys.argv[1]
+# Further rounds of the floor and the plain-TCP demos (round 1 is the run above).
+for round in $(seq 2 "$rounds"); do
+    echo "round $round of $rounds: the floor, then the demo at 100 Hz and 1 kHz over tcp ..."
+    cargo bench --quiet --bench zenoh_floor -- --rates 100:2000,1000:5000 --json "$out/floor-r$round.json" >/dev/null
+    for rate in 100 1000; do
+        name="demo-$rate-r$round"
+        ./target/release/dexmouse demo --seconds "$seconds" --glove-rate-hz "$rate" --out "$out/recordings" \
+            --summary "$out/$name.json" >"$out/$name.txt" 2>&1 || {
+            cat "$out/$name.txt"
+            exit 2
+        }
+    done
+done
+
+python3 - "$out" "$rounds" <<'PY'
+import json, statistics, sys
+out, rounds = sys.argv[1], int(sys.argv[2])
 floor = {r["rate_hz"]: r for r in json.load(open(f"{out}/floor.json"))["rates"]}
 TARGET = {"p50": 1.1, "p99": 1.5}
 ok = True
@@ -107,6 +128,31 @@ for rate in (100, 1000):
             v = {t: d[t][f"{key}_{pct}"] for t in d}
             print(f"{rate:>4}Hz  {name:<24}{pct:>4}{v['tcp']:>8}{v['udp']:>8}{v['udp'] / v['tcp'] if v['tcp'] else 0:>8.2f}x"
                   f"{v['tls']:>8}{v['quic']:>8}{v['quic'] / v['tls'] if v['tls'] else 0:>8.2f}x")
+if rounds > 1:
+    # Round 1 is the run above; the verdict is on the median ratio over the rounds.
+    ok = True
+    files = [("floor.json", "demo-{rate}.json")] + [(f"floor-r{k}.json", f"demo-{{rate}}-r{k}.json")
+                                                    for k in range(2, rounds + 1)]
+    print()
+    print(f"{rounds} rounds (floor, then the demo over tcp, one after the other), ratio = stack / floor of its round; "
+          f"the verdict is on the median")
+    print(f"{'rate':>6}  {'hop':<32}{'pct':>4}  {'ratio per round':<{7 * rounds}}{'median':>7}  verdict")
+    for rate in (100, 1000):
+        per_round = []
+        for floor_file, demo_file in files:
+            f = {r["rate_hz"]: r for r in json.load(open(f"{out}/{floor_file}"))["rates"]}[rate]
+            lat = json.load(open(f"{out}/{demo_file.format(rate=rate)}"))["latency_us"]
+            per_round.append((f, lat))
+        for name, key, base in (("glove->hand (1 hop) / one-way", "glove_to_hand", "one_way_half_rtt_us"),
+                                ("feedback at port (2 hops) / RTT", "feedback_to_port", "round_trip_us")):
+            for pct in ("p50", "p99"):
+                ratios = [lat[f"{key}_{pct}"] / f[base][pct] if f[base][pct] > 0 else float("inf")
+                          for f, lat in per_round]
+                median = statistics.median(ratios)
+                good = median <= TARGET[pct]
+                ok &= good
+                cells = "".join(f"{r:>6.2f}x" for r in ratios)
+                print(f"{rate:>4}Hz  {name:<32}{pct:>4}  {cells:<{7 * rounds}}{median:>6.2f}x  {'pass' if good else 'FAIL'}")
 print()
 print("all hops pass" if ok else "some hops FAIL the target")
 sys.exit(0 if ok else 1)

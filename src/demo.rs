@@ -197,7 +197,11 @@ fn spawn(name: &'static str, args: &[String], work: &Path) -> anyhow::Result<Age
     let exe = std::env::current_exe().context("finding this program")?;
     let stats = work.join(format!("{name}.json"));
     let _ = std::fs::remove_file(&stats);
-    let child = Command::new(exe)
+    let mut command = Command::new(exe);
+    if std::env::var_os(dexmouse_net::session::ZENOH_RUNTIME_ENV).is_none() {
+        command.env(dexmouse_net::session::ZENOH_RUNTIME_ENV, dexmouse_net::session::ZENOH_RUNTIME_AGENTS);
+    }
+    let child = command
         .args(args)
         .arg("--stats")
         .arg(&stats)

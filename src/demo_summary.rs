@@ -67,6 +67,8 @@ pub struct Summary {
     pub published_messages: BTreeMap<String, u64>,
     /// Peak resident memory by agent, MiB.
     pub peak_rss_mb: BTreeMap<String, f64>,
+    /// CPU time by agent over the whole run (start-up included), user and system, s.
+    pub cpu_s: BTreeMap<String, f64>,
     /// attached or teleop.
     pub mode: String,
     /// `tcp`, or `tls` with `--tls` (a paired rig: mutual TLS and access control); `tcp+udp` or
@@ -234,6 +236,7 @@ pub(super) fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentSt
         recorded_messages: BTreeMap::new(),
         published_messages,
         peak_rss_mb: stats.iter().map(|(k, s)| ((*k).to_owned(), s.peak_rss_mb)).collect(),
+        cpu_s: stats.iter().map(|(k, s)| ((*k).to_owned(), s.cpu_s)).collect(),
         mode: args.mode.name().to_owned(),
         transport: match (args.tls, args.datagram) {
             (false, false) => "tcp",
@@ -377,5 +380,9 @@ pub(super) fn print_summary(s: &Summary) {
     println!(
         "  peak memory    {}",
         s.peak_rss_mb.iter().map(|(k, v)| format!("{k} {v:.1} MiB")).collect::<Vec<_>>().join(", ")
+    );
+    println!(
+        "  cpu time       {}",
+        s.cpu_s.iter().map(|(k, v)| format!("{k} {v:.2} s")).collect::<Vec<_>>().join(", ")
     );
 }

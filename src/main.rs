@@ -163,8 +163,9 @@ struct EdgeArgs {
     /// Release the glove's force when feedback is older than this.
     #[arg(long, default_value_t = 100)]
     feedback_timeout_ms: u64,
-    /// Raise the agent's priority (nice −10, inherited by every thread it starts, Zenoh's too) so that its loops
-    /// keep their rates while other processes hold the cores; needs CAP_SYS_NICE (root) or an RLIMIT_NICE.
+    /// Run the agent at real-time priority: SCHED_FIFO at priority 5 for every thread it starts, Zenoh's too (needs
+    /// CAP_SYS_NICE or an RLIMIT_RTPRIO of 5), else nice −10 (CAP_SYS_NICE or an RLIMIT_NICE), so that force
+    /// feedback stays on time while other processes hold the cores.
     #[arg(long)]
     realtime: bool,
     /// Write the agent's stats as JSON here when it stops.
@@ -380,6 +381,14 @@ fn raise_priority(realtime: bool, what: &str) {
     }
 }
 
+/// With `--realtime`, puts the whole agent (the edge, the robot) under `SCHED_FIFO` where allowed, else a raised
+/// nice value (see [`dexmouse_rt::sched::raise_agent_priority`]): call it before opening the Zenoh session.
+fn raise_agent_priority(realtime: bool, what: &str) {
+    if realtime {
+        dexmouse_rt::sched::raise_agent_priority(what);
+    }
+}
+
 fn write_stats(stats: AgentStats, path: Option<&PathBuf>) -> anyhow::Result<()> {
     if let Some(path) = path {
         stats.write(path).context("writing the stats file")?;
@@ -493,7 +502,7 @@ fn edge(args: EdgeArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     let mut config = dexmouse_edge::EdgeConfig::new(args.zenoh.rig_keys(args.rig.as_deref())?, args.port);
     config.baud = args.baud;
     config.feedback_timeout = Duration::from_millis(args.feedback_timeout_ms);
-    raise_priority(args.realtime, "the edge agent");
+    raise_agent_priority(args.realtime, "the edge agent");
     let session = args.zenoh.open()?;
     let stats = dexmouse_edge::run(config, &session, &mut dexmouse_edge::port::SerialOpener, shutdown)?;
     let _ = session.close().wait();

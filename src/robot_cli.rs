@@ -8,7 +8,7 @@ use dexmouse_net::zenoh::Wait;
 use dexmouse_net::{Shutdown, ZenohArgs};
 
 use crate::arm_cli::ModeArg;
-use crate::{raise_priority, write_stats};
+use crate::{raise_agent_priority, write_stats};
 
 /// Flags of the robot-side agent.
 #[derive(Args)]
@@ -62,8 +62,9 @@ pub struct RobotArgs {
     /// IK solves per second in teleoperation (overrides the rig config; 20 as in the paper, up to 1000).
     #[arg(long)]
     ik_rate_hz: Option<f64>,
-    /// Raise the agent's priority (nice −10, inherited by every thread it starts, Zenoh's too) so that its loops
-    /// keep their rates while other processes hold the cores; needs CAP_SYS_NICE (root) or an RLIMIT_NICE.
+    /// Run the agent at real-time priority: SCHED_FIFO at priority 5 for every thread it starts, Zenoh's too (needs
+    /// CAP_SYS_NICE or an RLIMIT_RTPRIO of 5), else nice −10 (CAP_SYS_NICE or an RLIMIT_NICE), so that the hand and
+    /// the arm follow on time while other processes hold the cores.
     #[arg(long)]
     realtime: bool,
     /// Write the agent's stats as JSON here when it stops.
@@ -91,7 +92,7 @@ pub fn robot(args: RobotArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         rig_config: args.rig_config,
         ik_rate_hz: args.ik_rate_hz,
     };
-    raise_priority(args.realtime, "the robot agent");
+    raise_agent_priority(args.realtime, "the robot agent");
     let (config, devices) = dexmouse_robot::devices::assemble(&options)?;
     let session = args.zenoh.open()?;
     let stats = dexmouse_robot::run(config, &session, devices, shutdown)?;

@@ -44,7 +44,8 @@ TARGET_NICE = -10
 
 
 def raise_priority():
-    """--realtime: the lowest nice value from TARGET_NICE up that the system accepts, as the agents' --realtime.
+    """--realtime: the lowest nice value from TARGET_NICE up that the system accepts, as the recorder's --realtime
+    (the edge's and the robot's is SCHED_FIFO where allowed).
 
     Called before the Zenoh session starts its threads, which inherit it (on Linux a nice value is per thread).
     Never lowers the priority; where there are no nice values (Windows) or none is allowed, says so and goes on."""
@@ -574,7 +575,7 @@ def parse_args(argv):
     p.add_argument("--simulate", action="store_true", help="no OpenVR: a scripted motion, source sim:vive-bridge")
     p.add_argument("--duration-s", type=float, help="stop after this many seconds")
     p.add_argument("--realtime", action="store_true",
-                   help="raise the process's priority (nice -10 where allowed), as the agents' --realtime: "
+                   help="raise the process's priority (nice -10 where allowed), as the recorder's --realtime: "
                         "on a laptop that runs SteamVR and more, poses keep their schedule")
     p.add_argument("--list", action="store_true", help="list SteamVR's tracked devices and serials, and exit")
     p.add_argument("--self-test", action="store_true", help="check the encoding and rotation code, and exit")

@@ -180,6 +180,18 @@ pub const TUNING: &[(&str, &str)] = &[
     ("transport/link/tx/queue/congestion_control/drop/wait_before_drop", "20000"),
 ];
 
+/// The environment variable Zenoh reads its runtimes' threads from once, when the process first uses them
+/// (`zenoh-runtime`; [RON](https://github.com/ron-rs/ron)), and what the project's launchers set it to when it is
+/// not set already: the demo for the processes it starts, the systemd units in `deploy/systemd/`.
+pub const ZENOH_RUNTIME_ENV: &str = "ZENOH_RUNTIME";
+
+/// [`ZENOH_RUNTIME_ENV`]'s value for the agents: two transmit workers instead of one, so a sample for two peers
+/// (the robot's feedback goes to the edge and to the recorder) is written to both links at once rather than one
+/// after the other in an order Zenoh does not fix. Measured in BENCHMARKS.md ("The 1 kHz tail"): the robot's
+/// feedback stamp to the glove's port fell from 125–137 µs to 108–116 µs (p50) at 1 kHz. The cost is one more
+/// thread per process, asleep while there is nothing to send.
+pub const ZENOH_RUNTIME_AGENTS: &str = "(tx: (worker_threads: 2))";
+
 /// A free TCP port on 127.0.0.1 for a process to listen on, for launchers and tests that pick their agents'
 /// endpoints before starting them. It is below the system's ephemeral range (`ip_local_port_range`, 32768 and up by
 /// default), so no listener on port 0 (Zenoh's default peers listen so) can be handed it between the pick and the

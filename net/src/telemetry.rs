@@ -214,6 +214,9 @@ pub struct AgentStats {
     pub notes: BTreeMap<String, String>,
     /// Peak resident memory of the process, in MiB (from `/proc/self/status`, `VmHWM`).
     pub peak_rss_mb: f64,
+    /// CPU time the process used, user and system, all threads, in seconds ([`cpu_time_s`]).
+    #[serde(default)]
+    pub cpu_s: f64,
 }
 
 impl AgentStats {
@@ -222,9 +225,10 @@ impl AgentStats {
         Self { agent: agent.to_owned(), ..Self::default() }
     }
 
-    /// Fills in the peak RSS and writes the stats as JSON to `path`.
+    /// Fills in the peak RSS and the CPU time, and writes the stats as JSON to `path`.
     pub fn write(mut self, path: &Path) -> Result<(), NetError> {
         self.peak_rss_mb = peak_rss_mb().unwrap_or(0.0);
+        self.cpu_s = cpu_time_s().unwrap_or(0.0);
         let json = serde_json::to_vec_pretty(&self).unwrap_or_default();
         std::fs::write(path, json).map_err(|source| NetError::Io { path: path.display().to_string(), source })
     }

@@ -3,20 +3,25 @@
 //!
 //! On a shared machine a normal thread that wakes for its deadline often waits for a core while other runnable
 //! threads hold them; that wait, not the sleep or the work, is what makes a 1 kHz loop miss deadlines and what makes
-//! force feedback late while a build runs beside the rig. Two calls, for two kinds of thread:
+//! force feedback late while a build runs beside the rig. Three calls, for three kinds of thread:
 //!
 //! - [`raise_loop_priority`] gives the calling thread `SCHED_FIFO` at [`FIFO_PRIORITY`] where the process is allowed
 //!   (`CAP_SYS_NICE`, which root has, or an `RLIMIT_RTPRIO` of at least that), else the lowest nice value from
 //!   [`TARGET_NICE`] up that the kernel accepts (`RLIMIT_NICE`), else leaves the thread as it was. For a thread of
-//!   its own that sleeps or blocks on every cycle (the simulated glove's loop, the edge's serial reader, the robot's
-//!   hand and arm loops).
-//! - [`raise_process_priority`] only lowers the nice value (never real-time), of the calling thread; on Linux a new
-//!   thread inherits its creator's, so called first thing in `main`, before any session or runtime starts its
-//!   threads, it covers every thread of the process, also those a library starts (Zenoh's receive and transmit
-//!   threads, where the agents decide in callbacks). A niced thread still shares the cores fairly by weight (nice
-//!   −10 has about nine times nice 0's share), so nothing a process does at this priority can starve the machine.
+//!   its own that sleeps or blocks on every cycle and stands for hardware or measures the machine (the simulated
+//!   glove's loop, the stall witness, the tests' network relay).
+//! - [`raise_agent_priority`] does the same at the lower [`AGENT_FIFO_PRIORITY`], called first thing in the edge's
+//!   and the robot's `main` (`--realtime`), before any session or runtime starts its threads: on Linux a new thread
+//!   inherits its creator's policy and priority, so every thread of the agent runs under it, Zenoh's receive and
+//!   transmit threads included, where the agents decide in callbacks. The teleoperation loop is those callbacks;
+//!   at 1 kHz beside the recorder and a camera its tail was the wait for a core (BENCHMARKS.md, "The 1 kHz tail").
+//! - [`raise_process_priority`] only lowers the nice value (never real-time), of the calling thread and so, called
+//!   as early, of every thread of the process: for processes that do bulk work beside the loop (the recorder, which
+//!   compresses and writes every stream) and simulators of devices with their own timing (servos, hands, arms, the
+//!   tracker). A niced thread still shares the cores fairly by weight (nice −10 has about nine times nice 0's
+//!   share), so nothing a process does at this priority can starve the machine.
 //!
-//! # Why a real-time loop cannot starve the machine
+//! # Why a real-time thread cannot starve the machine
 //! A `SCHED_FIFO` thread runs until it blocks, so it is safe only if it blocks often. Every loop given this policy
 //! sleeps on every cycle until its next deadline, or blocks reading a port, and its cycle's work is far shorter than
 //! its period (the simulated glove's process used 0.42 s of CPU in 10 s at 1 kHz, BENCHMARKS.md). Only a cycle whose
@@ -24,6 +29,18 @@
 //! real-time throttling (`sched_rt_runtime_us`, 95 % of each second by default) keeps a share of that core for
 //! normal threads, and the thread holds one core of the machine, never more. Never add a busy wait (spinning until
 //! a deadline) to a loop running under this policy.
+//!
+//! An agent under [`raise_agent_priority`] has more threads, and each of them blocks the same way: on a port, a
+//! socket (Zenoh's receive and transmit threads wait in the kernel for data or for a message to send), a timer, a
+//! channel or a lock held for a step. Each wakes for one event and does that event's work, which the agents keep
+//! short (the robot's callback 4–11 µs to the hand command, the edge's 8 µs to its put, BENCHMARKS.md); at 1 kHz
+//! with a camera the edge and the robot each used about 20 % of one core (BENCHMARKS.md). What could keep
+//! such a thread running is input faster than it can handle: a peer flooding the agent's subscriptions keeps
+//! Zenoh's receive threads (two per process) busy, and there the kernel's throttling is what leaves normal threads
+//! their share, where it is on (Linux's default; a system with `sched_rt_runtime_us` at −1 or at the whole period,
+//! as the machine the project's CI runs on has it, has none); the rig's access control (`deploy/`) decides who may
+//! publish to an agent at all. The agents' loops
+//! sit below [`FIFO_PRIORITY`], so the loops that stand for hardware and the stall witness preempt them.
 
 use thread_priority::{
     NormalThreadSchedulePolicy, RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue,
@@ -33,6 +50,9 @@ use thread_priority::{
 /// The `SCHED_FIFO` priority the loop asks for: modest (1 is the lowest, 99 the highest), below the kernel's own
 /// real-time threads (50 for threaded interrupts) and anything an administrator set higher.
 pub const FIFO_PRIORITY: u8 = 10;
+
+/// The `SCHED_FIFO` priority of an agent's threads under [`raise_agent_priority`]: below [`FIFO_PRIORITY`].
+pub const AGENT_FIFO_PRIORITY: u8 = 5;
 
 /// The nice value the loop aims for when it may not run real-time (−20 is the highest priority, 19 the lowest).
 pub const TARGET_NICE: i32 = -10;
@@ -77,19 +97,32 @@ impl LoopScheduling {
 /// documentation for why that cannot starve the machine). `what` names the loop in the log line ("the glove's
 /// loop").
 pub fn raise_loop_priority(what: &str) -> LoopScheduling {
+    raise_to_fifo(what, FIFO_PRIORITY)
+}
+
+/// [`raise_loop_priority`] at [`AGENT_FIFO_PRIORITY`], for an agent's whole process: called first thing in `main`,
+/// before any library starts a thread, every thread of the process inherits what it obtains (see the module's
+/// documentation for why that cannot starve the machine). `what` names the agent in the log line ("the edge
+/// agent").
+pub fn raise_agent_priority(what: &str) -> LoopScheduling {
+    raise_to_fifo(what, AGENT_FIFO_PRIORITY)
+}
+
+/// Any real-time policy the thread has; else `SCHED_FIFO` at `priority`; else the nice fallback.
+fn raise_to_fifo(what: &str, priority: u8) -> LoopScheduling {
     let me = thread_native_id();
     if let Some(already) = already_realtime(what) {
         return already;
     }
-    let fifo_error = match ThreadPriorityValue::try_from(FIFO_PRIORITY) {
+    let fifo_error = match ThreadPriorityValue::try_from(priority) {
         Ok(value) => match set_thread_priority_and_policy(
             me,
             ThreadPriority::Crossplatform(value),
             ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
         ) {
             Ok(()) => {
-                tracing::info!("{what} runs SCHED_FIFO at priority {FIFO_PRIORITY}");
-                return LoopScheduling::Realtime { fifo: true, priority: i32::from(FIFO_PRIORITY), set_here: true };
+                tracing::info!("{what} runs SCHED_FIFO at priority {priority}");
+                return LoopScheduling::Realtime { fifo: true, priority: i32::from(priority), set_here: true };
             }
             Err(e) => describe(&e),
         },
@@ -245,6 +278,37 @@ mod tests {
                     assert!(nice <= from, "never lowers the priority");
                 }
             }
+        })
+        .join()
+        .unwrap();
+    }
+
+    #[test]
+    fn an_agents_priority_is_inherited_by_threads_started_after_it() {
+        std::thread::spawn(|| {
+            let before = thread_nice().expect("/proc/thread-self/stat");
+            let got = raise_agent_priority("the test's agent");
+            let here = thread_schedule_policy_param(thread_native_id()).unwrap();
+            match got {
+                LoopScheduling::Realtime { fifo, priority, set_here } => {
+                    assert!(matches!(here.0, ThreadSchedulePolicy::Realtime(_)), "{here:?}");
+                    assert_eq!(here.1.sched_priority, priority);
+                    if set_here {
+                        assert!(fifo);
+                        assert_eq!(priority, i32::from(AGENT_FIFO_PRIORITY));
+                    }
+                }
+                LoopScheduling::Normal { nice, from } => {
+                    assert!(matches!(here.0, ThreadSchedulePolicy::Normal(_)), "{here:?}");
+                    assert_eq!((from, thread_nice()), (before, Some(nice)));
+                }
+            }
+            // What a library's thread started later (Zenoh's receive and transmit threads) gets: the same.
+            let child =
+                std::thread::spawn(|| (thread_schedule_policy_param(thread_native_id()).unwrap(), thread_nice()))
+                    .join()
+                    .unwrap();
+            assert_eq!((child.0.0, child.0.1.sched_priority, child.1), (here.0, here.1.sched_priority, thread_nice()));
         })
         .join()
         .unwrap();
