@@ -39,8 +39,8 @@
 //! Zenoh's receive threads (two per process) busy, and there the kernel's throttling is what leaves normal threads
 //! their share, where it is on (Linux's default; a system with `sched_rt_runtime_us` at −1 or at the whole period,
 //! as the machine the project's CI runs on has it, has none); the rig's access control (`deploy/`) decides who may
-//! publish to an agent at all. The agents' loops
-//! sit below [`FIFO_PRIORITY`], so the loops that stand for hardware and the stall witness preempt them.
+//! publish to an agent at all. The agents sit below [`FIFO_PRIORITY`], so the loops that stand for hardware and the
+//! stall witness preempt them.
 
 use thread_priority::{
     NormalThreadSchedulePolicy, RealtimeThreadSchedulePolicy, ThreadPriority, ThreadPriorityValue,
