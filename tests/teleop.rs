@@ -126,7 +126,7 @@ fn rig(name: &str, tracker_extra: &[&str]) -> Rig {
     args.extend(s(tracker_extra));
     args.extend(net_args(p_tracker, &[p_robot]));
     let tracker = Proc::spawn("tracker", dir.path(), &args);
-    let session = zenoh_args(p_test, &[p_robot, p_edge]).open().unwrap();
+    let session = common::open_observer(zenoh_args(p_test, &[p_robot, p_edge]));
     let keys = RigKeys::new(name).unwrap();
     let arm = Arc::new(Mutex::new(Vec::new()));
     let hand = Arc::new(Mutex::new(Vec::new()));
@@ -315,12 +315,14 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
     let profile = dexmouse_retarget::Profile::builtin("blue-robin").unwrap();
     let glove_targets = |seq: u32| {
         let gloves = r.gloves.seen();
-        let g = gloves.iter().find(|(_, g)| g.state.seq == seq).map(|(_, g)| g.state.clone());
-        let g = g.unwrap_or_else(|| panic!("glove frame {seq} was not seen by the test"));
+        let g = gloves.iter().find(|(_, g)| g.state.seq == seq).map(|(_, g)| g.state.clone())?;
         let mut t = vec![0.0f32; profile.joint_count()];
         profile.retarget(&g, &mut t);
-        t
+        Some(t)
     };
+    // Pairs of commands whose glove frames this test did not receive (its own subscription lost them to a stall of
+    // the machine) cannot be bounded; counted, and allowed as the suite allows lost samples: 100 ms per stall.
+    let mut unseen = Vec::new();
     let per_frame = dexmouse_robot::hand_loop::MAX_BLEND_STEP.as_secs_f32() / 0.5;
     let v_max = dexmouse_robot::DEFAULT_MAX_VELOCITY_RAD_S;
     let dt_robot_s = |a: &HandCommand, b: &HandCommand| (b.header.stamp_ns as f32 - a.header.stamp_ns as f32) / 1e9;
@@ -329,7 +331,10 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
     };
     for (k, w) in resumed.windows(2).enumerate() {
         let d = step(&w[0], &w[1]);
-        let (t0, t1) = (glove_targets(w[0].glove_seq), glove_targets(w[1].glove_seq));
+        let (Some(t0), Some(t1)) = (glove_targets(w[0].glove_seq), glove_targets(w[1].glove_seq)) else {
+            unseen.push((w[0].glove_seq, w[1].glove_seq));
+            continue;
+        };
         let glove_step = t1.iter().zip(&t0).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
         let from_held = t0.iter().zip(&last_held_cmd).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
         let mut bound = glove_step + per_frame * from_held + 1e-4;
@@ -359,6 +364,12 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
             dt_s * 1e3,
         );
     }
+    let allowed = common::stall_loss_allowed(witness.stalls().at_least(common::STALL), 100.0);
+    assert!(
+        unseen.len() as u64 <= allowed,
+        "{} pairs of commands answer glove frames this test did not receive (at most {allowed}): {unseen:?}",
+        unseen.len()
+    );
     let attached = r.arm_since(t_att);
     assert!(attached.iter().all(|s| s.commanded_rad == held_cmd), "the arm holds in attached mode");
 

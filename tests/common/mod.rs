@@ -184,6 +184,20 @@ pub fn net_args(listen: u16, connect: &[u16]) -> Vec<String> {
     zenoh_args(listen, connect).to_args()
 }
 
+/// Opens a test's own Zenoh session (its observer) from a thread of its own raised to nice −10 where allowed, so the
+/// threads Zenoh starts for it (the test binary's first session starts its receive and transmit threads) inherit
+/// that priority: at nice 0, beside agents under `SCHED_FIFO` and two CPU-bound processes, the teleop test's
+/// observer missed a glove frame the robot had answered (a stress run, 2026-12-24). The test's thread stays as it
+/// was, so the processes it starts do not inherit the raise.
+pub fn open_observer(args: ZenohArgs) -> dexmouse_net::Session {
+    std::thread::spawn(move || {
+        dexmouse_rt::sched::raise_process_priority("the test's observer");
+        args.open().expect("the test's Zenoh session")
+    })
+    .join()
+    .expect("opening the test's Zenoh session")
+}
+
 pub fn zenoh_args(listen: u16, connect: &[u16]) -> ZenohArgs {
     ZenohArgs {
         listen: vec![endpoint(listen)],
