@@ -7,6 +7,7 @@ import json
 import sys
 import time
 
+import dynamixel_sdk.port_handler
 from dynamixel_sdk import (COMM_SUCCESS, GroupBulkRead, GroupSyncRead, GroupSyncWrite, PacketHandler,
                            PortHandler)
 
@@ -99,6 +100,10 @@ def main():
         first = int(sys.argv[6]) if len(sys.argv) > 6 else 1
         print(json.dumps({"us_per_cycle": bench(port, ph, cycles, list(range(first, first + n)))}))
     else:
+        # The SDK waits for a reply for twice an FTDI adapter's 16 ms latency timer plus 2 ms. The session compares
+        # values, not timing, and on a loaded machine this process or the simulator can be held off a CPU for
+        # ~100 ms (a stress run's ping timed out, 2026-12-24): a reply may take up to half a second here.
+        dynamixel_sdk.port_handler.LATENCY_TIMER = 250
         print(json.dumps(session(port, ph), sort_keys=True))
     port.closePort()
 
