@@ -24,35 +24,42 @@ cargo build --release --quiet
 # The floor's two processes with the Zenoh runtime the demo gives its agents (dexmouse_net::session::
 # ZENOH_RUNTIME_AGENTS), unless the caller sets one; at the default priority, two processes on an idle machine.
 export ZENOH_RUNTIME="${ZENOH_RUNTIME:-(tx: (worker_threads: 2))}"
-cargo bench --quiet --bench zenoh_floor -- --rates 100:2000,1000:5000 --json "$out/floor.json"
+# The floor bench into $out/$1.json.
+floor() {
+    cargo bench --quiet --bench zenoh_floor -- --rates 100:2000,1000:5000 --json "$out/$1.json"
+}
+# The release demo at $2 Hz into $out/$1.json (its output in $out/$1.txt, printed if it fails); further arguments
+# go to the demo.
+demo() {
+    local name=$1 rate=$2
+    shift 2
+    ./target/release/dexmouse demo --seconds "$seconds" --glove-rate-hz "$rate" --out "$out/recordings" "$@" \
+        --summary "$out/$name.json" >"$out/$name.txt" 2>&1 || {
+        cat "$out/$name.txt"
+        exit 2
+    }
+}
+
+floor floor
 for rate in 100 1000; do
     for transport in tcp tls udp quic; do
         case $transport in
-            tcp) flag=""; name="demo-$rate" ;;
-            tls) flag="--tls"; name="demo-$rate-tls" ;;
-            udp) flag="--datagram"; name="demo-$rate-udp" ;;
-            quic) flag="--tls --datagram"; name="demo-$rate-quic" ;;
+            tcp) flags=(); name="demo-$rate" ;;
+            tls) flags=(--tls); name="demo-$rate-tls" ;;
+            udp) flags=(--datagram); name="demo-$rate-udp" ;;
+            quic) flags=(--tls --datagram); name="demo-$rate-quic" ;;
         esac
         echo "demo at $rate Hz over $transport for $seconds s ..."
-        ./target/release/dexmouse demo --seconds "$seconds" --glove-rate-hz "$rate" --out "$out/recordings" $flag \
-            --summary "$out/$name.json" >"$out/$name.txt" 2>&1 || {
-            cat "$out/$name.txt"
-            exit 2
-        }
+        demo "$name" "$rate" "${flags[@]}"
     done
 done
 
 # Further rounds of the floor and the plain-TCP demos (round 1 is the run above).
 for round in $(seq 2 "$rounds"); do
     echo "round $round of $rounds: the floor, then the demo at 100 Hz and 1 kHz over tcp ..."
-    cargo bench --quiet --bench zenoh_floor -- --rates 100:2000,1000:5000 --json "$out/floor-r$round.json" >/dev/null
+    floor "floor-r$round" >/dev/null
     for rate in 100 1000; do
-        name="demo-$rate-r$round"
-        ./target/release/dexmouse demo --seconds "$seconds" --glove-rate-hz "$rate" --out "$out/recordings" \
-            --summary "$out/$name.json" >"$out/$name.txt" 2>&1 || {
-            cat "$out/$name.txt"
-            exit 2
-        }
+        demo "demo-$rate-r$round" "$rate"
     done
 done
 
