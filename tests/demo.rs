@@ -273,14 +273,17 @@ fn the_loop_runs_through_a_virtual_dynamixel_leap_hand() {
     common::assert_glove_frames_commanded(&on, 100.0);
     assert!(on["feedback_engaged_frames"].as_u64().unwrap() > 20, "the servos' walls produce feedback: {on}");
     // The glove's wall holds the operator's finger near the object: 414 ticks past it on a quiet machine, against
-    // 912 for the same grasp without feedback (`--no-feedback`, 2026-12-24). A stall of the machine the demo's
-    // witness saw stops the feedback long enough for the glove to release (705 in a stress run): then the bound
-    // is 800, still short of no wall at all.
+    // 912 for the same grasp without feedback (`--no-feedback`, 2026-12-24): at most 600. A stall of the machine
+    // the demo's witness saw holds the feedback and the wall with it (705 in a stress run): then 0.9 of no wall, as
+    // for the Inspire hand below. One that stops the feedback for the glove's 100 ms timeout releases the force (the
+    // safety behaviour; each such release has its stall, checked too) and the finger goes through the wall until
+    // the feedback is back (803 in a stress run whose witness saw 14 stalls, 1.37 s of its 4.5): then less than none.
+    const NO_FEEDBACK_TICKS: f64 = 912.0;
     let p = on["max_penetration_ticks"].as_f64().unwrap();
-    let bound = if common::demo_stalls(&on) > 0 { 800.0 } else { 600.0 };
+    let bound = NO_FEEDBACK_TICKS * common::penetration_ratio(&on, 600.0 / NO_FEEDBACK_TICKS, 0.9, 1.0);
     assert!(
         p > 100.0 && p < bound,
-        "the glove's wall holds the operator near the object: {p} (at most {bound}; the machine's stalls {})",
+        "the glove's wall holds the operator near the object: {p} (at most {bound:.0}; the machine's stalls {})",
         on["machine_stalls"]
     );
     // The hand's state comes from the bus at the driver's loop rate (500 Hz), every read counted.

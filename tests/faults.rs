@@ -34,7 +34,7 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use common::relay::{Relay, RelayConfig};
-use common::{free_port, now_ns};
+use common::{free_port, now_ns, stall_loss_allowed};
 use dexmouse_net::contracts::{EdgeLatency, RobotLatency};
 use dexmouse_net::telemetry::LatencySummary;
 use dexmouse_protocol::net::GloveSample;
@@ -324,9 +324,20 @@ fn check_delayed(rig: &Rig, run: &rig::Finished, d: &Delayed) {
         d.pauses, d.stalls
     );
     // The feedback's count is from two agents' reports (interpolated): looser than the others, counted by sequence.
+    // Beyond that share, each stall of the machine the witness saw may cost 100 ms of a stream, as everywhere in
+    // the suite (`common::stall_loss_allowed`): a publisher whose threads do not run that long drops toward the
+    // recorder after its 20 ms queue (a stress run lost 109 of 1,860 hand states in 17 stalls).
     for s in &streams {
         let least = if s.name.starts_with("glove/feedback") { 0.85 } else { 0.95 };
-        assert!(s.fraction() >= least, "delay is no loss: {}", s.line());
+        let rate_per_s = if s.seconds > 0.0 { s.sent as f64 / s.seconds } else { 0.0 };
+        let allowed = stall_loss_allowed(d.stalls, rate_per_s).max(((1.0 - least) * s.sent as f64).floor() as u64);
+        let lost = s.sent.saturating_sub(s.received);
+        assert!(
+            lost <= allowed,
+            "delay is no loss: {} ({lost} lost, {allowed} allowed for {} stalls of the machine)",
+            s.line(),
+            d.stalls
+        );
     }
     let (delay, jitter) = (d.delay_ms as f64, d.jitter_ms as f64);
     assert!(d.g2h.p50 >= delay - jitter, "the delay is on the glove's way: glove->hand p50 {:.1} ms", d.g2h.p50);

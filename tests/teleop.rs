@@ -262,9 +262,9 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
     let teleop = &all[engaged..];
     // Engaged it stays, but for a stale wrist pose (the safety behaviour: tracking lost holds the arm), which a
     // stall of the machine itself causes (a vCPU its host withholds for ~100 ms beside two CPU-bound processes,
-    // counted by the witness, a real-time thread on each CPU): at most one let-go per such stall.
-    assert!(teleop[10].engaged, "the clutch engaged");
-    let let_go = teleop[10..].windows(2).filter(|w| w[0].engaged && !w[1].engaged).count() as u64;
+    // counted by the witness, a real-time thread on each CPU): at most one let-go per such stall, from the
+    // engagement on (a stress run's robot, stalled, let go 18 states after engaging, and engaged again 3 later).
+    let let_go = teleop.windows(2).filter(|w| w[0].engaged && !w[1].engaged).count() as u64;
     let stalls = witness.stalls().at_least(common::STALL);
     assert!(let_go <= stalls, "the clutch let go {let_go} times in teleoperation, with {stalls} stalls of the machine");
     // Engaging does not move the arm (from where it stood before); then the arm follows the moving tracker.

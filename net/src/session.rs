@@ -196,9 +196,15 @@ pub const ZENOH_RUNTIME_AGENTS: &str = "(tx: (worker_threads: 2))";
 /// endpoints before starting them. It is below the system's ephemeral range (`ip_local_port_range`, 32768 and up by
 /// default), so no listener on port 0 (Zenoh's default peers listen so) can be handed it between the pick and the
 /// bind: a port picked by binding port 0 could be, and the agent then fails with "address already in use".
+/// A process is never handed the same port twice: a launcher picks all its agents' ports before any of them binds,
+/// and two picks that met (a stress run's demo gave its own session and the edge the same port) would fail the
+/// second agent.
 pub fn free_local_port() -> std::io::Result<u16> {
     use std::sync::atomic::{AtomicU64, Ordering};
     static CALLS: AtomicU64 = AtomicU64::new(0);
+    static HANDED_OUT: std::sync::Mutex<std::collections::BTreeSet<u16>> =
+        std::sync::Mutex::new(std::collections::BTreeSet::new());
+    let mut handed_out = HANDED_OUT.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
     let low = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
         .ok()
         .and_then(|s| s.split_whitespace().next()?.parse::<u16>().ok())
@@ -211,7 +217,8 @@ pub fn free_local_port() -> std::io::Result<u16> {
         ^ CALLS.fetch_add(1, Ordering::Relaxed).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     for k in 0..span {
         let port = (first + (seed.wrapping_add(k.wrapping_mul(7919)) % span)) as u16;
-        if bindable_without_reuse(port) {
+        if !handed_out.contains(&port) && bindable_without_reuse(port) {
+            handed_out.insert(port);
             return Ok(port);
         }
     }
@@ -289,7 +296,7 @@ mod tests {
     }
 
     #[test]
-    fn a_free_local_port_is_below_the_ephemeral_range_and_bindable() {
+    fn a_free_local_port_is_below_the_ephemeral_range_bindable_and_never_handed_out_twice() {
         let low: u16 = std::fs::read_to_string("/proc/sys/net/ipv4/ip_local_port_range")
             .ok()
             .and_then(|s| s.split_whitespace().next()?.parse().ok())
@@ -299,10 +306,12 @@ mod tests {
             assert!((10_000..low.max(12_000)).contains(&p), "{p}");
             std::net::TcpListener::bind(("127.0.0.1", p)).unwrap();
         }
-        let mut unique = ports.clone();
+        // 2,000 random picks of ~22,000 ports would meet about 90 times; handed out once each, they never do.
+        let mut unique: Vec<u16> = (0..2000).map(|_| free_local_port().unwrap()).chain(ports).collect();
+        let picked = unique.len();
         unique.sort_unstable();
         unique.dedup();
-        assert!(unique.len() >= 18, "spread, not one port again and again: {ports:?}");
+        assert_eq!(unique.len(), picked, "never the same port twice in one process");
     }
 
     #[test]
