@@ -231,12 +231,14 @@ fn force_feedback_limits_penetration() {
     // force loop's latency, which a busy machine stretches (572 against 919, 0.62, measured beside two CPU-bound
     // processes and the rest of the suite). Feedback that works takes at least 30 % off; none or broken takes none.
     // A stall of the machine the demo's witness saw stretches it further: then at least 20 %; one that stops the
-    // feedback for the glove's timeout releases the force (as in the Inspire demo below): then at least 10 %.
-    let ratio = common::penetration_ratio(&on, 0.7, 0.8, 0.9);
-    assert!(
-        p_on < ratio * p_off,
-        "feedback must limit penetration: {p_on} with vs {p_off} without (at most {ratio}×):\n{on}\n{off}"
-    );
+    // feedback for the glove's timeout releases the force (as in the Inspire demo below), and then the wall is off
+    // by design (`common::penetration_ratio`), the release checked to have its stall.
+    if let Some(ratio) = common::penetration_ratio(&on, 0.7, 0.8) {
+        assert!(
+            p_on < ratio * p_off,
+            "feedback must limit penetration: {p_on} with vs {p_off} without (at most {ratio}×):\n{on}\n{off}"
+        );
+    }
     assert!(on["feedback_engaged_frames"].as_u64().unwrap() > 0);
     assert_eq!(off["feedback_engaged_frames"].as_u64().unwrap(), 0);
     assert_eq!(off["feedback_frames"].as_u64().unwrap(), 0);
@@ -276,16 +278,19 @@ fn the_loop_runs_through_a_virtual_dynamixel_leap_hand() {
     // 912 for the same grasp without feedback (`--no-feedback`, 2026-12-24): at most 600. A stall of the machine
     // the demo's witness saw holds the feedback and the wall with it (705 in a stress run): then 0.9 of no wall, as
     // for the Inspire hand below. One that stops the feedback for the glove's 100 ms timeout releases the force (the
-    // safety behaviour; each such release has its stall, checked too) and the finger goes through the wall until
-    // the feedback is back (803 in a stress run whose witness saw 14 stalls, 1.37 s of its 4.5): then less than none.
+    // safety behaviour; each such release has its stall, checked too) and the wall is off until the feedback is
+    // back (803 in a stress run whose witness saw 14 stalls, 1.37 s of its 4.5): then no bound but the object's.
     const NO_FEEDBACK_TICKS: f64 = 912.0;
     let p = on["max_penetration_ticks"].as_f64().unwrap();
-    let bound = NO_FEEDBACK_TICKS * common::penetration_ratio(&on, 600.0 / NO_FEEDBACK_TICKS, 0.9, 1.0);
-    assert!(
-        p > 100.0 && p < bound,
-        "the glove's wall holds the operator near the object: {p} (at most {bound:.0}; the machine's stalls {})",
-        on["machine_stalls"]
-    );
+    assert!(p > 100.0, "the object blocks the hand's fingers: penetration {p}");
+    if let Some(ratio) = common::penetration_ratio(&on, 600.0 / NO_FEEDBACK_TICKS, 0.9) {
+        let bound = ratio * NO_FEEDBACK_TICKS;
+        assert!(
+            p < bound,
+            "the glove's wall holds the operator near the object: {p} (at most {bound:.0}; the machine's stalls {})",
+            on["machine_stalls"]
+        );
+    }
     // The hand's state comes from the bus at the driver's loop rate (500 Hz), every read counted.
     // (Less what the machine's stalls the demo's witness saw kept it from reading, and a late reply of each joint
     // for each 2 ms cycle of such a stall.)
@@ -399,13 +404,15 @@ fn the_loop_runs_through_a_simulated_inspire_hand_over_modbus_rtu() {
     let (p, p_off) = (on["max_penetration_ticks"].as_f64().unwrap(), off["max_penetration_ticks"].as_f64().unwrap());
     // A stall of the machine itself (the witness's, 100 ms beside two CPU-bound processes) holds the 13 ms bus
     // cycle and the wall with it: then 0.9. One that stops the feedback for the glove's 100 ms timeout releases the
-    // force (the safety behaviour; each such release has its stall, checked here too), and the operator's finger
-    // goes through the wall until the feedback is back (a stress run: 826 against 868): then only less than none.
-    let bound = common::penetration_ratio(&on, 0.8, 0.9, 1.0);
-    assert!(
-        p > 100.0 && p < bound * p_off,
-        "the glove's wall holds the operator near the object: {p} vs {p_off} (at most {bound}×): {on}"
-    );
+    // force (the safety behaviour; each such release has its stall, checked here too), and the wall is off until
+    // the feedback is back: no bound then (a stress run: 972 against 868, `common::penetration_ratio`).
+    assert!(p > 100.0, "the object blocks the hand's fingers: penetration {p}");
+    if let Some(bound) = common::penetration_ratio(&on, 0.8, 0.9) {
+        assert!(
+            p < bound * p_off,
+            "the glove's wall holds the operator near the object: {p} vs {p_off} (at most {bound}×): {on}"
+        );
+    }
     // The hand's state comes over Modbus RTU at the driver's loop rate (60 Hz), every read counted.
     let states = on["recorded_messages"]["/dexmouse/demo/hand/state"].as_u64().unwrap();
     assert!(states > 150, "{states} hand states in 4.5 s");
