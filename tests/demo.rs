@@ -279,7 +279,7 @@ fn the_loop_runs_through_a_virtual_dynamixel_leap_hand() {
     // the demo's witness saw holds the feedback and the wall with it (705 in a stress run): then 0.9 of no wall, as
     // for the Inspire hand below. One that stops the feedback for the glove's 100 ms timeout releases the force (the
     // safety behaviour; each such release has its stall, checked too) and the wall is off until the feedback is
-    // back (803 in a stress run whose witness saw 14 stalls, 1.37 s of its 4.5): then no bound but the object's.
+    // back (803 in a stress run whose witness saw 14 stalls, 1.37 s of its 4.5): then no bound on the wall.
     const NO_FEEDBACK_TICKS: f64 = 912.0;
     let p = on["max_penetration_ticks"].as_f64().unwrap();
     assert!(p > 100.0, "the object blocks the hand's fingers: penetration {p}");

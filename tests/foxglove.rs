@@ -198,12 +198,14 @@ fn a_foxglove_client_gets_the_recordings_channels_and_bytes_and_its_service_call
     // The robot's and the recorder's channels are made while the client is connected: each is advertised to it
     // and subscribed by it at once (the SDK's advertisement race, third_party/foxglove/README.md).
     rig.start_robot_and_recorder(dir.path(), RIG);
-    // ... and the hand's joints named as the robot names them (its `hand/info`), as in the files.
+    // ... and the hand's joints named as the robot names them (its `hand/info`), here and in the files (the
+    // recorder's status says when it has the names: on a busy machine it may get them after the console does).
     let live = client.wait_report("the glove, the hand (its joints named) and every agent's health, decoded", |r| {
         let first_joint = r["last"][format!("/dexmouse/{RIG}/hand/command")]["name"][0].as_str().unwrap_or("joint_0");
         decoded(r, "glove/joints") > 50
             && decoded(r, "hand/state") > 10
             && first_joint != "joint_0"
+            && r["last"][format!("/dexmouse/{RIG}/recorder/status")]["hand"].is_string()
             && ["edge", "robot", "recorder"].iter().all(|a| decoded(r, &format!("health/{a}")) > 0)
     });
     let services: BTreeSet<&str> = live["services"].as_array().unwrap().iter().filter_map(Value::as_str).collect();

@@ -263,7 +263,8 @@ fn modes_switch_live_while_the_glove_moves_without_jumps() {
     // Engaged it stays, but for a stale wrist pose (the safety behaviour: tracking lost holds the arm), which a
     // stall of the machine itself causes (a vCPU its host withholds for ~100 ms beside two CPU-bound processes,
     // counted by the witness, a real-time thread on each CPU): at most one let-go per such stall, from the
-    // engagement on (a stress run's robot, stalled, let go 18 states after engaging, and engaged again 3 later).
+    // engagement on (in a stress run the robot let go 183 ms after engaging, for a stale pose, and engaged 29 ms
+    // later).
     let let_go = teleop.windows(2).filter(|w| w[0].engaged && !w[1].engaged).count() as u64;
     let stalls = witness.stalls().at_least(common::STALL);
     assert!(let_go <= stalls, "the clutch let go {let_go} times in teleoperation, with {stalls} stalls of the machine");

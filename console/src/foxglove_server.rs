@@ -22,7 +22,7 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use dexmouse_net::clock::{ClockEstimate, probe_all, query_all};
+use dexmouse_net::clock::{ClockEstimate, GrowingTimeout, probe_all, query_all};
 use dexmouse_net::contracts::HandInfo;
 use dexmouse_net::zenoh::Wait;
 use dexmouse_net::{NetError, RigKeys, Shutdown, unix_now_ns};
@@ -371,8 +371,8 @@ fn bridge_loop(mut bridge: Bridge, rx: &Receiver<Input>, stop: &Shutdown) {
 }
 
 /// Every [`PROBE_EVERY`]: the agents' clocks (for `recorder/clock`); and the hand's joint names every
-/// [`dexmouse_recorder::HAND_INFO_RETRY`] until the robot answers, as the recorder asks, so the hand's JointStates
-/// are named as in the files from the robot's first answer on.
+/// [`dexmouse_recorder::HAND_INFO_RETRY`] until the robot answers, each question waiting longer than the one before,
+/// as the recorder asks, so the hand's JointStates are named as in the files from the robot's first answer on.
 fn probe_loop(
     session: &dexmouse_net::Session,
     keys: &RigKeys,
@@ -381,9 +381,11 @@ fn probe_loop(
     stop: &Shutdown,
 ) {
     let (mut have_names, mut next_clocks) = (false, Instant::now());
+    let mut hand_timeout =
+        GrowingTimeout::new(dexmouse_recorder::HAND_INFO_TIMEOUT, dexmouse_recorder::HAND_INFO_TIMEOUT_MAX);
     loop {
         if !have_names {
-            let info = query_all(session, &keys.hand_info(), Duration::from_millis(200)).unwrap_or_default();
+            let info = query_all(session, &keys.hand_info(), hand_timeout.next_timeout()).unwrap_or_default();
             if let Some(info) = info.first().and_then(|(_, b)| serde_json::from_slice::<HandInfo>(b).ok()) {
                 // Asked again if the bridge's queue was full: the names must not be lost with a sample.
                 have_names = hand_over(tx, counters, Input::HandNames(info.joint_names));

@@ -216,6 +216,7 @@ fn feedback_versions_clocks_and_the_recorders_status_are_shown() {
         failures: 0,
         last: None,
         default_task: "pick".into(),
+        hand: Some("blue-robin".into()),
     };
     m.on_recorder_status(ms(95), status.clone());
     let s = m.snapshot(ms(100));

@@ -145,6 +145,31 @@ pub fn probe_all(
     Ok(best)
 }
 
+/// The timeouts of a question asked again until it is answered (the hand's `hand/info`): each unanswered attempt
+/// waits twice as long as the one before, from `first` up to `max`. A fixed timeout drops every answer that comes
+/// later than it and asks anew: on a busy machine whose answers all took longer (a stress run's recorder asked for
+/// the hand's names every 250 ms for a whole episode, each answer came just after its 200 ms, and the episode's
+/// hand joints were recorded unnamed) it is never answered.
+#[derive(Debug, Clone)]
+pub struct GrowingTimeout {
+    next: Duration,
+    max: Duration,
+}
+
+impl GrowingTimeout {
+    /// Timeouts from `first`, doubling, up to `max`.
+    pub fn new(first: Duration, max: Duration) -> Self {
+        Self { next: first.min(max), max }
+    }
+
+    /// The timeout for this attempt; the next one waits twice as long (at most `max`).
+    pub fn next_timeout(&mut self) -> Duration {
+        let t = self.next;
+        self.next = (t * 2).min(self.max);
+        t
+    }
+}
+
 /// Answers queries on `key` with fixed bytes (an agent's configuration, a hand's description) while it lives.
 pub struct StaticReply {
     _queryable: zenoh::query::Queryable<()>,
@@ -280,6 +305,15 @@ pub fn ask<T: serde::de::DeserializeOwned>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_question_asked_again_waits_longer_each_time_up_to_the_most() {
+        let mut t = GrowingTimeout::new(Duration::from_millis(200), Duration::from_millis(1500));
+        let ms: Vec<u128> = (0..6).map(|_| t.next_timeout().as_millis()).collect();
+        assert_eq!(ms, [200, 400, 800, 1500, 1500, 1500]);
+        let mut small = GrowingTimeout::new(Duration::from_secs(5), Duration::from_secs(1));
+        assert_eq!(small.next_timeout(), Duration::from_secs(1), "never longer than the most");
+    }
 
     #[test]
     fn offset_and_round_trip_from_four_timestamps() {

@@ -28,6 +28,10 @@ pub struct RecorderStatus {
     pub last: Option<FinishedEpisode>,
     /// The task the next episode gets unless its start names one.
     pub default_task: String,
+    /// The robot's hand profile whose joint names the hand's JointStates are recorded with; `None` until the robot
+    /// answered the recorder's `hand/info` (until then they are named `joint_0`, `joint_1`, …).
+    #[serde(default)]
+    pub hand: Option<String>,
 }
 
 /// The episode being recorded.
@@ -71,6 +75,7 @@ impl RecorderStatus {
                 (s.episodes, s.successes, s.failures),
                 s.last.clone(),
                 s.default_task.clone(),
+                s.hand.clone(),
             )
         };
         steady(self) != steady(other)
@@ -117,6 +122,7 @@ mod tests {
             failures: 0,
             last: Some(FinishedEpisode { episode: 2, task: "pick".into(), duration_s: 4.0, outcome: None }),
             default_task: "pick".into(),
+            hand: Some("blue-robin".into()),
         }
     }
 
@@ -139,6 +145,12 @@ mod tests {
         b.current.as_mut().unwrap().outcome = Some(Outcome::Success);
         assert!(b.changed_from(&a));
         assert!(idle().changed_from(&a), "stopped");
+        let unnamed = RecorderStatus { hand: None, ..idle() };
+        assert!(idle().changed_from(&unnamed), "the hand's names arrived");
+        let old: RecorderStatus =
+            serde_json::from_str(&serde_json::to_string(&idle()).unwrap().replace(r#","hand":"blue-robin""#, ""))
+                .unwrap();
+        assert_eq!(old.hand, None, "a status from before the field reads");
     }
 
     #[test]

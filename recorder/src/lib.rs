@@ -43,7 +43,7 @@ use std::sync::mpsc::{TrySendError, channel, sync_channel};
 use std::time::{Duration, Instant};
 
 use dexmouse_net::AgentScaffold;
-use dexmouse_net::clock::{probe_all, query_all};
+use dexmouse_net::clock::{GrowingTimeout, probe_all, query_all};
 use dexmouse_net::contracts::{RecorderCounters, RecorderDescription};
 use dexmouse_net::telemetry::AgentStats;
 use dexmouse_net::zenoh::Wait;
@@ -57,6 +57,13 @@ pub const AGENT: &str = dexmouse_net::keys::agents::RECORDER;
 
 /// How often the recorder asks the robot for the hand's joint names (`hand/info`) until it answers.
 pub const HAND_INFO_RETRY: Duration = Duration::from_millis(250);
+
+/// How long the first question for the hand's joint names waits for the robot's answer; each unanswered one waits
+/// twice as long as the one before, up to [`HAND_INFO_TIMEOUT_MAX`] (`dexmouse_net::clock::GrowingTimeout`).
+pub const HAND_INFO_TIMEOUT: Duration = Duration::from_millis(200);
+
+/// The longest the question for the hand's joint names waits for an answer.
+pub const HAND_INFO_TIMEOUT_MAX: Duration = Duration::from_millis(3200);
 
 /// How the recorder runs.
 #[derive(Debug, Clone)]
@@ -173,6 +180,7 @@ pub fn run(
             // The hand's joint names are asked for every HAND_INFO_RETRY until the robot answers (they name the
             // hand's JointStates from the first one), the clocks every `interval`.
             let (mut have_names, mut next_clocks) = (false, Instant::now());
+            let mut hand_timeout = GrowingTimeout::new(HAND_INFO_TIMEOUT, HAND_INFO_TIMEOUT_MAX);
             loop {
                 if Instant::now() >= next_clocks {
                     next_clocks = Instant::now() + interval;
@@ -184,7 +192,7 @@ pub fn run(
                     }
                 }
                 if !have_names {
-                    let info = query_all(&session, &keys.hand_info(), Duration::from_millis(200)).unwrap_or_default();
+                    let info = query_all(&session, &keys.hand_info(), hand_timeout.next_timeout()).unwrap_or_default();
                     if let Some((profile, names)) = info.first().and_then(|(_, b)| hand_info(b)) {
                         have_names = probe_tx.send(Probe::Hand { profile, names }).is_ok();
                     }

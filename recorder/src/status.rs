@@ -96,6 +96,7 @@ impl Recorder<'_> {
                 outcome: e.outcome,
             }),
             default_task: self.config.task.clone(),
+            hand: self.hand_profile.clone(),
         }
     }
 }
@@ -122,6 +123,7 @@ mod tests {
             failures: 0,
             last: None,
             default_task: "t".into(),
+            hand: None,
         }
     }
 
