@@ -210,6 +210,9 @@ pub struct Bus<P: Port> {
 }
 
 /// Status bytes of a reply with `data` bytes: header 4, id, len 2, inst, err, data, crc 2.
+/// How long the last read after a reply's deadline waits: not at all, in effect (a poll of the port's buffer).
+const LAST_LOOK: Duration = Duration::from_micros(1);
+
 const fn status_len(data: usize) -> usize {
     11 + data
 }
@@ -253,7 +256,11 @@ impl<P: Port> Bus<P> {
     }
 
     /// Waits until `deadline` for the next status packet; copies its params after the error byte into `data`.
+    /// Once the deadline has passed, the port is read once more without waiting before the reply is called lost:
+    /// a thread that did not run until after the deadline (a busy machine) finds the reply that arrived meanwhile
+    /// in the port's buffer (a stress run's unit test lost a servo's reply so, with 1.6 ms to wait).
     fn receive(&mut self, expect: u8, deadline: Instant, data: &mut [u8]) -> Result<(u8, u8, usize), BusError> {
+        let mut looked_after_deadline = false;
         loop {
             if let Some(r) = self.decoder.poll() {
                 match r {
@@ -268,7 +275,12 @@ impl<P: Port> Bus<P> {
                 }
             }
             let now = Instant::now();
-            if now >= deadline {
+            let wait = if now < deadline {
+                deadline - now
+            } else if !looked_after_deadline {
+                looked_after_deadline = true;
+                LAST_LOOK
+            } else {
                 if let Some(Ok(p)) = self.decoder.poll_or_skip()
                     && let Some((err, params)) = p.status()
                 {
@@ -277,8 +289,8 @@ impl<P: Port> Bus<P> {
                     return Ok((p.id, err, params.len()));
                 }
                 return Err(BusError::Timeout { id: expect, waited: Duration::ZERO });
-            }
-            self.port.set_read_timeout(deadline - now)?;
+            };
+            self.port.set_read_timeout(wait)?;
             match self.port.read(&mut self.rx) {
                 Ok(n) => {
                     let mut rest = &self.rx[..n];

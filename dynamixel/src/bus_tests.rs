@@ -35,6 +35,52 @@ fn timeouts_follow_the_baud_rate_and_the_packet_sizes() {
     assert!(t.fast_read_timeout(30, 16, 232) + t.wire(14 + 16 * 5) < Duration::from_millis(2));
 }
 
+/// A port whose first read after each request finds nothing and returns only after the reply's deadline (as when
+/// the reading thread does not run for that long: a busy machine), the reply already in its buffer.
+struct LateReader {
+    inner: MemoryPort,
+    stall: Duration,
+    stalled: bool,
+}
+
+impl Read for LateReader {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        if !self.stalled {
+            self.stalled = true;
+            std::thread::sleep(self.stall);
+            return Err(io::ErrorKind::TimedOut.into());
+        }
+        self.inner.read(buf)
+    }
+}
+
+impl Write for LateReader {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        self.stalled = false;
+        self.inner.write(buf)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+impl Port for LateReader {
+    fn set_read_timeout(&mut self, timeout: Duration) -> io::Result<()> {
+        self.inner.set_read_timeout(timeout)
+    }
+}
+
+#[test]
+fn a_reply_waiting_in_the_port_after_its_deadline_is_taken_not_lost() {
+    let servo = VirtualServo::new(&XL330_M077, 1);
+    let port = MemoryPort::new(VirtualBus::new(vec![servo], 57_600));
+    let timing = BusTiming::new(57_600);
+    let stall = timing.timeout(10, 1, 14) * 3;
+    let mut b = Bus::new(LateReader { inner: port, stall, stalled: false }, timing);
+    assert_eq!(b.ping(1).unwrap().model_number, 1190, "the reply was in the buffer when the deadline passed");
+    assert_eq!(b.read_item(1, &items::PRESENT_POSITION).unwrap(), 2048);
+}
+
 #[test]
 fn ping_read_write_and_named_items() {
     let mut b = bus(&[1, 2]);
