@@ -230,12 +230,12 @@ fn force_feedback_limits_penetration() {
     // Idle, feedback stops the finger at 421 ticks against 919 without (0.46); how soon it stops depends on the
     // force loop's latency, which a busy machine stretches (572 against 919, 0.62, measured beside two CPU-bound
     // processes and the rest of the suite). Feedback that works takes at least 30 % off; none or broken takes none.
-    // With a stall of the machine the demo's witness saw, no bound (`common::penetration_ratio`: the simulated
+    // With a stall of the machine the demo's witness saw, no bound (`common::wall_is_bounded`: the simulated
     // glove's firmware stalls with the machine; each release of the force is checked to have its stall).
-    if let Some(ratio) = common::penetration_ratio(&on, 0.7) {
+    if common::wall_is_bounded(&on) {
         assert!(
-            p_on < ratio * p_off,
-            "feedback must limit penetration: {p_on} with vs {p_off} without (at most {ratio}×):\n{on}\n{off}"
+            p_on < 0.7 * p_off,
+            "feedback must limit penetration: {p_on} with vs {p_off} without (at most 0.7×):\n{on}\n{off}"
         );
     }
     assert!(on["feedback_engaged_frames"].as_u64().unwrap() > 0);
@@ -275,17 +275,11 @@ fn the_loop_runs_through_a_virtual_dynamixel_leap_hand() {
     assert!(on["feedback_engaged_frames"].as_u64().unwrap() > 20, "the servos' walls produce feedback: {on}");
     // The glove's wall holds the operator's finger near the object: 414 ticks past it on a quiet machine, against
     // 912 for the same grasp without feedback (`--no-feedback`, 2026-12-24): at most 600. With a stall of the
-    // machine the demo's witness saw, no bound (`common::penetration_ratio`; stress runs: 705, 803 and 874).
-    const NO_FEEDBACK_TICKS: f64 = 912.0;
+    // machine the demo's witness saw, no bound (`common::wall_is_bounded`; stress runs: 705, 803 and 874).
     let p = on["max_penetration_ticks"].as_f64().unwrap();
     assert!(p > 100.0, "the object blocks the hand's fingers: penetration {p}");
-    if let Some(ratio) = common::penetration_ratio(&on, 600.0 / NO_FEEDBACK_TICKS) {
-        let bound = ratio * NO_FEEDBACK_TICKS;
-        assert!(
-            p < bound,
-            "the glove's wall holds the operator near the object: {p} (at most {bound:.0}; the machine's stalls {})",
-            on["machine_stalls"]
-        );
+    if common::wall_is_bounded(&on) {
+        assert!(p < 600.0, "the glove's wall holds the operator near the object: {p} (at most 600)");
     }
     // The hand's state comes from the bus at the driver's loop rate (500 Hz), every read counted.
     // (Less what the machine's stalls the demo's witness saw kept it from reading, and a late reply of each joint
@@ -399,13 +393,13 @@ fn the_loop_runs_through_a_simulated_inspire_hand_over_modbus_rtu() {
     );
     let (p, p_off) = (on["max_penetration_ticks"].as_f64().unwrap(), off["max_penetration_ticks"].as_f64().unwrap());
     // With a stall of the machine the demo's witness saw (100 ms beside two CPU-bound processes), no bound
-    // (`common::penetration_ratio`: the simulated glove's firmware stalls with the machine; a stress run: 972
+    // (`common::wall_is_bounded`: the simulated glove's firmware stalls with the machine; a stress run: 972
     // against 868); each release of the force is checked to have its stall.
     assert!(p > 100.0, "the object blocks the hand's fingers: penetration {p}");
-    if let Some(bound) = common::penetration_ratio(&on, 0.8) {
+    if common::wall_is_bounded(&on) {
         assert!(
-            p < bound * p_off,
-            "the glove's wall holds the operator near the object: {p} vs {p_off} (at most {bound}×): {on}"
+            p < 0.8 * p_off,
+            "the glove's wall holds the operator near the object: {p} vs {p_off} (at most 0.8×): {on}"
         );
     }
     // The hand's state comes over Modbus RTU at the driver's loop rate (60 Hz), every read counted.

@@ -209,10 +209,10 @@ pub struct Bus<P: Port> {
     wire_free_at: Instant,
 }
 
-/// Status bytes of a reply with `data` bytes: header 4, id, len 2, inst, err, data, crc 2.
 /// How long the last read after a reply's deadline waits: not at all, in effect (a poll of the port's buffer).
 const LAST_LOOK: Duration = Duration::from_micros(1);
 
+/// Status bytes of a reply with `data` bytes: header 4, id, len 2, inst, err, data, crc 2.
 const fn status_len(data: usize) -> usize {
     11 + data
 }

@@ -272,20 +272,19 @@ pub fn longest_stall_ms(stalls: &dexmouse_rt::stalls::Stalls) -> f64 {
     if stalls.at_least(STALL) > 0 { stalls.longest.as_secs_f64() * 1e3 } else { 0.0 }
 }
 
-/// The share of the same grasp's penetration without feedback under which the glove's wall must hold the
-/// operator's finger in the demo whose summary is `on`: `quiet` without a stall its witness saw; none (`None`) with
-/// one. The simulated glove's firmware runs on this machine and stops when it stalls, which the real glove's own
+/// Whether the demo whose summary is `on` holds the glove's wall to a bound: only if its witness saw no stall of the
+/// machine. The simulated glove's firmware runs on this machine and stops when it stalls, which the real glove's own
 /// microcontroller does not, while the simulated operator's scripted finger moves on by the time that passed: after
 /// a stall it has moved unopposed, and after one that stopped the feedback for the glove's 100 ms timeout the force
 /// is released (the safety behaviour) and the wall is off until the feedback is back. What is measured then is the
 /// script against a stalled wall, which reached 874 of the 912 ticks without feedback (LEAP, 9 stalls, 0.88 s of a
 /// 4.5 s run, no release) and 972 against 868 (Inspire, 7 releases in 10 stalls) in stress runs. Asserts that each
 /// release while the glove streamed had its stall.
-pub fn penetration_ratio(on: &serde_json::Value, quiet: f64) -> Option<f64> {
+pub fn wall_is_bounded(on: &serde_json::Value) -> bool {
     let stalls = demo_stalls(on);
     let releases = on["feedback_releases_while_streaming"].as_u64().expect("the demo's summary reports its releases");
     assert!(releases <= stalls, "releases while the glove streamed without as many stalls of the machine: {on}");
-    (stalls == 0).then_some(quiet)
+    stalls == 0
 }
 
 /// What `stalls` stalls of 50 ms or more may lose of a stream of `samples_per_s`: 100 ms of it each.
