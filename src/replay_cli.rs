@@ -5,6 +5,12 @@
 //! every command passes its safety limits; the arm follows its commands from where it is within its velocity and
 //! acceleration limits; the glove renders no force), sends the commands, and switches the robot to hold at the
 //! end, on Ctrl-C, or on any error. A robot that stops hearing commands holds by itself after its stale time.
+//!
+//! The arm ends where the recording's arm ended: its follower is velocity-limited, so an arm that fell behind (a
+//! replay faster than the arm can move, or commands that came late and all at once) would stop short when the
+//! last target went stale. After the last command the replay sends the last arm target again, as a target to
+//! hold (no velocity), until the arm's command is within [`ARM_SETTLED_RAD`] of it or [`ARM_SETTLE_TIMEOUT`]
+//! passed, and says which.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -14,7 +20,16 @@ use clap::Args;
 use dexmouse_net::contracts::HandInfo;
 use dexmouse_net::zenoh::Wait;
 use dexmouse_net::{Qos, Shutdown, TypedPublisher, ZenohArgs, subscribe, unix_now_ns};
-use dexmouse_protocol::net::{HandCommand, Mode, ReplayCommand};
+use dexmouse_protocol::net::{ArmState, HandCommand, Mode, ReplayCommand};
+
+/// How close (every joint) the arm's command must come to the recording's last arm target before the replay holds.
+pub const ARM_SETTLED_RAD: f64 = 1e-3;
+/// How long the replay waits for the arm to reach the recording's last arm target.
+pub const ARM_SETTLE_TIMEOUT: Duration = Duration::from_secs(10);
+/// How often the last arm target is sent again while the arm comes to it (well within the robot's stale time).
+const ARM_SETTLE_RESEND: Duration = Duration::from_millis(20);
+/// With no arm state within this time after the last command the robot has no arm: nothing to wait for.
+const ARM_STATE_WAIT: Duration = Duration::from_secs(1);
 
 /// Flags of `replay`.
 #[derive(Args)]
@@ -101,6 +116,14 @@ pub fn replay(args: ReplayArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
                 }
             })?
         };
+        // The arm's newest command, to know when it reached the recording's last arm target.
+        let arm_commanded = std::sync::Arc::new(std::sync::Mutex::new(None::<Vec<f64>>));
+        let (_arm_sub, _) = {
+            let arm_commanded = arm_commanded.clone();
+            subscribe::<ArmState, _>(&session, &keys.arm_state(), move |rx| {
+                *arm_commanded.lock().unwrap_or_else(|p| p.into_inner()) = Some(rx.msg.commanded_rad);
+            })?
+        };
         let reply = dexmouse_robot::mode::request(&session, &keys, Some(Mode::Replay), Duration::from_secs(10))?;
         eprintln!(
             "replay: robot of rig {:?} in replay mode (was {}); {} commands over {:.1} s",
@@ -120,10 +143,12 @@ pub fn replay(args: ReplayArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         }
         let start = Instant::now();
         let t0 = order[0].0;
+        let mut interrupted = false;
         for &(t, is_arm, k) in &order {
             let due = start + Duration::from_secs_f64((t - t0) as f64 / 1e9 / args.speed);
             if shutdown.sleep(due.saturating_duration_since(Instant::now())) {
                 eprintln!("replay: interrupted");
+                interrupted = true;
                 break;
             }
             let (targets_rad, arm_targets_rad) = if is_arm {
@@ -141,6 +166,10 @@ pub fn replay(args: ReplayArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
                 echo.lock().unwrap_or_else(|p| p.into_inner()).1.push((t, msg.targets_rad.clone()));
             }
             publisher.put(&msg)?;
+        }
+        if let (Some(&last_ns), Some(last), false) = (arm.times_ns.last(), arm.values.last(), interrupted) {
+            let settled = settle_arm(&mut publisher, &arm_commanded, last_ns, last, shutdown)?;
+            eprintln!("replay: {settled}");
         }
         // The robot's last echoes arrive within its control latency; wait for them, briefly.
         let sent = echo.lock().unwrap_or_else(|p| p.into_inner()).1.len() as u64;
@@ -166,4 +195,92 @@ pub fn replay(args: ReplayArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         Err(e) => eprintln!("replay: could not switch the robot to hold ({e}); it holds by itself without commands"),
     }
     result
+}
+
+/// What became of the arm after the replay's last command.
+enum Settled {
+    /// Its command reached the recording's last arm target, this long after the last command.
+    Reached(Duration),
+    /// It did not within [`ARM_SETTLE_TIMEOUT`]; the largest joint's distance left, rad.
+    Short(f64),
+    /// No arm state of the recording's joints came: the robot has no such arm (its arm commands were ignored).
+    NoArm,
+    /// Ctrl-C.
+    Interrupted,
+}
+
+impl std::fmt::Display for Settled {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Reached(d) => {
+                write!(f, "the arm reached the recording's last position {} ms after the last command", d.as_millis())
+            }
+            Self::Short(rad) => write!(
+                f,
+                "the arm did not reach the recording's last position within {} s ({rad:.4} rad short)",
+                ARM_SETTLE_TIMEOUT.as_secs()
+            ),
+            Self::NoArm => {
+                f.write_str("no arm state for the recording's joints from the robot: its arm commands were ignored")
+            }
+            Self::Interrupted => f.write_str("interrupted while the arm came to the recording's last position"),
+        }
+    }
+}
+
+/// The largest joint's distance from `commanded` to `target`, rad (infinite if they differ in length).
+fn distance_rad(commanded: &[f64], target: &[f64]) -> f64 {
+    if commanded.len() != target.len() {
+        return f64::INFINITY;
+    }
+    commanded.iter().zip(target).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)
+}
+
+/// Sends the recording's last arm target again (recorded at `recorded_ns`: the robot holds it, with no velocity)
+/// until the arm's command is within [`ARM_SETTLED_RAD`] of it.
+fn settle_arm(
+    publisher: &mut TypedPublisher<ReplayCommand>,
+    commanded: &std::sync::Mutex<Option<Vec<f64>>>,
+    recorded_ns: u64,
+    target: &[f64],
+    shutdown: &Shutdown,
+) -> anyhow::Result<Settled> {
+    let start = Instant::now();
+    let mut distance = f64::INFINITY;
+    loop {
+        if let Some(c) = commanded.lock().unwrap_or_else(|p| p.into_inner()).as_deref() {
+            distance = distance_rad(c, target);
+        }
+        if distance <= ARM_SETTLED_RAD {
+            return Ok(Settled::Reached(start.elapsed()));
+        }
+        if distance.is_infinite() && start.elapsed() >= ARM_STATE_WAIT {
+            return Ok(Settled::NoArm);
+        }
+        if start.elapsed() >= ARM_SETTLE_TIMEOUT {
+            return Ok(Settled::Short(distance));
+        }
+        let msg = ReplayCommand {
+            header: publisher.next_header(unix_now_ns()),
+            recorded_ns,
+            targets_rad: Vec::new(),
+            arm_targets_rad: target.to_vec(),
+        };
+        publisher.put(&msg)?;
+        if shutdown.sleep(ARM_SETTLE_RESEND) {
+            return Ok(Settled::Interrupted);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_distance_is_the_farthest_joints_and_a_different_arm_is_never_there() {
+        assert_eq!(distance_rad(&[0.0, 1.0, -2.0], &[0.5, 1.0, -2.25]), 0.5);
+        assert!(distance_rad(&[0.1, 0.2], &[0.1, 0.2]) <= ARM_SETTLED_RAD);
+        assert!(distance_rad(&[0.0; 6], &[0.0; 7]).is_infinite(), "a 6-joint command never reaches a 7-joint target");
+    }
 }

@@ -47,7 +47,7 @@ fn a_demo_episode_plots_and_replays_on_a_robot() {
     let mut r = Robot::start(&dir, &format!("replay-{}", std::process::id()), &[]);
     let (session, keys, health) = (&r.session, &r.keys, &r.health);
     let commands = Watch::<HandCommand>::new(session, &keys.hand_command());
-    let text = r.replay(&episode);
+    let text = r.replay(&episode, &[]);
     assert!(text.contains("in replay mode (was attached)"), "{text}");
     // "replayed N of M hand commands".
     let words: Vec<&str> =
@@ -91,11 +91,12 @@ impl Robot {
         Self { proc, port, rig: rig.to_owned(), session, keys, health }
     }
 
-    /// Runs `dexmouse replay EPISODE` against it; its output, after asserting it succeeded.
-    fn replay(&self, episode: &std::path::Path) -> String {
+    /// Runs `dexmouse replay EPISODE [EXTRA...]` against it; its output, after asserting it succeeded.
+    fn replay(&self, episode: &std::path::Path, extra: &[&str]) -> String {
         let mut args = s(&["replay"]);
         args.push(episode.display().to_string());
         args.extend(s(&["--rig", &self.rig]));
+        args.extend(s(extra));
         args.extend(net_args(free_port(), &[self.port]));
         let o = dexmouse().args(&args).output().unwrap();
         let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
@@ -127,11 +128,19 @@ fn a_teleoperation_episode_replays_the_arm_too() {
 
     let mut r = Robot::start(&dir, &format!("replay-arm-{}", std::process::id()), &["--arm", "gen3"]);
     let states = Watch::<ArmState>::new(&r.session, &r.keys.arm_state());
-    let text = r.replay(&episode);
+    let at_last = |s: &[(u64, ArmState)]| {
+        s.last().is_some_and(|(_, st)| st.commanded_rad.iter().zip(&last).all(|(a, b)| (a - b).abs() < 2e-3))
+    };
+    let text = r.replay(&episode, &[]);
     assert!(text.contains(&format!("and {} arm commands", arm.times_ns.len())), "{text}");
     // The arm came to rest where the recording's arm last was (it starts from the arm's home, as the demo did).
-    states.wait_until(START, "the arm at the recording's last command", |s| {
-        s.last().is_some_and(|(_, st)| st.commanded_rad.iter().zip(&last).all(|(a, b)| (a - b).abs() < 2e-3))
-    });
+    assert!(text.contains("the arm reached the recording's last position"), "{text}");
+    states.wait_until(START, "the arm at the recording's last command", at_last);
+    // Again, ten times as fast as recorded (from the recording's end back to its start, then through it): more
+    // than the arm's velocity limits allow, so the arm falls behind its targets. It still ends where the
+    // recording's arm did, not short of it where the last target went stale.
+    let text = r.replay(&episode, &["--speed", "10"]);
+    assert!(text.contains("the arm reached the recording's last position"), "{text}");
+    states.wait_until(START, "the arm at the recording's last command after a fast replay", at_last);
     r.proc.stop();
 }
