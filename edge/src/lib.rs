@@ -109,7 +109,10 @@ struct EdgeIo<'a> {
 impl EdgeOutputs for EdgeIo<'_> {
     fn write(&mut self, msg: &HostMessage) -> Written {
         let Some(w) = self.writer.as_mut() else { return Written::NoPort };
-        match w.write_all(&host_frame(msg)).and_then(|()| w.flush()) {
+        // Written, not drained: a serial port's `flush` is `tcdrain`, which waits with no timeout until the adapter
+        // has sent the bytes (the frame's wire time and a USB round trip, or for ever on a port that stopped
+        // draining), and this runs in Zenoh's receive callback. The kernel sends what `write` queued at once.
+        match w.write_all(&host_frame(msg)) {
             Ok(()) => Written::Yes,
             Err(_) => Written::Failed,
         }

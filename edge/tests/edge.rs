@@ -11,10 +11,10 @@ use std::time::{Duration, Instant};
 use dexmouse_edge::port::{GloveLink, PortOpener};
 use dexmouse_edge::{EdgeConfig, EdgeError, run};
 use dexmouse_glove_sim::{SimGlove, SimGloveConfig, push_frame};
-use dexmouse_net::{RigKeys, Shutdown, ZenohArgs, subscribe};
+use dexmouse_net::{Qos, RigKeys, Shutdown, TypedPublisher, ZenohArgs, subscribe, unix_now_ns};
 use dexmouse_protocol::PROTOCOL_VERSION;
 use dexmouse_protocol::link::GloveMessage;
-use dexmouse_protocol::net::GloveSample;
+use dexmouse_protocol::net::{FeedbackCommand, GloveSample};
 
 /// Hands out one end of a socket pair; the test holds the other.
 struct SocketOpener(Option<UnixStream>);
@@ -111,4 +111,92 @@ fn corrupt_bytes_are_counted_and_the_stream_survives() {
     assert_eq!(c("seq_gaps"), 0, "no good frame was lost");
     assert_eq!(c("glove_published"), c("glove_frames"));
     assert_eq!(c("handshakes"), 1);
+}
+
+/// A port whose writes go through and whose drain fails, as a USB serial adapter's `tcdrain` can; counts the
+/// drains asked for.
+struct UndrainableWriter {
+    inner: UnixStream,
+    drains: Arc<AtomicU64>,
+}
+
+impl Write for UndrainableWriter {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.inner.write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.drains.fetch_add(1, Ordering::Relaxed);
+        Err(std::io::Error::other("the adapter did not drain"))
+    }
+}
+
+struct UndrainableOpener(Option<UnixStream>, Arc<AtomicU64>);
+
+impl PortOpener for UndrainableOpener {
+    fn open(&mut self, _path: &Path, _baud: u32) -> std::io::Result<GloveLink> {
+        let s = self.0.take().ok_or_else(|| std::io::Error::new(std::io::ErrorKind::NotFound, "unplugged"))?;
+        s.set_read_timeout(Some(Duration::from_millis(2)))?;
+        let w = UndrainableWriter { inner: s.try_clone()?, drains: self.1.clone() };
+        Ok(GloveLink { reader: Box::new(s), writer: Box::new(w) })
+    }
+}
+
+/// The edge writes the robot's feedback from Zenoh's receive callback, so it must not wait there for the port to
+/// drain (`tcdrain` has no timeout): feedback is written, never drained, and reaches the glove.
+#[test]
+fn feedback_is_written_to_the_port_without_waiting_for_it_to_drain() {
+    let (ours, mut theirs) = UnixStream::pair().unwrap();
+    theirs.set_read_timeout(Some(Duration::from_millis(1))).unwrap();
+    let stop = Shutdown::new();
+    let glove_stop = stop.clone();
+    let glove = std::thread::spawn(move || {
+        let mut glove = SimGlove::new(SimGloveConfig::default()).unwrap();
+        dexmouse_glove_sim::run(&mut glove, &mut theirs, &glove_stop)
+    });
+    // This session plays the robot: it answers each glove sample with feedback, until it has answered 100.
+    let session = session();
+    let keys = RigKeys::new("undrainable").unwrap();
+    let feedback = std::sync::Mutex::new(
+        TypedPublisher::<FeedbackCommand>::declare(&session, &keys.glove_feedback(), Qos::Control).unwrap(),
+    );
+    let answered = Arc::new(AtomicU64::new(0));
+    let counter = answered.clone();
+    let (_sub, _) = subscribe::<GloveSample, _>(&session, &keys.glove_state(), move |rx| {
+        let mut p = feedback.lock().unwrap();
+        let fb = FeedbackCommand {
+            header: p.next_header(unix_now_ns()),
+            glove_seq: rx.msg.state.seq,
+            glove_stamp_ns: rx.msg.header.stamp_ns,
+            robot_position_ticks: [Some(2048); 5],
+        };
+        if p.put(&fb).is_ok() {
+            counter.fetch_add(1, Ordering::Relaxed);
+        }
+    })
+    .unwrap();
+    let shutdown = Shutdown::new();
+    let stopper = {
+        let shutdown = shutdown.clone();
+        std::thread::spawn(move || {
+            let deadline = Instant::now() + Duration::from_secs(30);
+            while answered.load(Ordering::Relaxed) < 100 && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            shutdown.trigger();
+            answered.load(Ordering::Relaxed)
+        })
+    };
+    let drains = Arc::new(AtomicU64::new(0));
+    let stats =
+        run(config("undrainable"), &session, &mut UndrainableOpener(Some(ours), drains.clone()), &shutdown).unwrap();
+    let answered = stopper.join().unwrap();
+    stop.trigger();
+    let sim = glove.join().unwrap();
+    let c = |k: &str| stats.counters[k];
+    assert!(answered >= 100, "only {answered} glove samples answered within 30 s: {stats:?}");
+    assert_eq!(drains.load(Ordering::Relaxed), 0, "the edge waited for the port to drain");
+    assert_eq!(c("write_errors"), 0, "{stats:?}");
+    // Feedback still in flight at the stop, or older than the glove's timeout after a stall, is not written.
+    assert!(c("feedback_written") >= c("feedback_received") / 2 && c("feedback_written") >= 50, "{stats:?}");
+    assert!(sim.feedback_messages >= 50, "the glove got the feedback: {sim:?}");
 }
