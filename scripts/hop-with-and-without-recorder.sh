@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
 # The 1 kHz glove->robot hop with the recorder and without it, in interleaved runs (release, --realtime): the
 # simulated glove, the edge and the robot alone, then the same with a recorder that takes every stream. Prints
-# per run the robot's glove_to_robot and glove_to_hand and the edge's put and feedback_to_port, p50/p99 in µs.
+# per run the robot's glove_to_robot and glove_to_hand, the edge's put and feedback_to_port, and the way back (the
+# robot's feedback stamp -> the edge's callback, and -> written to the port), p50/p99 in µs. The agents get the
+# Zenoh runtime the demo gives them (two transmit workers) unless ZENOH_RUNTIME is set.
 # Usage: scripts/hop-with-and-without-recorder.sh [SECONDS]   (per run, default 10; three pairs)
 set -u
 cd "$(dirname "$0")/.."
+export ZENOH_RUNTIME="${ZENOH_RUNTIME:-(tx: (worker_threads: 2))}"
 cargo build --release --quiet
 B=$PWD/target/release/dexmouse
 secs=${1:-10}
@@ -38,8 +41,10 @@ def lat(d,k):
         if sec in d and k in d[sec]: return d[sec][k]
     return None
 g=lat(r,"glove_to_robot"); h=lat(r,"glove_to_hand"); p=lat(e,"receive_to_put"); f=lat(e,"feedback_to_port")
+b=lat(e,"robot_to_edge"); bp=lat(e,"robot_to_port")
 fmt=lambda x: f"{x['p50_us']:>5}/{x['p99_us']:>5}" if x else "  -  "
-print(f"{tag:<8} glove_to_robot {fmt(g)}  glove_to_hand {fmt(h)}  put {fmt(p)}  feedback_to_port {fmt(f)}  n={g['count'] if g else 0}")
+print(f"{tag:<8} glove_to_robot {fmt(g)}  glove_to_hand {fmt(h)}  put {fmt(p)}  feedback_to_port {fmt(f)}  "
+      f"robot_to_edge {fmt(b)}  robot_to_port {fmt(bp)}  n={g['count'] if g else 0}")
 PY
     rm -rf $W
 }

@@ -102,6 +102,7 @@ for rate in (100, 1000):
         ("edge receive -> robot callback (1 hop)", "glove_to_robot", True),
         ("robot callback -> hand command", "robot_to_hand", False),
         ("robot feedback put -> port (1 hop)", "robot_to_port", True),
+        ("  of which robot put -> edge callback", "robot_to_edge", True),
     ):
         f = f"{st['p50']:>7.0f} / {st['p99']:.0f}" if fl else ""
         print(f"{rate:>4}Hz  {name:<40}{lat[key + '_p50']:>7}{lat[key + '_p99']:>7}   {f}")

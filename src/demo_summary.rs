@@ -54,7 +54,8 @@ pub struct Summary {
     /// Latency percentiles in µs: `glove_to_hand` (edge receive → hand command written), split into
     /// `glove_to_robot` (→ the robot's receive callback) and `robot_to_hand` (callback → command written);
     /// `feedback_to_port` (edge receive → feedback written to the glove's port), of which `robot_to_port` is the
-    /// way back (the robot's stamp of the feedback → written); `force_loop` (edge receive → the glove reports the
+    /// way back (the robot's stamp of the feedback → written) and `robot_to_edge` its hop (→ the edge's receive
+    /// callback); `force_loop` (edge receive → the glove reports the
     /// force applied; includes the wait for the glove's next cycle).
     pub latency_us: BTreeMap<String, u64>,
     /// The largest penetration of an operator finger past the robot's (blocked) finger, in ticks.
@@ -195,6 +196,7 @@ pub(super) fn summary_from_stats(args: &DemoArgs, stats: &BTreeMap<&str, AgentSt
         ("force_loop", edge_l.force_loop),
         ("feedback_to_port", edge_l.feedback_to_port),
         ("robot_to_port", edge_l.robot_to_port),
+        ("robot_to_edge", edge_l.robot_to_edge),
         ("edge_receive_to_put", edge_l.receive_to_put),
     ];
     for (name, l) in sources {

@@ -175,6 +175,7 @@ pub fn run(
         subscribe::<FeedbackCommand, _>(session, &keys.glove_feedback(), move |rx| {
             let mut s = lock(&shared);
             let Shared { core, writer } = &mut *s;
+            core.robot_to_edge.record_span_ns(rx.msg.header.stamp_ns, rx.received_ns);
             core.on_feedback(start.elapsed(), &rx.msg, &mut EdgeIo { writer, to_publish: None, port: &port });
         })?
     };
@@ -282,6 +283,7 @@ pub fn run(
         force_loop: core.force_loop.summary(),
         feedback_to_port: core.to_port.summary(),
         robot_to_port: core.robot_to_port.summary(),
+        robot_to_edge: core.robot_to_edge.summary(),
         receive_to_put: to_zenoh.summary(),
     }
     .write_into(&mut stats);

@@ -212,6 +212,9 @@ pub struct EdgeCore {
     pub to_port: LatencyHistogram,
     /// The robot's stamp of a feedback message (before its put) → written to the port.
     pub robot_to_port: LatencyHistogram,
+    /// The robot's stamp of a feedback message → the edge's receive callback (the hop back alone; recorded by the
+    /// runner, which has the callback's stamp).
+    pub robot_to_edge: LatencyHistogram,
     /// Glove frame → the glove reports having applied the feedback (the full force loop).
     pub force_loop: LatencyHistogram,
     /// The same over the current health period (its p50 and p99 go into the health report).
@@ -241,6 +244,7 @@ impl EdgeCore {
             stale_logged: false,
             to_port: LatencyHistogram::default(),
             robot_to_port: LatencyHistogram::default(),
+            robot_to_edge: LatencyHistogram::default(),
             force_loop: LatencyHistogram::default(),
             force_loop_period: PeriodLatency::default(),
             counters: EdgeCounters::default(),

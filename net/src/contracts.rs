@@ -399,6 +399,8 @@ stat_names! { latency, latency_summary, LatencySummary,
         /// Of that, the robot's stamp of the feedback (just before its put) → written to the glove's port (the
         /// Zenoh hop back and the edge's work; two clocks, meaningful where both agents share one).
         robot_to_port,
+        /// Of that, the robot's stamp of the feedback → the edge's receive callback: the Zenoh hop back alone.
+        robot_to_edge,
         /// Edge receive of a glove frame → its put to Zenoh returned (the edge's own work on the way out).
         receive_to_put,
     }
