@@ -23,9 +23,9 @@ use dexmouse_net::{Qos, Shutdown, TypedPublisher, ZenohArgs, subscribe, unix_now
 use dexmouse_protocol::net::{ArmState, HandCommand, Mode, ReplayCommand};
 
 /// How close (every joint) the arm's command must come to the recording's last arm target before the replay holds.
-pub const ARM_SETTLED_RAD: f64 = 1e-3;
+const ARM_SETTLED_RAD: f64 = 1e-3;
 /// How long the replay waits for the arm to reach the recording's last arm target.
-pub const ARM_SETTLE_TIMEOUT: Duration = Duration::from_secs(10);
+const ARM_SETTLE_TIMEOUT: Duration = Duration::from_secs(10);
 /// How often the last arm target is sent again while the arm comes to it (well within the robot's stale time).
 const ARM_SETTLE_RESEND: Duration = Duration::from_millis(20);
 /// With no arm state within this time after the last command the robot has no arm: nothing to wait for.
@@ -143,12 +143,10 @@ pub fn replay(args: ReplayArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
         }
         let start = Instant::now();
         let t0 = order[0].0;
-        let mut interrupted = false;
         for &(t, is_arm, k) in &order {
             let due = start + Duration::from_secs_f64((t - t0) as f64 / 1e9 / args.speed);
             if shutdown.sleep(due.saturating_duration_since(Instant::now())) {
                 eprintln!("replay: interrupted");
-                interrupted = true;
                 break;
             }
             let (targets_rad, arm_targets_rad) = if is_arm {
@@ -167,7 +165,7 @@ pub fn replay(args: ReplayArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
             }
             publisher.put(&msg)?;
         }
-        if let (Some(&last_ns), Some(last), false) = (arm.times_ns.last(), arm.values.last(), interrupted) {
+        if let (Some(&last_ns), Some(last), false) = (arm.times_ns.last(), arm.values.last(), shutdown.is_triggered()) {
             let settled = settle_arm(&mut publisher, &arm_commanded, last_ns, last, shutdown)?;
             eprintln!("replay: {settled}");
         }

@@ -38,6 +38,33 @@ fn config(rig: &str) -> EdgeConfig {
     EdgeConfig::new(RigKeys::new(rig).unwrap(), "/dev/test-glove".into())
 }
 
+/// The simulated glove's firmware on the test's end of the socket pair, until `stop`; its stats.
+fn spawn_glove(
+    cfg: SimGloveConfig,
+    mut theirs: UnixStream,
+    stop: &Shutdown,
+) -> std::thread::JoinHandle<dexmouse_glove_sim::SimStats> {
+    theirs.set_read_timeout(Some(Duration::from_millis(1))).unwrap();
+    let stop = stop.clone();
+    std::thread::spawn(move || {
+        let mut glove = SimGlove::new(cfg).unwrap();
+        dexmouse_glove_sim::run(&mut glove, &mut theirs, &stop)
+    })
+}
+
+/// Triggers `shutdown` once `count` reaches `n` (or after 30 s); the count then.
+fn stop_at(count: Arc<AtomicU64>, n: u64, shutdown: &Shutdown) -> std::thread::JoinHandle<u64> {
+    let shutdown = shutdown.clone();
+    std::thread::spawn(move || {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while count.load(Ordering::Relaxed) < n && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        shutdown.trigger();
+        count.load(Ordering::Relaxed)
+    })
+}
+
 #[test]
 fn a_glove_of_another_protocol_version_is_refused_naming_both() {
     let (ours, mut glove) = UnixStream::pair().unwrap();
@@ -68,15 +95,9 @@ fn a_glove_of_another_protocol_version_is_refused_naming_both() {
 
 #[test]
 fn corrupt_bytes_are_counted_and_the_stream_survives() {
-    let (ours, mut theirs) = UnixStream::pair().unwrap();
-    theirs.set_read_timeout(Some(Duration::from_millis(1))).unwrap();
+    let (ours, theirs) = UnixStream::pair().unwrap();
     let stop = Shutdown::new();
-    let glove_stop = stop.clone();
-    let glove = std::thread::spawn(move || {
-        let cfg = SimGloveConfig { garbage_every_frames: Some(3), ..Default::default() };
-        let mut glove = SimGlove::new(cfg).unwrap();
-        dexmouse_glove_sim::run(&mut glove, &mut theirs, &glove_stop)
-    });
+    let glove = spawn_glove(SimGloveConfig { garbage_every_frames: Some(3), ..Default::default() }, theirs, &stop);
     // The edge runs until this session has received 150 of its glove samples (1.5 s of a 100 Hz glove on an idle
     // machine; longer on a busy one), however long starting up took.
     let session = session();
@@ -88,17 +109,7 @@ fn corrupt_bytes_are_counted_and_the_stream_survives() {
     })
     .unwrap();
     let shutdown = Shutdown::new();
-    let stopper = {
-        let shutdown = shutdown.clone();
-        std::thread::spawn(move || {
-            let deadline = Instant::now() + Duration::from_secs(30);
-            while published.load(Ordering::Relaxed) < 150 && Instant::now() < deadline {
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            shutdown.trigger();
-            published.load(Ordering::Relaxed)
-        })
-    };
+    let stopper = stop_at(published, 150, &shutdown);
     let stats = run(config("garbage"), &session, &mut SocketOpener(Some(ours)), &shutdown).unwrap();
     let received = stopper.join().unwrap();
     stop.trigger();
@@ -116,7 +127,7 @@ fn corrupt_bytes_are_counted_and_the_stream_survives() {
 /// A port whose writes go through and whose drain fails, as a USB serial adapter's `tcdrain` can; counts the
 /// drains asked for.
 struct UndrainableWriter {
-    inner: UnixStream,
+    inner: Box<dyn Write + Send>,
     drains: Arc<AtomicU64>,
 }
 
@@ -130,14 +141,13 @@ impl Write for UndrainableWriter {
     }
 }
 
-struct UndrainableOpener(Option<UnixStream>, Arc<AtomicU64>);
+/// A [`SocketOpener`] whose writer is an [`UndrainableWriter`].
+struct UndrainableOpener(SocketOpener, Arc<AtomicU64>);
 
 impl PortOpener for UndrainableOpener {
-    fn open(&mut self, _path: &Path, _baud: u32) -> std::io::Result<GloveLink> {
-        let s = self.0.take().ok_or_else(|| std::io::Error::new(std::io::ErrorKind::NotFound, "unplugged"))?;
-        s.set_read_timeout(Some(Duration::from_millis(2)))?;
-        let w = UndrainableWriter { inner: s.try_clone()?, drains: self.1.clone() };
-        Ok(GloveLink { reader: Box::new(s), writer: Box::new(w) })
+    fn open(&mut self, path: &Path, baud: u32) -> std::io::Result<GloveLink> {
+        let link = self.0.open(path, baud)?;
+        Ok(GloveLink { writer: Box::new(UndrainableWriter { inner: link.writer, drains: self.1.clone() }), ..link })
     }
 }
 
@@ -145,14 +155,9 @@ impl PortOpener for UndrainableOpener {
 /// drain (`tcdrain` has no timeout): feedback is written, never drained, and reaches the glove.
 #[test]
 fn feedback_is_written_to_the_port_without_waiting_for_it_to_drain() {
-    let (ours, mut theirs) = UnixStream::pair().unwrap();
-    theirs.set_read_timeout(Some(Duration::from_millis(1))).unwrap();
+    let (ours, theirs) = UnixStream::pair().unwrap();
     let stop = Shutdown::new();
-    let glove_stop = stop.clone();
-    let glove = std::thread::spawn(move || {
-        let mut glove = SimGlove::new(SimGloveConfig::default()).unwrap();
-        dexmouse_glove_sim::run(&mut glove, &mut theirs, &glove_stop)
-    });
+    let glove = spawn_glove(SimGloveConfig::default(), theirs, &stop);
     // This session plays the robot: it answers each glove sample with feedback, until it has answered 100.
     let session = session();
     let keys = RigKeys::new("undrainable").unwrap();
@@ -175,20 +180,15 @@ fn feedback_is_written_to_the_port_without_waiting_for_it_to_drain() {
     })
     .unwrap();
     let shutdown = Shutdown::new();
-    let stopper = {
-        let shutdown = shutdown.clone();
-        std::thread::spawn(move || {
-            let deadline = Instant::now() + Duration::from_secs(30);
-            while answered.load(Ordering::Relaxed) < 100 && Instant::now() < deadline {
-                std::thread::sleep(Duration::from_millis(5));
-            }
-            shutdown.trigger();
-            answered.load(Ordering::Relaxed)
-        })
-    };
+    let stopper = stop_at(answered, 100, &shutdown);
     let drains = Arc::new(AtomicU64::new(0));
-    let stats =
-        run(config("undrainable"), &session, &mut UndrainableOpener(Some(ours), drains.clone()), &shutdown).unwrap();
+    let stats = run(
+        config("undrainable"),
+        &session,
+        &mut UndrainableOpener(SocketOpener(Some(ours)), drains.clone()),
+        &shutdown,
+    )
+    .unwrap();
     let answered = stopper.join().unwrap();
     stop.trigger();
     let sim = glove.join().unwrap();
