@@ -1,7 +1,7 @@
 //! Tests of `contracts`.
 
 use super::*;
-use crate::telemetry::StatKind;
+use crate::telemetry::{AgentStats, LatencySummary, StatKind};
 
 fn round_trip<T: Serialize + serde::de::DeserializeOwned + PartialEq + std::fmt::Debug>(value: &T) -> String {
     let json = serde_json::to_string(value).unwrap();

@@ -157,7 +157,7 @@ fn after_empty(took: Duration, budget: Duration, asking_for: Duration) -> Empty 
 /// `timeout`, then `timeout` for the answer). Right after the token arrives, a peer may not have seen the agent's
 /// queryables yet (through a router the declarations travel separately): a query that came back empty before its
 /// timeout, so no agent received it, is sent again until one answers or `timeout` runs out; a query an agent
-/// received is never sent twice. Queries that keep coming back empty early for [`UNANSWERED_FOR`] end in
+/// received is never sent twice. Queries that keep coming back empty early for `UNANSWERED_FOR` end in
 /// [`AskError::Unanswered`]. `who` names the agent in the errors.
 pub fn ask_agent<T: serde::de::DeserializeOwned>(
     session: &zenoh::Session,

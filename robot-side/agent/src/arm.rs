@@ -1,6 +1,7 @@
-//! The arm loop: at the arm's command rate (1 kHz by default) it reads the arm, runs [`Teleop`] on the newest
-//! wrist pose while the mode is teleoperation (in replay it follows the newest replayed arm target; holding
-//! otherwise), commands the arm through [`ArmLimits`] and publishes the arm's state.
+//! The arm loop: at the arm's command rate (1 kHz by default) it reads the arm, runs
+//! [`Teleop`](dexmouse_arm::Teleop) on the newest wrist pose while the mode is teleoperation (in replay it follows the
+//! newest replayed arm target; holding otherwise), commands the arm through [`ArmLimits`](dexmouse_arm::ArmLimits)
+//! and publishes the arm's state.
 
 use std::path::Path;
 use std::sync::{Arc, Mutex};

@@ -48,7 +48,7 @@ pub struct RobotOptions {
     /// Drive the real Gen3 at this Kortex address (`HOST` or `HOST:TCP_PORT:UDP_PORT`; overrides the rig
     /// config's `[arm] kortex`).
     pub kortex: Option<String>,
-    /// The rig config file ([arm], [teleop]).
+    /// The rig config file (`[arm]`, `[teleop]`).
     pub rig_config: Option<PathBuf>,
     /// IK solves per second (overrides the rig config).
     pub ik_rate_hz: Option<f64>,
