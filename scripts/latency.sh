@@ -86,7 +86,7 @@ for rate in (100, 1000):
             ratio = stack / base if base > 0 else float("inf")
             good = ratio <= TARGET[pct]
             ok &= good
-            print(f"{rate:>4}Hz  {name:<32}{pct:>4}{stack:>8.0f}{base:>8.0f}{ratio:>6.2f}x  {'pass' if good else 'FAIL'}")
+            print(f"{rate:>4}Hz  {name:<32}{pct:>4}{stack:>8.0f}{base:>8.0f}{ratio:>6.3f}x  {'pass' if good else 'FAIL'}")
     drops = {k: v for k, v in demo["drops"].items() if v}
     print(f"{'':>8}glove frames sent {demo['glove_sent_frames']}, at edge {demo['glove_frames']}, "
           f"hand commands {demo['hand_commands']}; drops {drops or 'none'}")
@@ -160,7 +160,7 @@ if rounds > 1:
                 good = median <= TARGET[pct]
                 ok &= good
                 cells = "".join(f"{r:>6.2f}x" for r in ratios)
-                print(f"{rate:>4}Hz  {name:<32}{pct:>4}  {cells:<{7 * rounds}}{median:>6.2f}x  {'pass' if good else 'FAIL'}")
+                print(f"{rate:>4}Hz  {name:<32}{pct:>4}  {cells:<{7 * rounds}}{median:>7.3f}x  {'pass' if good else 'FAIL'}")
 print()
 print("all hops pass" if ok else "some hops FAIL the target")
 sys.exit(0 if ok else 1)
