@@ -55,8 +55,8 @@ pub struct Summary {
     /// `glove_to_robot` (→ the robot's receive callback) and `robot_to_hand` (callback → command written);
     /// `feedback_to_port` (edge receive → feedback written to the glove's port), of which `robot_to_port` is the
     /// way back (the robot's stamp of the feedback → written) and `robot_to_edge` its hop (→ the edge's receive
-    /// callback); `force_loop` (edge receive → the glove reports the
-    /// force applied; includes the wait for the glove's next cycle).
+    /// callback); `force_loop` (edge receive → the glove reports the force applied; includes the wait for the
+    /// glove's next cycle).
     pub latency_us: BTreeMap<String, u64>,
     /// The largest penetration of an operator finger past the robot's (blocked) finger, in ticks.
     pub max_penetration_ticks: f64,

@@ -6,7 +6,7 @@ use std::os::unix::net::UnixStream;
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use dexmouse_edge::port::{GloveLink, PortOpener};
 use dexmouse_edge::{EdgeConfig, EdgeError, run};
@@ -52,17 +52,35 @@ fn spawn_glove(
     })
 }
 
-/// Triggers `shutdown` once `count` reaches `n` (or after 30 s); the count then.
-fn stop_at(count: Arc<AtomicU64>, n: u64, shutdown: &Shutdown) -> std::thread::JoinHandle<u64> {
-    let shutdown = shutdown.clone();
-    std::thread::spawn(move || {
-        let deadline = Instant::now() + Duration::from_secs(30);
-        while count.load(Ordering::Relaxed) < n && Instant::now() < deadline {
-            std::thread::sleep(Duration::from_millis(5));
+/// Counts events and triggers `shutdown` at the `n`th; if they have not all come within 30 s, a watchdog triggers it.
+struct StopAt {
+    count: AtomicU64,
+    n: u64,
+    shutdown: Shutdown,
+}
+
+impl StopAt {
+    fn new(n: u64, shutdown: &Shutdown) -> (Arc<Self>, std::thread::JoinHandle<()>) {
+        let watchdog = {
+            let shutdown = shutdown.clone();
+            std::thread::spawn(move || {
+                if !shutdown.sleep(Duration::from_secs(30)) {
+                    shutdown.trigger();
+                }
+            })
+        };
+        (Arc::new(Self { count: AtomicU64::new(0), n, shutdown: shutdown.clone() }), watchdog)
+    }
+
+    fn hit(&self) {
+        if self.count.fetch_add(1, Ordering::Relaxed) + 1 == self.n {
+            self.shutdown.trigger();
         }
-        shutdown.trigger();
-        count.load(Ordering::Relaxed)
-    })
+    }
+
+    fn count(&self) -> u64 {
+        self.count.load(Ordering::Relaxed)
+    }
 }
 
 #[test]
@@ -101,17 +119,14 @@ fn corrupt_bytes_are_counted_and_the_stream_survives() {
     // The edge runs until this session has received 150 of its glove samples (1.5 s of a 100 Hz glove on an idle
     // machine; longer on a busy one), however long starting up took.
     let session = session();
-    let published = Arc::new(AtomicU64::new(0));
+    let shutdown = Shutdown::new();
+    let (published, watchdog) = StopAt::new(150, &shutdown);
     let counter = published.clone();
     let keys = RigKeys::new("garbage").unwrap();
-    let (_sub, _) = subscribe::<GloveSample, _>(&session, &keys.glove_state(), move |_| {
-        counter.fetch_add(1, Ordering::Relaxed);
-    })
-    .unwrap();
-    let shutdown = Shutdown::new();
-    let stopper = stop_at(published, 150, &shutdown);
+    let (_sub, _) = subscribe::<GloveSample, _>(&session, &keys.glove_state(), move |_| counter.hit()).unwrap();
     let stats = run(config("garbage"), &session, &mut SocketOpener(Some(ours)), &shutdown).unwrap();
-    let received = stopper.join().unwrap();
+    watchdog.join().unwrap();
+    let received = published.count();
     stop.trigger();
     let sim = glove.join().unwrap();
     let c = |k: &str| stats.counters[k];
@@ -164,7 +179,8 @@ fn feedback_is_written_to_the_port_without_waiting_for_it_to_drain() {
     let feedback = std::sync::Mutex::new(
         TypedPublisher::<FeedbackCommand>::declare(&session, &keys.glove_feedback(), Qos::Control).unwrap(),
     );
-    let answered = Arc::new(AtomicU64::new(0));
+    let shutdown = Shutdown::new();
+    let (answered, watchdog) = StopAt::new(100, &shutdown);
     let counter = answered.clone();
     let (_sub, _) = subscribe::<GloveSample, _>(&session, &keys.glove_state(), move |rx| {
         let mut p = feedback.lock().unwrap();
@@ -175,12 +191,10 @@ fn feedback_is_written_to_the_port_without_waiting_for_it_to_drain() {
             robot_position_ticks: [Some(2048); 5],
         };
         if p.put(&fb).is_ok() {
-            counter.fetch_add(1, Ordering::Relaxed);
+            counter.hit();
         }
     })
     .unwrap();
-    let shutdown = Shutdown::new();
-    let stopper = stop_at(answered, 100, &shutdown);
     let drains = Arc::new(AtomicU64::new(0));
     let stats = run(
         config("undrainable"),
@@ -189,7 +203,8 @@ fn feedback_is_written_to_the_port_without_waiting_for_it_to_drain() {
         &shutdown,
     )
     .unwrap();
-    let answered = stopper.join().unwrap();
+    watchdog.join().unwrap();
+    let answered = answered.count();
     stop.trigger();
     let sim = glove.join().unwrap();
     let c = |k: &str| stats.counters[k];
