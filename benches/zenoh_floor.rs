@@ -7,13 +7,19 @@
 //! the agents' control streams use: express, `Priority::RealTime`, `CongestionControl::Drop`. The pong answers
 //! from inside Zenoh's receive callback, stamping its receive time into the sample.
 //!
+//! With `--realtime` both processes first put themselves under the scheduling the demo gives the edge and the robot
+//! (`dexmouse_rt::sched::raise_agent_priority`, their `--realtime`: `SCHED_FIFO` where allowed, else a raised nice
+//! value), before their sessions start any thread, so every Zenoh thread of both runs under it as the agents' do;
+//! without it both run at the priority they were started with. The JSON file names what the ping obtained.
+//!
 //! At each rate the ping sends on a fixed grid of deadlines (sleeping in between, as an agent woken by its input
 //! does), and for every answered sample records:
 //! - the round trip (ping send → ping receive of the answer), and half of it;
 //! - the one-way time from the ping's send stamp to the pong's receive stamp (both the Unix clock of this one
 //!   machine, which is what the agents' latencies are measured on).
 //!
-//! `cargo bench --bench zenoh_floor [-- --rates 100:2000,1000:5000] [--json FILE]` (rate in Hz : samples).
+//! `cargo bench --bench zenoh_floor [-- --rates 100:2000,1000:5000] [--realtime] [--json FILE]` (rate in Hz :
+//! samples).
 
 use std::io::Read;
 use std::net::TcpListener;
@@ -24,8 +30,11 @@ use std::time::{Duration, Instant};
 use dexmouse_net::zenoh::Wait;
 use dexmouse_net::zenoh::qos::{CongestionControl, Priority};
 use dexmouse_net::{ZenohArgs, unix_now_ns, zenoh};
+use dexmouse_rt::sched::{current_scheduling, raise_agent_priority};
 
 const PONG_ENV: &str = "DEXMOUSE_FLOOR_PONG";
+/// Set for the pong when the ping was given `--realtime`.
+const REALTIME_ENV: &str = "DEXMOUSE_FLOOR_REALTIME";
 const PING_KEY: &str = "dexmouse-floor/ping";
 const PONG_KEY: &str = "dexmouse-floor/pong";
 const PAYLOAD_BYTES: usize = 64;
@@ -181,9 +190,15 @@ fn run_rate(
 
 fn main() {
     if let Ok(spec) = std::env::var(PONG_ENV) {
+        if std::env::var_os(REALTIME_ENV).is_some() {
+            raise_agent_priority("the floor's pong");
+        }
         pong(&spec);
         return;
     }
+    let realtime = std::env::args().any(|a| a == "--realtime");
+    // Before the session starts any thread, as the agents' `main` does: its threads inherit the policy.
+    let scheduling = if realtime { raise_agent_priority("the floor's ping") } else { current_scheduling() }.to_string();
     let mut rates: Vec<(u32, usize)> = vec![(100, 2000), (1000, 5000)];
     let mut json_out = None;
     let mut args = std::env::args().skip(1);
@@ -200,6 +215,7 @@ fn main() {
                     .collect();
             }
             "--json" => json_out = Some(args.next().expect("--json FILE")),
+            "--realtime" => {}
             // cargo bench passes --bench; anything else is a filter we do not use.
             _ => {}
         }
@@ -224,12 +240,12 @@ fn main() {
         .wait()
         .expect("subscribing to pongs");
     let ping = publisher(&session, PING_KEY);
-    let mut child = Command::new(std::env::current_exe().expect("this bench's path"))
-        .env(PONG_ENV, format!("{pong_ep};{ping_ep}"))
-        .stdin(Stdio::piped())
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("starting the pong process");
+    let mut pong = Command::new(std::env::current_exe().expect("this bench's path"));
+    pong.env(PONG_ENV, format!("{pong_ep};{ping_ep}"));
+    if realtime {
+        pong.env(REALTIME_ENV, "1");
+    }
+    let mut child = pong.stdin(Stdio::piped()).stdout(Stdio::null()).spawn().expect("starting the pong process");
 
     // Until the pong answers (its session connected and its subscriber declared here): one ping every 10 ms.
     let mut seq = 0u64;
@@ -246,7 +262,7 @@ fn main() {
     echoes.lock().unwrap().clear();
 
     println!("Zenoh floor: 64-byte ping-pong between two processes, loopback TCP, express, RealTime, Drop");
-    println!("(sessions from dexmouse_net::ZenohArgs as the agents open them; all times in µs)");
+    println!("(sessions from dexmouse_net::ZenohArgs as the agents open them; {scheduling}; all times in µs)");
     println!(
         "{:>8} {:>7} {:>8} | {:>16} | {:>16} | {:>16} | {:>16}",
         "rate Hz", "sent", "answered", "round trip p50/p99", "RTT/2 p50/p99", "stamped 1-way p50/p99", "put p50/p99"
@@ -274,7 +290,7 @@ fn main() {
     drop(child.stdin.take());
     let _ = child.wait();
     if let Some(path) = json_out {
-        let doc = serde_json::json!({ "payload_bytes": PAYLOAD_BYTES, "rates": results });
+        let doc = serde_json::json!({ "payload_bytes": PAYLOAD_BYTES, "scheduling": scheduling, "rates": results });
         std::fs::write(&path, serde_json::to_vec_pretty(&doc).expect("JSON")).expect("writing the JSON file");
         println!("written {path}");
     }

@@ -1,10 +1,15 @@
 #!/usr/bin/env bash
 # The latency promise, measured in one run: Zenoh's own floor on this machine (benches/zenoh_floor.rs: a 64-byte
-# ping-pong between two processes with the agents' own Zenoh settings), then the release demo at 100 Hz and 1 kHz,
+# ping-pong between two processes with the agents' own Zenoh settings, at the default priority), then the release
+# demo at 100 Hz and 1 kHz,
 # and per hop the stack's figure against the floor, as a ratio, with pass/fail against the targets of issue 10:
 #   glove -> hand (one Zenoh hop)            against the one-way floor (half the round trip)
 #   feedback at the glove's port (two hops)  against the round trip
 #   within 1.1x at p50 and 1.5x at p99.
+# The floor is also measured under the scheduling the demo gives the edge and the robot (their --realtime: SCHED_FIFO
+# where allowed), and each hop's ratio to that one is printed beside the verdict's, for information: like for like,
+# it is what the stack's code adds to Zenoh's own hop; on this machine a SCHED_FIFO ping-pong is slower at p50 than a
+# default-priority one (BENCHMARKS.md), and the agents run SCHED_FIFO because it holds their tail under load.
 # Then each hop over a paired rig (demo --tls: mutual TLS and access control) against plain TCP, as a ratio, and
 # with the datagram twin (demo --datagram: udp/, or QUIC datagrams with --tls) against the stream link alone.
 # With ROUNDS > 1 the floor and the plain-TCP demos are run that many times, one round after the other (floor, 100 Hz,
@@ -24,9 +29,12 @@ cargo build --release --quiet
 # The floor's two processes with the Zenoh runtime the demo gives its agents (dexmouse_net::session::
 # ZENOH_RUNTIME_AGENTS), unless the caller sets one; at the default priority, two processes on an idle machine.
 export ZENOH_RUNTIME="${ZENOH_RUNTIME:-(tx: (worker_threads: 2))}"
-# The floor bench into $out/$1.json.
+# The floor bench into $out/$1.json at the default priority, and into $out/$1-fifo.json under the agents'
+# scheduling.
 floor() {
     cargo bench --quiet --bench zenoh_floor -- --rates 100:2000,1000:5000 --json "$out/$1.json"
+    cargo bench --quiet --bench zenoh_floor -- --rates 100:2000,1000:5000 --realtime --json "$out/$1-fifo.json" \
+        >/dev/null
 }
 # The release demo at $2 Hz into $out/$1.json (its output in $out/$1.txt, printed if it fails); further arguments
 # go to the demo.
@@ -66,27 +74,35 @@ done
 python3 - "$out" "$rounds" <<'PY'
 import json, statistics, sys
 out, rounds = sys.argv[1], int(sys.argv[2])
-floor = {r["rate_hz"]: r for r in json.load(open(f"{out}/floor.json"))["rates"]}
+def load_floor(name):
+    doc = json.load(open(f"{out}/{name}.json"))
+    return doc.get("scheduling", "?"), {r["rate_hz"]: r for r in doc["rates"]}
+sched, floor = load_floor("floor")
+sched_fifo, floor_fifo = load_floor("floor-fifo")
 TARGET = {"p50": 1.1, "p99": 1.5}
 ok = True
 print()
 print("per hop, µs (floor: Zenoh's own, same machine, same run; ratio = stack / floor; target 1.1x p50, 1.5x p99)")
-print(f"{'rate':>6}  {'hop':<32}{'pct':>4}{'stack':>8}{'floor':>8}{'ratio':>7}  verdict")
+print(f"(floor: at {sched}; 'like for like': the floor at {sched_fifo}, as the demo's edge and robot run, for "
+      f"information)")
+print(f"{'rate':>6}  {'hop':<32}{'pct':>4}{'stack':>8}{'floor':>8}{'ratio':>7}  verdict  like for like")
 for rate in (100, 1000):
     demo = json.load(open(f"{out}/demo-{rate}.json"))
     lat = demo["latency_us"]
-    f = floor[rate]
+    f, fd = floor[rate], floor_fifo[rate]
     hops = [
-        ("glove->hand (1 hop) / one-way", "glove_to_hand", f["one_way_half_rtt_us"]),
-        ("feedback at port (2 hops) / RTT", "feedback_to_port", f["round_trip_us"]),
+        ("glove->hand (1 hop) / one-way", "glove_to_hand", "one_way_half_rtt_us"),
+        ("feedback at port (2 hops) / RTT", "feedback_to_port", "round_trip_us"),
     ]
-    for name, key, fl in hops:
+    for name, key, base_key in hops:
         for pct in ("p50", "p99"):
-            stack, base = lat[f"{key}_{pct}"], fl[pct]
+            stack, base, base_d = lat[f"{key}_{pct}"], f[base_key][pct], fd[base_key][pct]
             ratio = stack / base if base > 0 else float("inf")
+            ratio_d = stack / base_d if base_d > 0 else float("inf")
             good = ratio <= TARGET[pct]
             ok &= good
-            print(f"{rate:>4}Hz  {name:<32}{pct:>4}{stack:>8.0f}{base:>8.0f}{ratio:>6.3f}x  {'pass' if good else 'FAIL'}")
+            print(f"{rate:>4}Hz  {name:<32}{pct:>4}{stack:>8.0f}{base:>8.0f} {ratio:>6.3f}x  {'pass' if good else 'FAIL'}   "
+                  f"{base_d:>6.0f} {ratio_d:>6.3f}x")
     drops = {k: v for k, v in demo["drops"].items() if v}
     print(f"{'':>8}glove frames sent {demo['glove_sent_frames']}, at edge {demo['glove_frames']}, "
           f"hand commands {demo['hand_commands']}; drops {drops or 'none'}")
@@ -144,23 +160,29 @@ if rounds > 1:
     print()
     print(f"{rounds} rounds (floor, then the demo over tcp, one after the other), ratio = stack / floor of its round; "
           f"the verdict is on the median")
-    print(f"{'rate':>6}  {'hop':<32}{'pct':>4}  {'ratio per round':<{7 * rounds}}{'median':>7}  verdict")
+    print(f"(each round's floor at {sched}; the last column: the median ratio to the same round's floor at "
+          f"{sched_fifo}, like for like, for information)")
+    print(f"{'rate':>6}  {'hop':<32}{'pct':>4}  {'ratio per round':<{7 * rounds}}{'median':>7}  verdict  like for like")
     for rate in (100, 1000):
         per_round = []
         for floor_file, demo_file in files:
-            f = {r["rate_hz"]: r for r in json.load(open(f"{out}/{floor_file}"))["rates"]}[rate]
+            f = load_floor(floor_file.removesuffix(".json"))[1][rate]
+            fd = load_floor(floor_file.removesuffix(".json") + "-fifo")[1][rate]
             lat = json.load(open(f"{out}/{demo_file.format(rate=rate)}"))["latency_us"]
-            per_round.append((f, lat))
+            per_round.append((f, fd, lat))
         for name, key, base in (("glove->hand (1 hop) / one-way", "glove_to_hand", "one_way_half_rtt_us"),
                                 ("feedback at port (2 hops) / RTT", "feedback_to_port", "round_trip_us")):
             for pct in ("p50", "p99"):
-                ratios = [lat[f"{key}_{pct}"] / f[base][pct] if f[base][pct] > 0 else float("inf")
-                          for f, lat in per_round]
+                def ratio(fl, lat):
+                    return lat[f"{key}_{pct}"] / fl[base][pct] if fl[base][pct] > 0 else float("inf")
+                ratios = [ratio(f, lat) for f, _, lat in per_round]
                 median = statistics.median(ratios)
+                median_d = statistics.median(ratio(fd, lat) for _, fd, lat in per_round)
                 good = median <= TARGET[pct]
                 ok &= good
                 cells = "".join(f"{r:>6.2f}x" for r in ratios)
-                print(f"{rate:>4}Hz  {name:<32}{pct:>4}  {cells:<{7 * rounds}}{median:>7.3f}x  {'pass' if good else 'FAIL'}")
+                print(f"{rate:>4}Hz  {name:<32}{pct:>4}  {cells:<{7 * rounds}}{median:>7.3f}x  "
+                      f"{'pass' if good else 'FAIL'}  {median_d:>9.3f}x")
 print()
 print("all hops pass" if ok else "some hops FAIL the target")
 sys.exit(0 if ok else 1)

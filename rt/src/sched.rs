@@ -86,6 +86,27 @@ impl LoopScheduling {
     }
 }
 
+/// In the words `chrt` and `ps` use: "SCHED_FIFO 5", "SCHED_OTHER nice -10".
+impl std::fmt::Display for LoopScheduling {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Realtime { fifo: true, priority, .. } => write!(f, "SCHED_FIFO {priority}"),
+            Self::Realtime { priority, .. } => write!(f, "real-time priority {priority}"),
+            Self::Normal { nice, .. } => write!(f, "SCHED_OTHER nice {nice}"),
+        }
+    }
+}
+
+/// How the calling thread is scheduled now; changes nothing and logs nothing (`set_here` false, `from` its nice
+/// value now).
+pub fn current_scheduling() -> LoopScheduling {
+    if let Some(realtime) = realtime_now() {
+        return realtime;
+    }
+    let nice = thread_nice().unwrap_or(0);
+    LoopScheduling::Normal { nice, from: nice }
+}
+
 /// Gives the calling thread the highest scheduling priority this module allows and the process may set, in this
 /// order: any real-time policy it already has (left as it is); `SCHED_FIFO` at [`FIFO_PRIORITY`]; the normal
 /// policy at the lowest nice value from [`TARGET_NICE`] up to (not including) its current one that the kernel
@@ -141,12 +162,18 @@ pub fn raise_process_priority(what: &str) -> LoopScheduling {
 
 /// The calling thread's real-time policy, if it already has one (both raises leave it as it is).
 fn already_realtime(what: &str) -> Option<LoopScheduling> {
+    let already = realtime_now()?;
+    tracing::info!("{what} already runs {already}; left as it is");
+    Some(already)
+}
+
+/// The calling thread's real-time policy, if it has one, as not set here.
+fn realtime_now() -> Option<LoopScheduling> {
     let Ok((ThreadSchedulePolicy::Realtime(policy), params)) = thread_schedule_policy_param(thread_native_id()) else {
         return None;
     };
-    let priority = params.sched_priority;
-    tracing::info!("{what} already runs the real-time policy {policy:?} at priority {priority}; left as it is");
-    Some(LoopScheduling::Realtime { fifo: policy == RealtimeThreadSchedulePolicy::Fifo, priority, set_here: false })
+    let fifo = policy == RealtimeThreadSchedulePolicy::Fifo;
+    Some(LoopScheduling::Realtime { fifo, priority: params.sched_priority, set_here: false })
 }
 
 /// The nice part of both: `why` says why the thread stays under the normal policy.
@@ -277,6 +304,31 @@ mod tests {
                     assert_eq!((thread_nice(), from), (Some(nice), before));
                     assert!(nice <= from, "never lowers the priority");
                 }
+            }
+        })
+        .join()
+        .unwrap();
+    }
+
+    #[test]
+    fn the_current_scheduling_is_what_a_raise_obtained_and_is_named_as_chrt_does() {
+        std::thread::spawn(|| {
+            let before = current_scheduling();
+            if let Ok((ThreadSchedulePolicy::Normal(_), _)) = thread_schedule_policy_param(thread_native_id()) {
+                let nice = thread_nice().unwrap();
+                assert_eq!(before, LoopScheduling::Normal { nice, from: nice });
+                assert_eq!(before.to_string(), format!("SCHED_OTHER nice {nice}"));
+            }
+            let got = raise_agent_priority("the test's agent");
+            let now = current_scheduling();
+            match got {
+                LoopScheduling::Realtime { fifo, priority, .. } => {
+                    assert_eq!(now, LoopScheduling::Realtime { fifo, priority, set_here: false });
+                    if fifo {
+                        assert_eq!(now.to_string(), format!("SCHED_FIFO {priority}"));
+                    }
+                }
+                LoopScheduling::Normal { nice, .. } => assert_eq!(now, LoopScheduling::Normal { nice, from: nice }),
             }
         })
         .join()
