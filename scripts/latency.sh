@@ -89,20 +89,20 @@ print(f"{'rate':>6}  {'hop':<32}{'pct':>4}{'stack':>8}{'floor':>8}{'ratio':>7}  
 for rate in (100, 1000):
     demo = json.load(open(f"{out}/demo-{rate}.json"))
     lat = demo["latency_us"]
-    f, fd = floor[rate], floor_fifo[rate]
+    f, ff = floor[rate], floor_fifo[rate]
     hops = [
         ("glove->hand (1 hop) / one-way", "glove_to_hand", "one_way_half_rtt_us"),
         ("feedback at port (2 hops) / RTT", "feedback_to_port", "round_trip_us"),
     ]
     for name, key, base_key in hops:
         for pct in ("p50", "p99"):
-            stack, base, base_d = lat[f"{key}_{pct}"], f[base_key][pct], fd[base_key][pct]
+            stack, base, base_ll = lat[f"{key}_{pct}"], f[base_key][pct], ff[base_key][pct]
             ratio = stack / base if base > 0 else float("inf")
-            ratio_d = stack / base_d if base_d > 0 else float("inf")
+            ratio_ll = stack / base_ll if base_ll > 0 else float("inf")
             good = ratio <= TARGET[pct]
             ok &= good
             print(f"{rate:>4}Hz  {name:<32}{pct:>4}{stack:>8.0f}{base:>8.0f} {ratio:>6.3f}x  {'pass' if good else 'FAIL'}   "
-                  f"{base_d:>6.0f} {ratio_d:>6.3f}x")
+                  f"{base_ll:>6.0f} {ratio_ll:>6.3f}x")
     drops = {k: v for k, v in demo["drops"].items() if v}
     print(f"{'':>8}glove frames sent {demo['glove_sent_frames']}, at edge {demo['glove_frames']}, "
           f"hand commands {demo['hand_commands']}; drops {drops or 'none'}")
@@ -167,9 +167,9 @@ if rounds > 1:
         per_round = []
         for floor_file, demo_file in files:
             f = load_floor(floor_file.removesuffix(".json"))[1][rate]
-            fd = load_floor(floor_file.removesuffix(".json") + "-fifo")[1][rate]
+            ff = load_floor(floor_file.removesuffix(".json") + "-fifo")[1][rate]
             lat = json.load(open(f"{out}/{demo_file.format(rate=rate)}"))["latency_us"]
-            per_round.append((f, fd, lat))
+            per_round.append((f, ff, lat))
         for name, key, base in (("glove->hand (1 hop) / one-way", "glove_to_hand", "one_way_half_rtt_us"),
                                 ("feedback at port (2 hops) / RTT", "feedback_to_port", "round_trip_us")):
             for pct in ("p50", "p99"):
@@ -177,12 +177,12 @@ if rounds > 1:
                     return lat[f"{key}_{pct}"] / fl[base][pct] if fl[base][pct] > 0 else float("inf")
                 ratios = [ratio(f, lat) for f, _, lat in per_round]
                 median = statistics.median(ratios)
-                median_d = statistics.median(ratio(fd, lat) for _, fd, lat in per_round)
+                median_ll = statistics.median(ratio(ff, lat) for _, ff, lat in per_round)
                 good = median <= TARGET[pct]
                 ok &= good
                 cells = "".join(f"{r:>6.2f}x" for r in ratios)
                 print(f"{rate:>4}Hz  {name:<32}{pct:>4}  {cells:<{7 * rounds}}{median:>7.3f}x  "
-                      f"{'pass' if good else 'FAIL'}  {median_d:>9.3f}x")
+                      f"{'pass' if good else 'FAIL'}  {median_ll:>9.3f}x")
 print()
 print("all hops pass" if ok else "some hops FAIL the target")
 sys.exit(0 if ok else 1)
