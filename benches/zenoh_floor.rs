@@ -196,9 +196,7 @@ fn main() {
         pong(&spec);
         return;
     }
-    let realtime = std::env::args().any(|a| a == "--realtime");
-    // Before the session starts any thread, as the agents' `main` does: its threads inherit the policy.
-    let scheduling = if realtime { raise_agent_priority("the floor's ping") } else { current_scheduling() }.to_string();
+    let mut realtime = false;
     let mut rates: Vec<(u32, usize)> = vec![(100, 2000), (1000, 5000)];
     let mut json_out = None;
     let mut args = std::env::args().skip(1);
@@ -215,12 +213,14 @@ fn main() {
                     .collect();
             }
             "--json" => json_out = Some(args.next().expect("--json FILE")),
-            "--realtime" => {}
+            "--realtime" => realtime = true,
             // cargo bench passes --bench; anything else is a filter we do not use.
             _ => {}
         }
     }
 
+    // Before the session starts any thread, as the agents' `main` does: its threads inherit the policy.
+    let scheduling = if realtime { raise_agent_priority("the floor's ping") } else { current_scheduling() }.to_string();
     let (ping_ep, pong_ep) = (free_endpoint(), free_endpoint());
     let session = session(&ping_ep, None);
     let echoes = Arc::new(Mutex::new(Vec::<Echo>::with_capacity(16_384)));

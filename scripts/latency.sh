@@ -155,8 +155,8 @@ for rate in (100, 1000):
 if rounds > 1:
     # Round 1 is the run above; the verdict is on the median ratio over the rounds.
     ok = True
-    files = [("floor.json", "demo-{rate}.json")] + [(f"floor-r{k}.json", f"demo-{{rate}}-r{k}.json")
-                                                    for k in range(2, rounds + 1)]
+    files = [("floor", "demo-{rate}.json")] + [(f"floor-r{k}", f"demo-{{rate}}-r{k}.json")
+                                               for k in range(2, rounds + 1)]
     print()
     print(f"{rounds} rounds (floor, then the demo over tcp, one after the other), ratio = stack / floor of its round; "
           f"the verdict is on the median")
@@ -165,9 +165,9 @@ if rounds > 1:
     print(f"{'rate':>6}  {'hop':<32}{'pct':>4}  {'ratio per round':<{7 * rounds}}{'median':>7}  verdict  like for like")
     for rate in (100, 1000):
         per_round = []
-        for floor_file, demo_file in files:
-            f = load_floor(floor_file.removesuffix(".json"))[1][rate]
-            ff = load_floor(floor_file.removesuffix(".json") + "-fifo")[1][rate]
+        for floor_name, demo_file in files:
+            f = load_floor(floor_name)[1][rate]
+            ff = load_floor(floor_name + "-fifo")[1][rate]
             lat = json.load(open(f"{out}/{demo_file.format(rate=rate)}"))["latency_us"]
             per_round.append((f, ff, lat))
         for name, key, base in (("glove->hand (1 hop) / one-way", "glove_to_hand", "one_way_half_rtt_us"),
