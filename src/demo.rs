@@ -315,7 +315,7 @@ pub fn run(args: DemoArgs, shutdown: &Shutdown) -> anyhow::Result<()> {
     // Every agent's latest health report: (reports so far, its counters, when it was taken in ns since the epoch).
     let latest = Arc::new(Mutex::new(BTreeMap::<String, (u64, Vec<(String, u64)>, u64)>::new()));
     let (seen_cb, latest_cb) = (seen.clone(), latest.clone());
-    let (_health_sub, _) = subscribe::<Health, _>(&session, &format!("dexmouse/{}/health/*", keys.rig()), move |rx| {
+    let (_health_sub, _) = subscribe::<Health, _>(&session, &keys.health("*"), move |rx| {
         if let Ok(mut l) = latest_cb.lock() {
             let entry = l.entry(rx.msg.agent.clone()).or_default();
             *entry = (entry.0 + 1, rx.msg.counters.clone(), rx.msg.header.stamp_ns);

@@ -2,7 +2,7 @@
 //! the edge, the robot agent with `--hand inspire --modbus-tcp`, and `sim-inspire` as the hand. Force feedback
 //! engages when the simulated fingers stop on the object; the hand's force sensors reach `hand/state`; the hand
 //! going away releases the glove's force and the robot keeps running; the hand coming back on its address is
-//! driven again without a restart of anything else.
+//! driven again without a restart of anything else; the edge going away holds the hand.
 
 mod common;
 
@@ -37,7 +37,7 @@ fn force_feedback_runs_through_the_inspire_hand_over_modbus_tcp_and_survives_the
     wait_for(START, "the glove's link", || std::fs::read_link(&glove_link).ok().filter(|t| t.exists()));
     let mut args = s(&["edge", "--rig", rig, "--port", &glove_link.display().to_string()]);
     args.extend(net_args(p_edge, &[p_robot]));
-    let _edge = Proc::spawn("edge", dir.path(), &args);
+    let edge = Proc::spawn("edge", dir.path(), &args);
     let session = zenoh_args(p_test, &[p_robot, p_edge]).open().unwrap();
     let glove = Watch::<GloveSample>::new(&session, &keys.glove_state());
     let states = Watch::<HandState>::new(&session, &keys.hand_state());
@@ -71,7 +71,16 @@ fn force_feedback_runs_through_the_inspire_hand_over_modbus_tcp_and_survives_the
     states.wait_until(Duration::from_secs(30), "forces read from the restarted hand", |s| {
         s.iter().any(|(at, h)| *at > back_ns && h.forces_n[2..].iter().all(|&f| f > 0.5))
     });
+
+    // The edge dies: the robot, whose thread holds its lock through the hand's bus cycles, learns it from the
+    // presence callback's flag, holds the hand and says why (the glove's stale timeout would say something else).
+    edge.signal(Signal::SIGKILL);
+    wait_for(Duration::from_secs(30), "the robot to log the edge leaving", || {
+        robot.log_text().contains("the edge agent left the rig: holding the hand where it is").then_some(())
+    });
+    assert!(robot.is_running());
     robot.stop();
     let log = robot.log_text();
     assert_eq!(log.matches("further failures are only counted").count(), 1, "logged once, not per cycle: {log}");
+    assert_eq!(log.matches("the edge agent left the rig").count(), 1, "said once: {log}");
 }

@@ -204,15 +204,17 @@ pub fn run(
     let mut outcome = Ok(());
     while !shutdown.is_triggered() {
         let now = start.elapsed();
-        {
-            let mut s = lock(&shared);
-            let link = s.core.link_state(now);
-            agent.health(Instant::now(), link, || {
+        // The report's figures are taken under the lock, and the report is put after it is released: the
+        // feedback callback takes the same lock, and a put may wait for the transport.
+        if agent.health_due(Instant::now()) {
+            let (link, counters) = {
+                let mut s = lock(&shared);
                 let mut c =
                     stat_counters(&s.core.counters(), glove_pub.sequenced(), feedback_decode_errors.count()).to_pairs();
                 s.core.force_loop_period.report_into("force_loop", &mut c);
-                c
-            });
+                (s.core.link_state(now), c)
+            };
+            agent.health(Instant::now(), link, || counters);
         }
 
         // Not connected: open the port when the next attempt is due.

@@ -63,6 +63,13 @@ impl AgentScaffold {
         self.name
     }
 
+    /// Whether a health report is due at `now` (once a second): a caller that gathers the counters under a lock
+    /// a callback takes asks first, gathers them, releases the lock and then calls [`Self::health`], so that the
+    /// put never runs under the lock.
+    pub fn health_due(&self, now: Instant) -> bool {
+        self.health.is_due(now)
+    }
+
     /// Publishes a health report if one is due (once a second); `counters` is only called then. With it, handshakes
     /// refused since the last report are logged, once per new reason, and from the first on the report carries
     /// their count as `refused_handshakes` ([`crate::refusals`]).

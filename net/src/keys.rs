@@ -8,6 +8,7 @@
 //! | `dexmouse/<rig>/hand/state` | `HandState` | robot, at its loop rate |
 //! | `dexmouse/<rig>/wrist/pose` | `WristPose` | tracker (`dexmouse sim-tracker`, or the VIVE bridge) |
 //! | `dexmouse/<rig>/arm/state` | `ArmState` | robot, at its state rate (100 Hz) |
+//! | `dexmouse/<rig>/replay/command` | `ReplayCommand` | `dexmouse replay` (from the edge's or the console's machine) |
 //! | `dexmouse/<rig>/robot/mode` | `RobotMode` | robot, on change and once a second |
 //! | `dexmouse/<rig>/robot/set-mode` | queryable: `?to=attached\|teleop\|hold` → JSON | robot |
 //! | `dexmouse/<rig>/camera/<name>` | `CameraFrame` | the camera's agent `camera-<name>` (`dexmouse camera`, `dexmouse sim-camera`) |

@@ -344,10 +344,15 @@ impl HealthReporter {
         })
     }
 
-    /// Publishes a report if a period has passed since the last one (or none was sent); `counters` is only
-    /// called when a report is due. Returns true if it published.
+    /// Whether a report is due at `now`: a period has passed since the last one, or none was sent.
+    pub fn is_due(&self, now: Instant) -> bool {
+        self.last.is_none_or(|t| now.duration_since(t) >= Self::PERIOD)
+    }
+
+    /// Publishes a report if one is due ([`Self::is_due`]); `counters` is only called then. Returns true if it
+    /// published.
     pub fn tick(&mut self, now: Instant, link: LinkState, counters: impl FnOnce() -> Vec<(String, u64)>) -> bool {
-        if self.last.is_some_and(|t| now.duration_since(t) < Self::PERIOD) {
+        if !self.is_due(now) {
             return false;
         }
         self.last = Some(now);
@@ -465,12 +470,19 @@ mod tests {
         let back = AgentStats::read(&dir).unwrap();
         assert_eq!(back.counters, s.counters);
         assert!(back.peak_rss_mb > 0.0);
+        // Work until the process's CPU time has grown by two ticks (20 ms), however long a loaded machine takes to
+        // give this thread that much of a core; it fails only if work is never counted. (Ticks are 10 ms, so the
+        // comparison leaves a hair for the division's rounding: 0.07 + 0.02 > 0.09 in floating point.)
         let before = cpu_time_s().unwrap();
-        let t = std::time::Instant::now();
-        while t.elapsed() < Duration::from_millis(60) {
-            std::hint::black_box(t.elapsed());
+        let deadline = std::time::Instant::now() + Duration::from_secs(30);
+        let mut counted = before;
+        while counted < before + 0.02 - 1e-9 && std::time::Instant::now() < deadline {
+            for _ in 0..1000 {
+                std::hint::black_box(std::time::Instant::now());
+            }
+            counted = cpu_time_s().unwrap();
         }
-        assert!(cpu_time_s().unwrap() >= before + 0.02, "60 ms of work is counted");
+        assert!(counted >= before + 0.02 - 1e-9, "work is counted: {before} s of CPU, then {counted} s after 30 s");
         std::fs::remove_file(&dir).unwrap();
     }
 }

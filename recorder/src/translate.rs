@@ -8,7 +8,7 @@
 //! | `hand/state`, `hand/command` | the same | `sensor_msgs/msg/JointState` (the profile's joint names) |
 //! | `hand/state` of a hand that senses force | also `hand/force` | `sensor_msgs/msg/JointState`, effort = force in N |
 //! | `wrist/pose` | the same | `geometry_msgs/msg/PoseStamped` |
-//! | `camera/<name>` | the same | `sensor_msgs/msg/CompressedImage` |
+//! | `camera/<name>` | the same, and `camera/<name>/timing` | `sensor_msgs/msg/CompressedImage`, `dexmouse_msgs/msg/CameraFrameTiming` |
 //! | `arm/state` | `arm/state`, `arm/command` and `arm/tip` | `sensor_msgs/msg/JointState` (measured, commanded), `geometry_msgs/msg/PoseStamped` |
 //! | `robot/mode` | the same | `dexmouse_msgs/msg/RobotMode` |
 //! | `health/<agent>` | the same | `dexmouse_msgs/msg/Health` |

@@ -40,7 +40,7 @@ mod arm_loop_tests;
 #[path = "hand_loop_tests.rs"]
 mod hand_loop_tests;
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{RecvTimeoutError, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -444,14 +444,22 @@ fn run_hand<H: HandDriver + 'static>(
     // Recorded commands from `dexmouse replay`: the loop follows them in replay mode only.
     let (_replay_sub, replay_decode_errors) =
         subscribe::<ReplayCommand, _>(session, &keys.replay_command(), move |rx| hand_off(Input::Replay(rx)))?;
-    // The edge leaving (stopped, crashed, its connection closed) holds the hand at once, before the stale timeout.
+    // The edge leaving (stopped, crashed, its connection closed) holds the hand before the stale timeout would: at
+    // once for an immediate hand, whose lock is only ever held for a step without I/O; for a hand on a bus the
+    // callback does not wait for the lock this thread holds through a bus cycle, but raises a flag this thread
+    // applies on its next pass (within a tick period).
+    let edge_gone = Arc::new(AtomicBool::new(false));
     let _edge_presence = {
-        let shared = shared.clone();
+        let (shared, edge_gone) = (shared.clone(), edge_gone.clone());
         dexmouse_net::presence::watch(session, keys, Some(dexmouse_net::keys::agents::EDGE), move |event| {
             if let dexmouse_net::presence::PresenceEvent::Down(_) = event {
-                let mut s = lock(&shared);
-                let HandShared { hand_loop, io, .. } = &mut *s;
-                hand_loop.on_edge_gone(start.elapsed(), io);
+                if in_callback {
+                    let mut s = lock(&shared);
+                    let HandShared { hand_loop, io, .. } = &mut *s;
+                    hand_loop.on_edge_gone(start.elapsed(), io);
+                } else {
+                    edge_gone.store(true, Ordering::Release);
+                }
             }
         })?
     };
@@ -475,6 +483,9 @@ fn run_hand<H: HandDriver + 'static>(
             let mut s = lock(&shared);
             s.sync_mode(mode_cell, now);
             let HandShared { hand_loop, io, .. } = &mut *s;
+            if edge_gone.swap(false, Ordering::AcqRel) {
+                hand_loop.on_edge_gone(now, io);
+            }
             let next = hand_loop.on_tick(now, io);
             std::mem::swap(&mut states, &mut io.states);
             (next, hand_loop.link_state())
