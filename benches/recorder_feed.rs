@@ -15,7 +15,7 @@ use dexmouse_protocol::link::{EncoderStatus, FeedbackFlags, GloveState, LoopTimi
 use dexmouse_protocol::net::{CameraFrame, GloveSample, HandState, Health, WristPose};
 
 fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).unwrap_or(17447)
+    dexmouse_net::session::free_local_port().expect("a free port")
 }
 
 /// The recorder's resident memory (MiB) and CPU time (s) from /proc.

@@ -22,7 +22,6 @@
 //! samples).
 
 use std::io::Read;
-use std::net::TcpListener;
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -98,7 +97,7 @@ fn pong(spec: &str) {
 }
 
 fn free_endpoint() -> String {
-    let port = TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).expect("a free port").port();
+    let port = dexmouse_net::session::free_local_port().expect("a free port");
     format!("tcp/127.0.0.1:{port}")
 }
 

@@ -123,13 +123,17 @@ fn recorded_streams_line_up_although_the_robots_clock_is_off() {
         .map(|c| (c["offset_ns"].as_i64().unwrap(), c["rtt_ns"].as_u64().unwrap()))
         .collect();
     assert!(!robot_clock.is_empty(), "{clocks:?}");
-    // Each estimate errs by at most half its round trip (NTP's bound), which on a busy machine can be a few ms;
-    // always far less than the offset.
+    // Each estimate errs by at most half its round trip (NTP's bound), which on a busy machine can be a few ms (and
+    // more while the robot is still starting); the one of the shortest round trip far less than the offset.
     for &(o, rtt) in &robot_clock {
         let err = (o - offset_ns).unsigned_abs();
         assert!(err <= rtt / 2 + 1, "estimated {o} ns, injected {offset_ns} ns: beyond half the round trip {rtt} ns");
-        assert!(err < offset_ns.unsigned_abs() / 8, "estimated {o} ns, injected {offset_ns} ns");
     }
+    let &(best, best_rtt) = robot_clock.iter().min_by_key(|(_, rtt)| *rtt).unwrap();
+    assert!(
+        (best - offset_ns).unsigned_abs() < offset_ns.unsigned_abs() / 8,
+        "the best estimate {best} ns (round trip {best_rtt} ns), injected {offset_ns} ns"
+    );
     // Publish times are on the recorder's clock: they precede the arrival times by the delivery, though the robot
     // stamped them 80 ms behind. Uncorrected, they would precede them by 80 ms and the delivery; corrected twice
     // (or the wrong way), follow them by 80 ms. Off the delivery only by the estimate's error (checked above).

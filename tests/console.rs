@@ -186,6 +186,9 @@ fn a_stalled_client_loses_its_oldest_updates_and_slows_nothing() {
     write!(req, "GET /events HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n").unwrap();
     // A client that reads, beside it.
     let reader = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    // A server that stops sending fails the test with a reason instead of hanging it (both clients).
+    reader.set_read_timeout(Some(WAIT)).unwrap();
+    stalled.set_read_timeout(Some(WAIT)).unwrap();
     write!(&reader, "GET /events HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n").unwrap();
     let mut reader = BufReader::new(reader);
     let first = next_event_id(&mut reader);

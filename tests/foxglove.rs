@@ -351,6 +351,8 @@ struct RawClient {
 impl RawClient {
     fn connect(port: u16) -> Self {
         let mut stream = TcpStream::connect(("127.0.0.1", port)).unwrap();
+        // A server that stops sending fails the test with a reason instead of hanging it.
+        stream.set_read_timeout(Some(WAIT)).unwrap();
         window_clamp(&stream, STALLED_WINDOW);
         write!(
             stream,

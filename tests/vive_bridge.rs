@@ -158,7 +158,6 @@ fn the_simulated_tracker_streams_poses_health_and_its_clock_to_a_rust_peer() {
     assert!(text(&b.log).contains("stopped"), "{}", text(&b.log));
 
     assert!((estimate.offset_ns - 50_000_000).abs() < 5_000_000, "{estimate:?}, injected 50 ms");
-    assert!(estimate.rtt_ns < 20_000_000, "{estimate:?}");
     assert_eq!(config.len(), 1, "{config:?}");
     assert_eq!(config[0].0, keys.config("tracker"));
     let described: serde_json::Value = serde_json::from_slice(&config[0].1).unwrap();

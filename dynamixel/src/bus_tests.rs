@@ -9,7 +9,7 @@ use crate::virtual_servo::{VirtualServo, status_error};
 
 const BAUD: u32 = 4_000_000;
 
-fn bus(ids: &[u8]) -> Bus<MemoryPort> {
+fn port(ids: &[u8]) -> MemoryPort {
     let servos = ids
         .iter()
         .map(|&id| {
@@ -18,7 +18,11 @@ fn bus(ids: &[u8]) -> Bus<MemoryPort> {
             s
         })
         .collect();
-    Bus::new(MemoryPort::new(VirtualBus::new(servos, BAUD)), BusTiming::new(BAUD))
+    MemoryPort::new(VirtualBus::new(servos, BAUD))
+}
+
+fn bus(ids: &[u8]) -> Bus<MemoryPort> {
+    Bus::new(port(ids), BusTiming::new(BAUD))
 }
 
 #[test]
@@ -108,18 +112,52 @@ fn servo_errors_are_typed() {
     assert_eq!(b.read_item(1, &items::HARDWARE_ERROR_STATUS).unwrap(), 0x20);
 }
 
+/// A port in memory that remembers the longest read timeout the bus asked of it.
+struct TimeoutWatch {
+    inner: MemoryPort,
+    longest: Duration,
+}
+
+impl std::io::Read for TimeoutWatch {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        self.inner.read(buf)
+    }
+}
+
+impl std::io::Write for TimeoutWatch {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.inner.write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+impl Port for TimeoutWatch {
+    fn set_read_timeout(&mut self, timeout: Duration) -> std::io::Result<()> {
+        self.longest = self.longest.max(timeout);
+        self.inner.set_read_timeout(timeout)
+    }
+    fn clear_input(&mut self) -> std::io::Result<()> {
+        self.inner.clear_input()
+    }
+}
+
 #[test]
 fn a_missing_servo_times_out_after_the_computed_time_only() {
-    let mut b = bus(&[1]);
+    let mut b = Bus::new(TimeoutWatch { inner: port(&[1]), longest: Duration::ZERO }, BusTiming::new(BAUD));
     let t = Instant::now();
     match b.ping(9) {
         Err(BusError::Timeout { id: 9, waited }) => {
             assert_eq!(waited, b.timing().timeout(10, 1, 14));
             assert!(waited < Duration::from_millis(2));
+            // No read waits past the computed deadline (the port is asked for no more than it).
+            assert!(b.port_mut().longest <= waited, "asked the port to wait {:?}", b.port_mut().longest);
         }
         other => panic!("{other:?}"),
     }
-    assert!(t.elapsed() < Duration::from_millis(50), "no fixed pad");
+    // Nor does anything else pad the call: bounded for a loaded machine, whose stalls stay far below this.
+    assert!(t.elapsed() < Duration::from_secs(2), "no fixed pad: {:?}", t.elapsed());
     // The bus keeps working.
     assert!(b.ping(1).is_ok());
 }

@@ -8,8 +8,9 @@ use dexmouse_net::zenoh::Wait;
 use dexmouse_net::{Qos, TypedPublisher, ZenohArgs, subscribe};
 use dexmouse_protocol::net::{Health, LinkState};
 
+/// Below the ephemeral range, so no connection's own port can take it before the session binds it.
 fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    dexmouse_net::session::free_local_port().unwrap()
 }
 
 #[test]

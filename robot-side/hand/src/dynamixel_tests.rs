@@ -242,7 +242,9 @@ fn a_servo_lost_after_open_is_a_fault_while_the_others_keep_reading() {
     let waited = started.elapsed();
     assert_eq!(virtual_bus(&mut hand).counters().instructions - before, 1, "one fast sync read, no retries");
     assert!(waited >= hand.cycle_budget() - t_write(&hand), "waited the computed timeout: {waited:?}");
-    assert!(waited < hand.cycle_budget() + Duration::from_millis(50), "and not much more: {waited:?}");
+    // And not a fixed pad beyond it (the bus's own test checks that no read waits past the deadline; this bound
+    // only has to hold through a loaded machine's stalls).
+    assert!(waited < hand.cycle_budget() + Duration::from_secs(2), "and not much more: {waited:?}");
     assert_eq!(r.faults.len(), 16);
     assert!(r.currents_ma.iter().all(|c| *c == 0.0));
 }
