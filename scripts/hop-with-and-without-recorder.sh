@@ -3,11 +3,11 @@
 # simulated glove, the edge and the robot alone, then the same with a recorder that takes every stream. Prints
 # per run the robot's glove_to_robot and glove_to_hand, the edge's put and feedback_to_port, and the way back (the
 # robot's feedback stamp -> the edge's callback, and -> written to the port), p50/p99 in µs. The agents get the
-# Zenoh runtime the demo gives them (two transmit workers) unless ZENOH_RUNTIME is set.
+# Zenoh runtimes the demo gives them (dexmouse_net::session::ZENOH_RUNTIME_AGENTS) unless ZENOH_RUNTIME is set.
 # Usage: scripts/hop-with-and-without-recorder.sh [SECONDS]   (per run, default 10; three pairs)
 set -u
 cd "$(dirname "$0")/.."
-export ZENOH_RUNTIME="${ZENOH_RUNTIME:-(tx: (worker_threads: 2))}"
+export ZENOH_RUNTIME="${ZENOH_RUNTIME:-(tx: (worker_threads: 2), acc: (handover: rx), net: (handover: rx))}"
 cargo build --release --quiet
 B=$PWD/target/release/dexmouse
 secs=${1:-10}

@@ -28,7 +28,7 @@ rm -f "$out"/floor*.json "$out"/demo-*.json
 cargo build --release --quiet
 # The floor's two processes with the Zenoh runtime the demo gives its agents (dexmouse_net::session::
 # ZENOH_RUNTIME_AGENTS), unless the caller sets one; at the default priority, two processes on an idle machine.
-export ZENOH_RUNTIME="${ZENOH_RUNTIME:-(tx: (worker_threads: 2))}"
+export ZENOH_RUNTIME="${ZENOH_RUNTIME:-(tx: (worker_threads: 2), acc: (handover: rx), net: (handover: rx))}"
 # The floor bench into $out/$1.json at the default priority, and into $out/$1-fifo.json under the agents'
 # scheduling.
 floor() {

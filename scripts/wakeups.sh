@@ -16,7 +16,7 @@ command -v perf >/dev/null || { echo "needs perf (Debian: linux-perf)" >&2; exit
 [ -d /sys/kernel/tracing/events/sched ] || mount -t tracefs nodev /sys/kernel/tracing
 out=target/wakeups
 mkdir -p "$out"
-export ZENOH_RUNTIME="${ZENOH_RUNTIME:-(tx: (worker_threads: 2))}"
+export ZENOH_RUNTIME="${ZENOH_RUNTIME:-(tx: (worker_threads: 2), acc: (handover: rx), net: (handover: rx))}"
 cargo build --release --quiet
 bench=$(cargo bench --quiet --bench zenoh_floor --no-run --message-format=json 2>/dev/null |
     python3 -c 'import json, sys

@@ -128,6 +128,16 @@ fn systemd_units_use_flags_that_exist() {
         }
     }
     assert_eq!(n, 4, "edge, robot, recorder and router units");
+    // The agents' units give Zenoh the runtimes the demo gives its agents.
+    for unit in ["dexmouse-edge.service", "dexmouse-robot.service"] {
+        let text = std::fs::read_to_string(deploy("systemd").join(unit)).unwrap();
+        let expected = format!(
+            "Environment=\"{}={}\"",
+            dexmouse_net::session::ZENOH_RUNTIME_ENV,
+            dexmouse_net::session::ZENOH_RUNTIME_AGENTS
+        );
+        assert!(text.lines().any(|l| l == expected), "{unit}: no line {expected}");
+    }
 }
 
 #[test]

@@ -185,12 +185,15 @@ pub const TUNING: &[(&str, &str)] = &[
 /// not set already: the demo for the processes it starts, the systemd units in `deploy/systemd/`.
 pub const ZENOH_RUNTIME_ENV: &str = "ZENOH_RUNTIME";
 
-/// [`ZENOH_RUNTIME_ENV`]'s value for the agents: two transmit workers instead of one, so a sample for two peers
-/// (the robot's feedback goes to the edge and to the recorder) is written to both links at once rather than one
-/// after the other in an order Zenoh does not fix. Measured in BENCHMARKS.md ("The 1 kHz tail"): the robot's
-/// feedback stamp to the glove's port fell from 125–137 µs to 108–116 µs (p50) at 1 kHz. The cost is one more
-/// thread per process, asleep while there is nothing to send.
-pub const ZENOH_RUNTIME_AGENTS: &str = "(tx: (worker_threads: 2))";
+/// [`ZENOH_RUNTIME_ENV`]'s value for the agents. The runtimes that open links (`acc` accepts them, `net` dials
+/// them) are handed over to the receive runtime, so a link's socket belongs to the I/O driver of the runtime that
+/// reads it: a message received wakes one of its two workers, not first the opener's thread, which then woke a
+/// receive worker (on a machine whose idle CPUs halt, each such hand-off is a wake-up of tens of µs; BENCHMARKS.md,
+/// "Where the hop's time goes: wake-ups" and "Zenoh's runtimes handed over"). And two transmit workers instead of
+/// one, so a sample for two peers (the robot's feedback goes to the edge and to the recorder) is written to both
+/// links at once, not one after the other in an order Zenoh does not fix ("The 1 kHz tail"). Handing the transmit
+/// runtime over too lowered the p50s further but gave 2–3× the p99 in a third of the rounds.
+pub const ZENOH_RUNTIME_AGENTS: &str = "(tx: (worker_threads: 2), acc: (handover: rx), net: (handover: rx))";
 
 /// A free TCP port on 127.0.0.1 for a process to listen on, for launchers and tests that pick their agents'
 /// endpoints before starting them. It is below the system's ephemeral range (`ip_local_port_range`, 32768 and up by
