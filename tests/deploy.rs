@@ -138,6 +138,14 @@ fn systemd_units_use_flags_that_exist() {
         );
         assert!(text.lines().any(|l| l == expected), "{unit}: no line {expected}");
     }
+    // And the measuring scripts default to the same (their floor must run with the agents' Zenoh settings).
+    for script in ["latency.sh", "wakeups.sh", "hop-with-and-without-recorder.sh"] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts").join(script);
+        let text = std::fs::read_to_string(&path).unwrap();
+        let expected =
+            format!("export ZENOH_RUNTIME=\"${{ZENOH_RUNTIME:-{}}}\"", dexmouse_net::session::ZENOH_RUNTIME_AGENTS);
+        assert!(text.lines().any(|l| l == expected), "{script}: no line {expected}");
+    }
 }
 
 #[test]
