@@ -7,9 +7,10 @@
 //!
 //! The edge listens on `tcp/IP:P,udp/IP:P` and the robot dials both (the datagram path for the real-time streams),
 //! or `tcp/` alone to compare, or, on a rig paired for the test, `tls/IP:P,quic/IP:P?rel=0` ([`Link`]). Every link
-//! across the network is dialled by the robot alone: it listens only on its own loopback, and reaches the recorder
-//! and the observer, which listen on the root side's address, by gossip. So each link has one dialling side (zenoh
-//! issue #2806), and a restarted robot redials them all.
+//! across the network is dialled by the robot alone: it listens only on its own loopback, and is given the
+//! endpoints of the edge, the recorder and the observer, which listen on the root side's address. So each link has
+//! one dialling side (zenoh issue #2806), and Zenoh dials each again when it closes, and a restarted robot redials
+//! them all. (A link that only gossip made would be made once: `a_link_lost_alone_past_its_lease_is_dialled_again`.)
 //!
 //! Figures come from the processes themselves: health reports (counters, taken inside the fault's window), the
 //! hand commands this test's session receives (each carries its glove frame's stamp: glove-to-hand latency), the
@@ -29,6 +30,8 @@ mod figures;
 mod recovery;
 #[path = "faults/rig.rs"]
 mod rig;
+#[path = "faults/setup_a.rs"]
+mod setup_a;
 
 use std::net::SocketAddr;
 use std::time::Duration;

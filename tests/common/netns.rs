@@ -256,6 +256,17 @@ impl FaultNet {
         self.must("partitioning the network", &["-A", FAULTS, "-j", "DROP"]);
     }
 
+    /// Drops every packet to and from the root side's `port` (both protocols, both ways) until [`FaultNet::heal`]:
+    /// one listener's links cut, the rest of the network untouched.
+    pub fn partition_port(&self, port: u16) {
+        let port = port.to_string();
+        for proto in ["tcp", "udp"] {
+            for which in ["--dport", "--sport"] {
+                self.must("cutting a port", &["-A", FAULTS, "-p", proto, which, port.as_str(), "-j", "DROP"]);
+            }
+        }
+    }
+
     /// Removes the faults; returns the packets they dropped.
     pub fn heal(&self) -> u64 {
         let dropped = self.dropped();

@@ -6,7 +6,7 @@ use dexmouse_protocol::net::GloveSample;
 use dexmouse_rt::stalls::StallWitness;
 use nix::sys::signal::Signal;
 
-use super::common::{longest_stall_ms, now_ns, wait_exit};
+use super::common::{longest_stall_ms, now_ns, wait_exit, wait_for};
 use super::figures::{self, logged_at, ms};
 use super::rig::{FEEDBACK_TIMEOUT_MS, Link, Rig, STALE_MS, WAIT, alone, source_pauses};
 use super::{
@@ -274,4 +274,61 @@ fn restart(name: &str, link: Link) {
     let gone_while_driving = left.iter().filter(|&&t| t > back_ns && t < stop_ns).count();
     assert_eq!(gone_while_driving, 0, "the edge took the robot for gone while the new one drove:\n{edge_log}");
     assert!(run.recording.complete && restarts >= 1, "one episode holds both robots' hand states");
+}
+
+/// One link lost alone, past its lease, while the rest of the mesh stays up: every packet of the robot's links to
+/// this test's session (which takes its hand commands) dropped until both ends closed them. Zenoh dials a peer that
+/// gossip told it of only on news of that peer, which the rest of the mesh, unchanged, never gives: a link that
+/// only gossip made stays closed (this rig's robot reached the test's session so until then, and lost it for good
+/// in one CI run of `loss_of_20_percent_over_tcp_alone_for_comparison`). The robot is given the endpoint
+/// ([`Rig::start_robot`]), so Zenoh dials it again.
+#[test]
+fn a_link_lost_alone_past_its_lease_is_dialled_again() {
+    use dexmouse_net::zenoh::Wait;
+    let _alone = alone();
+    let Some(mut rig) = Rig::start("lost_link", Link::Datagram) else { return };
+    rig.start_robot(&rig.edge_endpoints());
+    rig.wait_loop("before the cut");
+    rig.wait_recorder_takes_robot(0);
+    let robot_ip = rig.net.robot_ip.to_string();
+    let links_to_robot =
+        |rig: &Rig| rig._session.info().links().wait().filter(|l| l.dst().to_string().contains(&robot_ip)).count();
+    assert!(links_to_robot(&rig) >= 1, "the robot dialled this test's session");
+    let test_link = format!("link down to tcp/{}:{}", rig.net.root_ip, rig.test_port);
+    let robot_log = |rig: &Rig| rig.robot.as_ref().unwrap().log_text();
+
+    let written = rig.edge_health.counter("feedback_written").unwrap_or(0);
+    let cut_ns = now_ns();
+    rig.net.partition_port(rig.test_port);
+    // The rest of the mesh goes on: the edge renders the robot's feedback, the recorder records the robot.
+    rig.edge_health.wait_counter(WAIT, "feedback_written", written + 50);
+    rig.wait_recorder_takes_robot(cut_ns);
+    // Both ends close the cut links at their leases (each on its own schedule).
+    wait_for(LEASE + WAIT, "the robot closing its link to this test's session", || {
+        robot_log(&rig).contains(&test_link).then_some(())
+    });
+    wait_for(LEASE + WAIT, "this test's session closing its links to the robot", || {
+        (links_to_robot(&rig) == 0).then_some(())
+    });
+    let dropped = rig.net.heal();
+    let heal_ns = now_ns();
+    rig.commands.wait_until(2 * WAIT, "a hand command for a glove frame taken after the heal", |c| {
+        c.iter().any(|(_, c)| c.glove_stamp_ns > heal_ns)
+    });
+    let back_ns = rig.commands.seen().iter().find(|(_, c)| c.glove_stamp_ns > heal_ns).unwrap().0;
+    rig.wait_loop("after the heal");
+    let (_, log) = rig.stop_robot();
+    rig.finish();
+    let up = format!("link up to tcp/{}:{}", rig.net.root_ip, rig.test_port);
+    let ups = logged_at(&log, &up);
+    println!(
+        "faults::lost_link ({}; the robot's links to this test's session cut for {:.1} s, {dropped} packets \
+         dropped, until both ends closed them): hand commands back {:.1} ms after the heal; the robot logged the \
+         link up {} times",
+        rig.link.name(),
+        ms(heal_ns - cut_ns) / 1e3,
+        ms(back_ns.saturating_sub(heal_ns)),
+        ups.len()
+    );
+    assert!(ups.iter().any(|&t| t > heal_ns), "the robot dialled this test's session again:\n{log}");
 }

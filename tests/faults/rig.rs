@@ -65,7 +65,7 @@ impl Link {
 
 /// A paired rig named `rig` in `dir/authority`, with a bundle for each agent's role and the observer's (the
 /// console's) in `dir/bundles/<role>`; returns that folder.
-fn pair(dir: &Path, rig: &str, ip: Ipv4Addr) -> PathBuf {
+pub fn pair(dir: &Path, rig: &str, ip: Ipv4Addr) -> PathBuf {
     let (authority, bundles) = (dir.join("authority"), dir.join("bundles"));
     let run = |args: &[&str]| {
         let out = dexmouse().arg("pair").args(args).output().unwrap();
@@ -125,6 +125,18 @@ pub fn root_cmd<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> Command {
     c
 }
 
+/// `dexmouse` in the robot's namespace of `net`, with the environment [`dexmouse`] gives it.
+pub fn robot_ns_cmd(net: &FaultNet) -> Command {
+    let base = dexmouse();
+    let mut cmd = net.command(base.get_program());
+    for (k, v) in base.get_envs() {
+        if let Some(v) = v {
+            cmd.env(k, v);
+        }
+    }
+    cmd
+}
+
 /// What a rig left when it stopped.
 pub struct Finished {
     pub edge: AgentStats,
@@ -157,6 +169,9 @@ pub struct Rig {
     pub rig: String,
     pub keys: RigKeys,
     pub edge_port: u16,
+    /// The recorder's and this test's listening ports (the robot dials both: [`Rig::start_robot`]).
+    pub recorder_port: u16,
+    pub test_port: u16,
     pub robot_stats: PathBuf,
     /// The paired rig's bundles, one folder per role ([`Link::Secured`]).
     pub bundles: Option<PathBuf>,
@@ -265,6 +280,8 @@ impl Rig {
             rig,
             keys,
             edge_port,
+            recorder_port,
+            test_port,
             robot_stats: PathBuf::new(),
             bundles,
         };
@@ -277,17 +294,19 @@ impl Rig {
         self.link.endpoints(self.net.root_ip, self.edge_port)
     }
 
-    /// Starts a robot agent in the robot's namespace, dialling `connect`.
-    pub fn start_robot(&mut self, connect: &[String]) {
+    /// Starts a robot agent in the robot's namespace, dialling `edge` (the edge's endpoints, or a relay's), the
+    /// recorder's and this test's: every link across the network is one the robot is given, so Zenoh dials it again
+    /// when it closes (a link that gossip made is made once: when one closes at its lease while the rest of the mesh
+    /// stays up, nothing dials it again; `recovery::a_link_lost_alone_past_its_lease_is_dialled_again`). Zenoh does
+    /// not dial by gossip a locator it is given, so each link keeps one dialling side.
+    pub fn start_robot(&mut self, edge: &[String]) {
+        let ip = self.net.root_ip;
+        let connect: Vec<String> =
+            [edge.to_vec(), self.link.endpoints(ip, self.recorder_port), self.link.endpoints(ip, self.test_port)]
+                .concat();
         let name = format!("robot-{}", self.old_robots.len() + 1 + usize::from(self.robot.is_some()));
         self.robot_stats = self.dir.path().join(format!("{name}.json"));
-        let base = dexmouse();
-        let mut cmd = self.net.command(base.get_program());
-        for (k, v) in base.get_envs() {
-            if let Some(v) = v {
-                cmd.env(k, v);
-            }
-        }
+        let mut cmd = robot_ns_cmd(&self.net);
         let stale = STALE_MS.to_string();
         // Listening on its own loopback only: nothing across the network dials the robot (see the module's text).
         let listen = self.link.stream(Ipv4Addr::LOCALHOST, free_port());
