@@ -279,8 +279,8 @@ fn restart(name: &str, link: Link) {
 /// One link lost alone, past its lease, while the rest of the mesh stays up: every packet of the robot's links to
 /// this test's session (which takes its hand commands) dropped until both ends closed them. Zenoh dials a peer that
 /// gossip told it of only on news of that peer, which the rest of the mesh, unchanged, never gives: a link that
-/// only gossip made stays closed (this rig's robot reached the test's session so until then, and lost it for good
-/// in one CI run of `loss_of_20_percent_over_tcp_alone_for_comparison`). The robot is given the endpoint
+/// only gossip made stays closed. (This rig's robot used to reach the test's session by gossip, and in one CI run
+/// of `loss_of_20_percent_over_tcp_alone_for_comparison` lost it for good.) The robot is given the endpoint
 /// ([`Rig::start_robot`]), so Zenoh dials it again.
 #[test]
 fn a_link_lost_alone_past_its_lease_is_dialled_again() {
