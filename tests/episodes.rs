@@ -217,3 +217,102 @@ fn single_keys_in_the_recorders_terminal_control_episodes() {
     assert_eq!(summary, vec![(1, "tap", Some("success")), (3, "tap", Some("failure"))]);
     assert!(!data.join("episode-000002.mcap").exists());
 }
+
+#[test]
+fn a_stream_that_stops_during_an_episode_is_said_at_once_and_written_in_the_index() {
+    use dexmouse_net::recorder_status::RecorderStatus;
+    use dexmouse_net::zenoh::Wait;
+    use std::sync::{Arc, Mutex};
+    use std::time::Instant;
+
+    let dir = TempDir::new("silences");
+    let (p_robot, p_rec) = (free_port(), free_port());
+    let robot_args = s(&["robot", "--rig", "ep", "--realtime"]);
+    let _robot = Proc::spawn("robot", dir.path(), &[robot_args, net_args(p_robot, &[])].concat());
+    let data = dir.path().join("data");
+    let record = s(&["record", "--rig", "ep", "--out", data.to_str().unwrap(), "--realtime"]);
+    let recorder = Proc::spawn("recorder", dir.path(), &[record, net_args(p_rec, &[p_robot])].concat());
+    let link = dir.path().join("glove").display().to_string();
+    let _glove = Proc::spawn("sim-glove", dir.path(), &s(&["sim-glove", "--link", &link]));
+    wait_for(WAIT, "the glove's link", || std::fs::read_link(dir.path().join("glove")).ok());
+    // The edge dials the robot and the recorder itself: the edge that comes back is reached the same way.
+    let edge_args = |port| [s(&["edge", "--rig", "ep", "--port", &link]), net_args(port, &[p_robot, p_rec])].concat();
+    let edge = Proc::spawn("edge", dir.path(), &edge_args(free_port()));
+    let session = zenoh_args(free_port(), &[p_rec, p_robot]).open().unwrap();
+    let keys = RigKeys::new("ep").unwrap();
+    let edge_health = Watch::<Health>::new(&session, &keys.health("edge"));
+    let recorder_health = Watch::<Health>::new(&session, &keys.health("recorder"));
+    let statuses = Arc::new(Mutex::new(Vec::<RecorderStatus>::new()));
+    let sink = statuses.clone();
+    let _status = session
+        .declare_subscriber(keys.recorder_status())
+        .callback(move |s| sink.lock().unwrap().extend(serde_json::from_slice(&s.payload().to_bytes()).ok()))
+        .wait()
+        .unwrap();
+    let silent_now = || {
+        let seen = statuses.lock().unwrap();
+        seen.last().and_then(|s| s.current.as_ref()).map(|c| c.silent.clone())
+    };
+    edge_health.wait_counter(WAIT, "glove_published", 200);
+    wait_for(WAIT, "the recorder to record", || silent_now().filter(|s| s.is_empty()));
+
+    // The edge dies: the recorder says at once that the glove stopped arriving, once, and its status names it,
+    // while the robot's hand state goes on.
+    edge.signal(Signal::SIGKILL);
+    let killed = Instant::now();
+    let silent = wait_for(WAIT, "the recorder's status to name the glove silent", || {
+        silent_now().filter(|s| s.iter().any(|s| s == "glove/state"))
+    });
+    let said_after = killed.elapsed();
+    assert!(!silent.contains(&"hand/state".to_owned()), "{silent:?}");
+    let warning = "/dexmouse/ep/glove/state stopped arriving";
+    wait_for(WAIT, "the recorder's warning", || recorder.log_text().contains(warning).then_some(()));
+    assert!(said_after < Duration::from_secs(10), "said {said_after:?} after the kill");
+
+    // The edge again: the glove comes back, and the recorder says so.
+    let _edge = Proc::spawn("edge-again", dir.path(), &edge_args(free_port()));
+    wait_for(WAIT, "the glove back in the recorder's status", || {
+        silent_now().filter(|s| !s.iter().any(|s| s == "glove/state"))
+    });
+    let resumed_after = killed.elapsed();
+    recorder_health.wait_counter(WAIT, "silences", 1);
+    let log = recorder.log_text();
+    assert_eq!(log.matches(warning).count(), 1, "said once: {log}");
+    assert!(log.contains("/dexmouse/ep/glove/state arrives again, after"), "{log}");
+
+    let (ok, out, err) = episode(p_rec, &["stop"]);
+    assert!(ok, "{err}");
+    let reply: Value = serde_json::from_str(&out).unwrap();
+    assert!(reply["silences"].as_u64().unwrap() >= 1, "{reply}");
+    // The index says how long the glove was silent: from its last message before the kill to its first after the
+    // edge came back, so no shorter than until the status said it, no longer than until the status said it back.
+    let entries = index(&data);
+    let streams = entries[0]["streams"].as_object().unwrap();
+    let glove = &streams["/dexmouse/ep/glove/state"];
+    let silent_ms = glove["silent_ms"].as_u64().unwrap();
+    assert_eq!(glove["silences"], 1, "{glove}");
+    assert!(glove.get("ended_early_ms").is_none(), "it came back: {glove}");
+    let (low, high) = (said_after.as_millis() as u64, resumed_after.as_millis() as u64);
+    assert!(silent_ms + 5 >= low && silent_ms <= high + 5, "{silent_ms} ms, not in {low}..{high}: {glove}");
+    assert!(streams["/dexmouse/ep/hand/state"].get("silences").is_none(), "{streams:?}");
+
+    // The independent reader finds the same hole in the file: one gap of a second or more, as long as the index's.
+    let out = std::process::Command::new(python())
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/mcap_silences.py"))
+        .args([data.join("episode-000001.mcap").to_str().unwrap(), "1000000000"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let py: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let file = &py["/dexmouse/ep/glove/state"];
+    assert_eq!(file["long_gaps"], 1, "{py}");
+    assert_eq!(file["longest_gap_ns"].as_u64().unwrap() / 1_000_000, silent_ms, "{py}");
+    assert_eq!(py["/dexmouse/ep/hand/state"]["long_gaps"], 0, "{py}");
+
+    // `dexmouse inspect` of the file says it too, from the log times alone.
+    let report = dexmouse().arg("inspect").arg(data.join("episode-000001.mcap")).output().unwrap();
+    let report = String::from_utf8_lossy(&report.stdout);
+    let row = report.lines().find(|l| l.trim_start().starts_with("/dexmouse/ep/glove/state ")).unwrap_or_default();
+    let seconds = file["longest_gap_ns"].as_u64().unwrap() as f64 / 1e9;
+    assert!(row.contains(&format!("1 ({seconds:.1} s)")), "{report}");
+}

@@ -164,6 +164,12 @@ pub enum Warning {
         /// The age of its newest status.
         age: Duration,
     },
+    /// Streams stopped arriving at the recorder during an episode (it records on without them), as its status
+    /// says: what this console receives may still be arriving.
+    RecordingWithout {
+        /// The streams (`glove/state`).
+        streams: Vec<String>,
+    },
 }
 
 impl std::fmt::Display for Warning {
@@ -191,6 +197,9 @@ impl std::fmt::Display for Warning {
             ),
             Warning::RecorderSilent { age } => {
                 write!(f, "recorder: no status for {:.1} s", age.as_secs_f64())
+            }
+            Warning::RecordingWithout { streams } => {
+                write!(f, "recorder: {} stopped arriving; the episode records on without it", streams.join(", "))
             }
         }
     }
@@ -484,6 +493,12 @@ impl RigModel {
                 warnings.push(Warning::RecorderSilent { age });
             }
         }
+        if let Some((at, RecorderStatus { current: Some(c), .. })) = &self.recorder
+            && !c.silent.is_empty()
+            && now.saturating_sub(*at) <= HEALTH_STALE_AFTER
+        {
+            warnings.push(Warning::RecordingWithout { streams: c.silent.clone() });
+        }
         warnings.sort_by_key(severity);
         Snapshot {
             agents,
@@ -502,7 +517,7 @@ impl RigModel {
 fn severity(w: &Warning) -> u8 {
     match w {
         Warning::AgentGone { .. } | Warning::ArmFault { .. } => 0,
-        Warning::AgentStale { .. } | Warning::HandFaults { .. } => 1,
+        Warning::AgentStale { .. } | Warning::HandFaults { .. } | Warning::RecordingWithout { .. } => 1,
         Warning::LinkNotUp { .. } | Warning::RecorderSilent { .. } => 2,
         Warning::BelowRate { .. } | Warning::RisingLatency { .. } => 3,
     }

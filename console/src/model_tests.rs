@@ -210,6 +210,7 @@ fn feedback_versions_clocks_and_the_recorders_status_are_shown() {
             messages: 10,
             gaps: 0,
             outcome: None,
+            silent: vec![],
         }),
         episodes: 2,
         successes: 2,
@@ -228,6 +229,14 @@ fn feedback_versions_clocks_and_the_recorders_status_are_shown() {
     assert!(s.warnings.is_empty(), "{:?}", s.warnings);
     // The recorder's status stops: said so.
     assert_eq!(m.snapshot(ms(3000)).warnings.last(), Some(&Warning::RecorderSilent { age: ms(2905) }));
+    // The recorder says the glove stopped arriving there: said so, as long as that status is fresh.
+    let mut without = s.recorder.clone().unwrap();
+    without.current.as_mut().unwrap().silent = vec!["glove/state".into()];
+    m.on_recorder_status(ms(3000), without);
+    let warning = Warning::RecordingWithout { streams: vec!["glove/state".into()] };
+    assert!(m.snapshot(ms(3100)).warnings.contains(&warning), "{:?}", m.snapshot(ms(3100)).warnings);
+    assert_eq!(warning.to_string(), "recorder: glove/state stopped arriving; the episode records on without it");
+    assert!(!m.snapshot(ms(6000)).warnings.contains(&warning), "a stale status says nothing of now");
     // The snapshot travels to the browser as JSON, warnings as their text.
     let json = serde_json::to_value(&s).unwrap();
     assert_eq!(json["agents"][0]["agent"], "edge");

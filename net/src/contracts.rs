@@ -279,6 +279,9 @@ pub enum EpisodeReply {
         messages: u64,
         /// Sequence gaps, over all streams.
         gaps: u64,
+        /// Times a stream stopped arriving during it, over all streams (0 from a recorder that predates them).
+        #[serde(default)]
+        silences: u64,
         /// Its duration, s.
         duration_s: f64,
         /// Its file.

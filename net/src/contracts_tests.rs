@@ -86,7 +86,14 @@ fn every_reply_and_description_round_trips_as_json() {
         round_trip(&ModeReply { mode, previous });
     }
     let replies = [
-        EpisodeReply::Stopped { episode: 1, messages: 900, gaps: 2, duration_s: 1.5, file: "e1.mcap".into() },
+        EpisodeReply::Stopped {
+            episode: 1,
+            messages: 900,
+            gaps: 2,
+            silences: 1,
+            duration_s: 1.5,
+            file: "e1.mcap".into(),
+        },
         EpisodeReply::Started { episode: 2, task: "pick ball".into(), file: "e2.mcap".into() },
         EpisodeReply::Marked { episode: 2, outcome: Outcome::Failure },
         EpisodeReply::Discarded { discarded: 2 },
@@ -176,6 +183,6 @@ fn the_names_are_the_ones_the_agents_write_today() {
     assert_eq!(ArmCounters::NAMES[14..], ["arm_replay_targets", "arm_replay_ignored", "arm_faults"]);
     assert_eq!(ArmValues::NAMES[4], "arm_tracking_error_mm_p99");
     assert_eq!(SimGloveCounters::NAMES[..2], ["state_frames", "engaged_frames"]);
-    assert_eq!(RecorderCounters::NAMES, ["recorded", "dropped", "outside_episodes", "episodes", "gaps"]);
+    assert_eq!(RecorderCounters::NAMES, ["recorded", "dropped", "outside_episodes", "episodes", "gaps", "silences"]);
     assert_eq!(TrackerCounters::NAMES, ["poses", "untracked"]);
 }

@@ -49,6 +49,10 @@ pub struct CurrentEpisode {
     pub gaps: u64,
     /// Its outcome, if already marked.
     pub outcome: Option<Outcome>,
+    /// Streams that stopped arriving and are silent now (`glove/state`), in name order: the episode records on
+    /// without them.
+    #[serde(default)]
+    pub silent: Vec<String>,
 }
 
 /// A finished episode.
@@ -66,12 +70,13 @@ pub struct FinishedEpisode {
 
 impl RecorderStatus {
     /// Whether `other` differs from this one in more than what changes by itself while an episode runs (its elapsed
-    /// time, messages and gaps) and the stamps: a change the recorder publishes at once.
+    /// time, messages and gaps) and the stamps: a change the recorder publishes at once (a stream going silent or
+    /// coming back is one).
     pub fn changed_from(&self, other: &RecorderStatus) -> bool {
         let steady = |s: &RecorderStatus| {
             (
                 s.dataset.clone(),
-                s.current.as_ref().map(|c| (c.episode, c.task.clone(), c.outcome)),
+                s.current.as_ref().map(|c| (c.episode, c.task.clone(), c.outcome, c.silent.clone())),
                 (s.episodes, s.successes, s.failures),
                 s.last.clone(),
                 s.default_task.clone(),
@@ -81,7 +86,8 @@ impl RecorderStatus {
         steady(self) != steady(other)
     }
 
-    /// One line for a terminal: `recording episode 3 "pick" 12.4 s` or `idle; 2 episodes (1 success), last 2`.
+    /// One line for a terminal: `recording episode 3 "pick" 12.4 s` (and `, glove/state SILENT` for a stream that
+    /// stopped arriving) or `idle; 2 episodes (1 success), last 2`.
     pub fn line(&self) -> String {
         let outcome = |o: Option<Outcome>| match o {
             Some(Outcome::Success) => " success",
@@ -91,11 +97,12 @@ impl RecorderStatus {
         let dataset = format!("{} episodes ({} success, {} failure)", self.episodes, self.successes, self.failures);
         match &self.current {
             Some(c) => format!(
-                "recording episode {} {:?} {:.1} s{}; {dataset}",
+                "recording episode {} {:?} {:.1} s{}{}; {dataset}",
                 c.episode,
                 c.task,
                 c.elapsed_s,
-                outcome(c.outcome)
+                outcome(c.outcome),
+                c.silent.iter().map(|s| format!(", {s} SILENT")).collect::<String>()
             ),
             None => match &self.last {
                 Some(l) => {
@@ -136,6 +143,7 @@ mod tests {
             messages: 10,
             gaps: 0,
             outcome: None,
+            silent: vec![],
         });
         let mut b = a.clone();
         (b.seq, b.stamp_ns) = (2, 20);
@@ -144,6 +152,14 @@ mod tests {
         assert!(!b.changed_from(&a));
         b.current.as_mut().unwrap().outcome = Some(Outcome::Success);
         assert!(b.changed_from(&a));
+        let mut quiet = a.clone();
+        quiet.current.as_mut().unwrap().silent = vec!["glove/state".into()];
+        assert!(quiet.changed_from(&a), "a stream went silent");
+        assert!(a.changed_from(&quiet), "it came back");
+        assert_eq!(
+            quiet.line(),
+            "recording episode 3 \"pick\" 1.0 s, glove/state SILENT; 2 episodes (1 success, 0 failure)"
+        );
         assert!(idle().changed_from(&a), "stopped");
         let unnamed = RecorderStatus { hand: None, ..idle() };
         assert!(idle().changed_from(&unnamed), "the hand's names arrived");

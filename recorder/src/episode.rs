@@ -147,7 +147,10 @@ mod tests {
             start_ns: 1,
             end_ns: 2_000_000_001,
             duration_s: 2.0,
-            streams: BTreeMap::from([("/dexmouse/r/glove/state".to_owned(), StreamCount { count: 200, gaps: 1 })]),
+            streams: BTreeMap::from([(
+                "/dexmouse/r/glove/state".to_owned(),
+                StreamCount { count: 200, gaps: 1, ..Default::default() },
+            )]),
         }
     }
 

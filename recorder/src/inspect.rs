@@ -15,6 +15,7 @@ use mcap::sans_io::{LinearReaderOptions, MessageReadEvent, MessageReader};
 use serde::{Deserialize, Serialize};
 
 use crate::RecorderError;
+use crate::watch::StreamWatch;
 
 /// The name of a dataset's episode index (one JSON object per line).
 pub const INDEX_FILE: &str = "index.jsonl";
@@ -42,6 +43,14 @@ pub struct ChannelReport {
     pub rate_hz: f64,
     /// Missing sequence numbers, in file order (a sequence going backwards, a source restart, counts 0).
     pub gaps: u64,
+    /// Times it stopped arriving and came back, by log time ([`crate::watch`]: ten of its mean intervals, and at
+    /// least a second, without a message).
+    pub silences: u64,
+    /// How long those silences lasted in all, s.
+    pub silent_s: f64,
+    /// For a channel silent at the file's last message (of any channel): how long before it its own last came, s
+    /// (else 0).
+    pub ended_early_s: f64,
 }
 
 impl ChannelReport {
@@ -85,16 +94,8 @@ pub struct FileReport {
     pub duration_s: f64,
 }
 
-/// Messages and sequence gaps of one stream of an episode, as the index says.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct StreamCount {
-    /// Messages.
-    #[serde(default)]
-    pub count: u64,
-    /// Missing sequence numbers.
-    #[serde(default)]
-    pub gaps: u64,
-}
+/// Messages, sequence gaps and silences of one stream of an episode, as the index says.
+pub use crate::writer::StreamCount;
 
 /// One line of a dataset's index: a finished episode.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -133,6 +134,37 @@ impl EpisodeEntry {
     pub fn gaps(&self) -> u64 {
         self.streams.values().map(|s| s.gaps).sum()
     }
+
+    /// Silences over all streams (streams that stopped arriving during the episode).
+    pub fn silences(&self) -> u64 {
+        self.streams.values().map(|s| s.silences).sum()
+    }
+
+    /// How long they lasted, over all streams, ms.
+    pub fn silent_ms(&self) -> u64 {
+        self.streams.values().map(|s| s.silent_ms).sum()
+    }
+
+    /// Streams that were silent when the episode ended, and the longest time before the end one stopped, s.
+    pub fn ended_early(&self) -> (u64, f64) {
+        let early = self.streams.values().filter(|s| s.ended_early_ms > 0);
+        (early.clone().count() as u64, early.map(|s| s.ended_early_ms).max().unwrap_or(0) as f64 / 1e3)
+    }
+}
+
+/// A table cell for `n` silences lasting `s` seconds in all, and `early` streams that stopped up to `early_s`
+/// before the end: `-` for neither, else `2 (4.1 s)`, `1 ended 3.0 s early`, or both joined by `; `.
+fn silences_cell(n: u64, s: f64, early: u64, early_s: f64) -> String {
+    let mut parts = Vec::new();
+    if n > 0 {
+        parts.push(format!("{n} ({s:.1} s)"));
+    }
+    match early {
+        0 => {}
+        1 => parts.push(format!("1 ended {early_s:.1} s early")),
+        _ => parts.push(format!("{early} ended up to {early_s:.1} s early")),
+    }
+    if parts.is_empty() { "-".to_owned() } else { parts.join("; ") }
 }
 
 /// What a dataset folder holds.
@@ -184,7 +216,21 @@ impl ChannelReport {
     fn new(ch: &mcap::Channel<'_>) -> Self {
         let schema = ch.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
         let (topic, message_encoding) = (ch.topic.clone(), ch.message_encoding.clone());
-        Self { topic, message_encoding, schema, count: 0, first_ns: 0, last_ns: 0, rate_hz: 0.0, gaps: 0 }
+        let (count, first_ns, last_ns, rate_hz, gaps) = (0, 0, 0, 0.0, 0);
+        let (silences, silent_s, ended_early_s) = (0, 0.0, 0.0);
+        Self {
+            topic,
+            message_encoding,
+            schema,
+            count,
+            first_ns,
+            last_ns,
+            rate_hz,
+            gaps,
+            silences,
+            silent_s,
+            ended_early_s,
+        }
     }
 
     /// Counts a message; `last_seq` is the sequence of the channel's previous message.
@@ -239,6 +285,7 @@ pub fn inspect_file(path: &Path) -> Result<FileReport, RecorderError> {
     let mut reader = MessageReader::new_with_options(options.with_record_length_limit(bytes.len().max(largest_chunk)));
     let mut rest: &[u8] = &bytes;
     let mut channels: HashMap<u16, (ChannelReport, Option<u32>)> = HashMap::new();
+    let mut watch = StreamWatch::<u16>::default();
     // Per agent: the report, and the smallest and largest offset.
     let mut clocks: BTreeMap<String, (ClockReport, i64, i64)> = BTreeMap::new();
     while let Some(event) = reader.next_event() {
@@ -258,6 +305,7 @@ pub fn inspect_file(path: &Path) -> Result<FileReport, RecorderError> {
         let (report, last_seq) =
             channels.entry(msg.channel.id).or_insert_with(|| (ChannelReport::new(&msg.channel), None));
         report.add(msg.sequence, msg.log_time, last_seq);
+        watch.saw(&msg.channel.id, msg.log_time);
         let is_clock = report.topic.ends_with(CLOCK_TOPIC_SUFFIX) && report.message_encoding == "cdr";
         if is_clock && let Some(est) = decode_clock_estimate(&msg.data) {
             let (offset_ns, rtt_ns) = (est.offset_ns, est.rtt_ns);
@@ -277,6 +325,13 @@ pub fn inspect_file(path: &Path) -> Result<FileReport, RecorderError> {
         }
     }
 
+    let file_end_ns = channels.values().map(|(c, _)| c.last_ns).max().unwrap_or(0);
+    for (id, s) in watch.finish(file_end_ns) {
+        if let Some((c, _)) = channels.get_mut(&id) {
+            let secs = |ns: u64| ns as f64 / 1e9;
+            (c.silences, c.silent_s, c.ended_early_s) = (s.count, secs(s.total_ns), secs(s.ended_early_ns));
+        }
+    }
     // A complete file's summary also lists channels that never carried a message.
     let unused = summary.iter().flat_map(|s| &s.channels).filter(|(id, _)| !channels.contains_key(id));
     let unused: Vec<(u16, ChannelReport)> = unused.map(|(&id, ch)| (id, ChannelReport::new(ch))).collect();
@@ -453,10 +508,12 @@ impl fmt::Display for FileReport {
                         format!("{:.1}", c.rate_hz),
                         format!("{:.3}", c.span_s()),
                         c.gaps.to_string(),
+                        silences_cell(c.silences, c.silent_s, u64::from(c.ended_early_s > 0.0), c.ended_early_s),
                     ]
                 })
                 .collect();
-            table(f, &["topic", "encoding", "schema", "count", "rate Hz", "span s", "gaps"], "lllrrrr", &rows)?;
+            let header = ["topic", "encoding", "schema", "count", "rate Hz", "span s", "gaps", "silent"];
+            table(f, &header, "lllrrrrr", &rows)?;
         }
         if !self.clocks.is_empty() {
             writeln!(f, "\nclock offsets:")?;
@@ -501,11 +558,13 @@ impl fmt::Display for DatasetReport {
                         format!("{:.1}", e.duration_s),
                         e.messages().to_string(),
                         e.gaps().to_string(),
+                        silences_cell(e.silences(), e.silent_ms() as f64 / 1e3, e.ended_early().0, e.ended_early().1),
                         e.file.clone(),
                     ]
                 })
                 .collect();
-            table(f, &["id", "task", "outcome", "duration s", "messages", "gaps", "file"], "rllrrrl", &rows)?;
+            let header = ["id", "task", "outcome", "duration s", "messages", "gaps", "silent", "file"];
+            table(f, &header, "rllrrrrl", &rows)?;
         }
         for (title, counts) in [("tasks", &self.tasks), ("outcomes", &self.outcomes)] {
             if !counts.is_empty() {

@@ -240,7 +240,7 @@ fn a_dataset_reports_episodes_tasks_outcomes_and_unindexed_files() {
     assert_eq!((e1.id, e1.file.as_str(), e1.task.as_deref()), (1, "episode-000001.mcap", Some("pick ball")));
     assert_eq!((e1.outcome.as_deref(), e1.duration_s, e1.messages(), e1.gaps()), (Some("success"), 12.5, 1375, 3));
     assert_eq!((e1.start_ns, e1.end_ns), (1_765_000_000_000_000_000, 1_765_000_012_500_000_000));
-    assert_eq!(e1.streams[HAND], StreamCount { count: 125, gaps: 3 });
+    assert_eq!(e1.streams[HAND], StreamCount { count: 125, gaps: 3, ..Default::default() });
     assert_eq!((e2.id, e2.outcome.as_deref(), e2.duration_s, e2.messages(), e2.gaps()), (2, None, 7.0, 700, 4));
     assert_eq!(d.total_duration_s, 19.5);
     assert_eq!(d.tasks, BTreeMap::from([("pick ball".to_owned(), 2)]));
@@ -339,4 +339,35 @@ fn clock_estimates_decode_and_anything_short_of_one_does_not() {
     let mut big_endian = msg.clone();
     big_endian[1] = 0x00;
     assert_eq!(decode_clock_estimate(&big_endian), None);
+}
+
+#[test]
+fn a_file_reports_the_silences_its_log_times_show() {
+    let dir = temp_dir("silences");
+    let path = dir.join("e.mcap");
+    let mut w = mcap::WriteOptions::new().create(BufWriter::new(File::create(&path).unwrap())).unwrap();
+    let none = BTreeMap::new();
+    let (glove, hand) =
+        (w.add_channel(0, GLOVE, "postcard", &none).unwrap(), w.add_channel(0, HAND, "postcard", &none).unwrap());
+    // The hand at 100 Hz for 6 s; the glove at 100 Hz but for 2.5 s from 1 s on, and not after 4.5 s.
+    for k in 0..600u64 {
+        let t = T0 + k * 10 * MS;
+        let h = MessageHeader { channel_id: hand, sequence: k as u32, log_time: t, publish_time: t };
+        w.write_to_known_channel(&h, b"h").unwrap();
+        if k < 100 || (350..450).contains(&k) {
+            let g = MessageHeader { channel_id: glove, sequence: k as u32, log_time: t + MS, publish_time: t };
+            w.write_to_known_channel(&g, b"g").unwrap();
+        }
+    }
+    w.finish().unwrap();
+    let r = file_report(&path);
+    let g = channel(&r, GLOVE);
+    assert_eq!(g.silences, 1, "{g:?}");
+    assert!((g.silent_s - 2.51).abs() < 1e-9, "from 0.99 s to 3.5 s: {g:?}");
+    assert!((g.ended_early_s - 1.499).abs() < 1e-9, "its last at 4.491 s, the file's at 5.99 s: {g:?}");
+    let h = channel(&r, HAND);
+    assert_eq!((h.silences, h.silent_s, h.ended_early_s), (0, 0.0, 0.0));
+    let text = r.to_string();
+    assert!(text.contains("1 (2.5 s); 1 ended 1.5 s early"), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -17,7 +17,8 @@
 //! - [`run`]: the subscription, the clock prober and the episode control, around the writer loop (`recording.rs`:
 //!   the episode being recorded, and the loop that feeds it).
 //! - [`translate`], [`ros2`], [`dexmouse_msgs`]: what is written for each stream.
-//! - [`writer`]: one MCAP file. [`episode`]: the dataset folder and its index.
+//! - [`writer`]: one MCAP file. [`episode`]: the dataset folder and its index. [`watch`]: streams that stop
+//!   arriving during an episode (a warning once, the recorder's status and health, the index line).
 //! - [`control`]: episode commands. [`read`], [`recover`], [`inspect`]: reading recordings back.
 //! - `status.rs`: the recorder's status on `recorder/status`, once a second and on every change, so every console
 //!   shows the same episode state; each one published during an episode is also recorded in it (the recorder's
@@ -34,6 +35,7 @@ pub mod recover;
 pub mod ros2;
 mod status;
 pub mod translate;
+pub mod watch;
 pub mod writer;
 
 use std::path::PathBuf;
@@ -236,6 +238,7 @@ pub fn run(
         outside_episodes: rec.outside_episodes,
         episodes: rec.episodes,
         gaps: rec.gaps,
+        silences: rec.silences,
     }
     .write_into(&mut stats);
     agent.finish(&mut stats);

@@ -17,6 +17,7 @@ use crate::control::{self, ControlError, EpisodeReply};
 use crate::episode::{Dataset, EpisodeEntry, Outcome};
 use crate::status::StatusPublisher;
 use crate::translate::Translator;
+use crate::watch::{StreamWatch, WatchEvent};
 use crate::writer::{McapSink, Sample};
 use crate::{RecorderConfig, RecorderError};
 
@@ -37,6 +38,8 @@ pub(crate) struct Current {
     pub(crate) described: std::collections::HashSet<String>,
     /// Whether the hand's description is.
     pub(crate) hand_described: bool,
+    /// Streams that stop arriving.
+    pub(crate) watch: StreamWatch,
 }
 
 /// Everything the writer loop owns.
@@ -59,6 +62,8 @@ pub(crate) struct Recorder<'a> {
     pub(crate) episodes: u64,
     /// Sequence gaps over every finished episode's streams: samples lost upstream.
     pub(crate) gaps: u64,
+    /// Times a stream stopped arriving, over every finished episode.
+    pub(crate) silences: u64,
     /// Agents whose `config/<agent>` did not decode as their description (logged once each).
     pub(crate) misdescribed: std::collections::HashSet<String>,
     /// Where the recorder's status goes (`recorder/status`).
@@ -83,6 +88,7 @@ impl<'a> Recorder<'a> {
             outside_episodes: 0,
             episodes: 0,
             gaps: 0,
+            silences: 0,
             misdescribed: Default::default(),
             status_publisher: None,
         }
@@ -119,6 +125,7 @@ impl Recorder<'_> {
             outcome: None,
             described: Default::default(),
             hand_described: false,
+            watch: StreamWatch::default(),
         });
         // The configurations of the agents already running; agents that join later are described when their
         // first health report arrives.
@@ -132,8 +139,16 @@ impl Recorder<'_> {
     pub(crate) fn stop(&mut self) -> Result<EpisodeReply, ControlError> {
         let c = self.current.take().ok_or(ControlError::NotRecording)?;
         let path = c.sink.path().to_path_buf();
-        let summary = c.sink.finish()?;
+        let mut summary = c.sink.finish()?;
         let end_ns = unix_now_ns();
+        let mut watch = c.watch;
+        let silent = watch.finish(end_ns);
+        for (topic, s) in &silent {
+            let stream = summary.streams.entry(topic.clone()).or_default();
+            let ms = |ns: u64| ns / 1_000_000;
+            (stream.silences, stream.silent_ms, stream.ended_early_ms) =
+                (s.count, ms(s.total_ns), ms(s.ended_early_ns));
+        }
         let entry = EpisodeEntry {
             id: c.id,
             file: path.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
@@ -146,9 +161,22 @@ impl Recorder<'_> {
             streams: summary.streams,
         };
         let gaps: u64 = entry.streams.values().map(|s| s.gaps).sum();
-        self.gaps += gaps;
+        let silences: u64 = silent.values().map(|s| s.count).sum();
+        (self.gaps, self.silences) = (self.gaps + gaps, self.silences + silences);
+        let s = |ns: u64| ns as f64 / 1e9;
+        let silent_text: Vec<String> = silent
+            .iter()
+            .map(|(topic, x)| match (x.count, x.ended_early_ns) {
+                (n, 0) => format!("{topic}: {n} silences, {:.1} s", s(x.total_ns)),
+                (0, early) => format!("{topic}: stopped {:.1} s before the end", s(early)),
+                (n, early) => {
+                    format!("{topic}: {n} silences, {:.1} s, stopped {:.1} s before the end", s(x.total_ns), s(early))
+                }
+            })
+            .collect();
+        let silent_text = if silent_text.is_empty() { String::new() } else { format!(" ({})", silent_text.join("; ")) };
         tracing::info!(
-            "episode {} finished: {:.1} s, {} messages on {} channels, {gaps} gaps",
+            "episode {} finished: {:.1} s, {} messages on {} channels, {gaps} gaps, {silences} silences{silent_text}",
             c.id,
             entry.duration_s,
             summary.messages,
@@ -158,6 +186,7 @@ impl Recorder<'_> {
             episode: c.id,
             messages: summary.messages,
             gaps,
+            silences,
             duration_s: entry.duration_s,
             file: path.display().to_string(),
         };
@@ -345,7 +374,18 @@ impl Recorder<'_> {
             }
         }
         let Some(c) = self.current.as_mut() else { return Ok(()) };
-        for rec in self.translator.translate(s) {
+        let records = self.translator.translate(s);
+        // A sample is watched once, by its first record's topic (a glove sample also makes `glove/joints`).
+        if let Some(WatchEvent::Resumed { topic, silent_ns }) =
+            records.first().and_then(|first| c.watch.saw(&first.topic, s.received_ns))
+        {
+            tracing::info!(
+                "episode {}: {topic} arrives again, after {:.1} s without a message",
+                c.id,
+                silent_ns as f64 / 1e9
+            );
+        }
+        for rec in records {
             let publish_ns = match (rec.stamp_ns, rec.source.as_deref().and_then(|a| self.clocks.get(a))) {
                 (Some(stamp), Some(clock)) => clock.to_local_ns(stamp),
                 (Some(stamp), None) => stamp,
@@ -355,6 +395,21 @@ impl Recorder<'_> {
             self.recorded += 1;
         }
         Ok(())
+    }
+
+    /// Says which of the current episode's streams stopped arriving by `now_ns` (once each, until they resume).
+    pub(crate) fn watch_streams(&mut self, now_ns: u64) {
+        let Some(c) = self.current.as_mut() else { return };
+        for event in c.watch.poll(now_ns) {
+            if let WatchEvent::Silent { topic, last_ns, rate_hz } = event {
+                tracing::warn!(
+                    "episode {}: {topic} stopped arriving ({:.1} s without a message; it came at {rate_hz:.0} Hz): \
+                     the episode goes on recording without it",
+                    c.id,
+                    now_ns.saturating_sub(last_ns) as f64 / 1e9
+                );
+            }
+        }
     }
 }
 
@@ -406,6 +461,7 @@ pub(crate) fn write_loop(
                 return Ok(());
             }
         }
+        rec.watch_streams(unix_now_ns());
         let now = Instant::now();
         if now.duration_since(last_flush) >= rec.config.flush_interval {
             if let Some(c) = rec.current.as_mut() {
@@ -429,6 +485,10 @@ pub(crate) fn write_loop(
                     "gaps".to_owned(),
                     rec.current.as_ref().map_or(0, |c| c.sink.streams().values().map(|s| s.gaps).sum()),
                 ),
+                // Streams of the current episode that stopped arriving and are silent now.
+                ("silent_streams".to_owned(), rec.current.as_ref().map_or(0, |c| c.watch.silent().len() as u64)),
+                // Times a stream stopped arriving, over every episode including the current one.
+                ("silences".to_owned(), rec.silences + rec.current.as_ref().map_or(0, |c| c.watch.silences())),
             ]
         });
         // A tick missed on a busy machine is not made up: the next one is a tick from now.

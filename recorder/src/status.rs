@@ -85,6 +85,16 @@ impl Recorder<'_> {
                 messages: c.sink.messages(),
                 gaps: c.sink.streams().values().map(|s| s.gaps).sum(),
                 outcome: c.outcome,
+                // `glove/state` for the topic `/dexmouse/<rig>/glove/state`.
+                silent: c
+                    .watch
+                    .silent()
+                    .iter()
+                    .map(|topic| {
+                        let key = topic.strip_prefix('/').unwrap_or(topic);
+                        self.config.keys.stream(key).unwrap_or(key).to_owned()
+                    })
+                    .collect(),
             }),
             episodes: entries.len() as u64,
             successes: count(Outcome::Success),
@@ -117,6 +127,7 @@ mod tests {
                 messages: 0,
                 gaps: 0,
                 outcome: None,
+                silent: vec![],
             }),
             episodes,
             successes: 0,

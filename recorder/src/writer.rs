@@ -40,13 +40,31 @@ struct Channel {
     next_seq: u32,
 }
 
-/// What one stream of a recording holds.
+/// What one stream of a recording holds, as the writer counts it and the dataset's index says (an index line
+/// written before a field existed reads it as 0).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct StreamCount {
     /// Messages written.
+    #[serde(default)]
     pub count: u64,
     /// Sequence numbers missing between consecutive messages (lost on the way).
+    #[serde(default)]
     pub gaps: u64,
+    /// Times the stream stopped arriving during the episode and came back ([`crate::watch`]); left out of the index
+    /// when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub silences: u64,
+    /// How long those silences lasted in all, ms; left out of the index when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub silent_ms: u64,
+    /// For a stream silent when the episode ended: how long before the end its last message came, ms; left out of
+    /// the index when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub ended_early_ms: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 /// What was written.
@@ -236,7 +254,7 @@ mod tests {
         sink.flush().unwrap();
         let summary = sink.finish().unwrap();
         assert_eq!((summary.messages, summary.channels), (5, 3));
-        assert_eq!(summary.streams["/dexmouse/r/health/edge"], StreamCount { count: 3, gaps: 2 });
+        assert_eq!(summary.streams["/dexmouse/r/health/edge"], StreamCount { count: 3, gaps: 2, ..Default::default() });
 
         let bytes = std::fs::read(&path).unwrap();
         let msgs: Vec<_> = mcap::MessageStream::new(&bytes).unwrap().map(Result::unwrap).collect();

@@ -12,10 +12,12 @@ use dexmouse_protocol::net::{Health, NetMessage};
 pub mod netns;
 pub mod relay;
 
-/// The binary under test.
+/// The binary under test, logging at `info` (Zenoh's own at `warn`), or as `DEXMOUSE_TEST_RUST_LOG` says (a
+/// `RUST_LOG` filter, to look into a test: `info,zenoh=debug`).
 pub fn dexmouse() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_dexmouse"));
-    c.env("RUST_LOG", "info,zenoh=warn").stdin(Stdio::null());
+    let log = std::env::var("DEXMOUSE_TEST_RUST_LOG").unwrap_or_else(|_| "info,zenoh=warn".into());
+    c.env("RUST_LOG", log).stdin(Stdio::null());
     c
 }
 

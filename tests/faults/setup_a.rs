@@ -4,7 +4,11 @@
 //! Only the Wi-Fi link between the laptop's edge and the robot computer's recorder is cut, until both ends closed
 //! it at their leases, while the robot and the edge go on. A link that gossip made would stay closed (Zenoh dials
 //! a peer it learnt of by gossip only on news of it, and the rest of the mesh, unchanged, gives none): the recording
-//! would go on without the glove. The laptop is given the recorder's endpoint, so it dials it again.
+//! would go on without the glove. The laptop is given the recorder's endpoint, so it dials it again. The recorder
+//! says, during the cut, that the glove stopped arriving, and the episode's index line has the silence.
+//!
+//! `DEXMOUSE_HOLD_CUT_S=N` holds the cut N seconds longer (a longer Wi-Fi drop), to look at what else a long drop
+//! does; `DEXMOUSE_TEST_RUST_LOG` sets the processes' `RUST_LOG` (`tests/common`).
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -16,7 +20,7 @@ use dexmouse_protocol::net::Health;
 
 use super::common::netns::{FaultNet, Unavailable};
 use super::common::{TempDir, Watch, now_ns, s, wait_for};
-use super::figures::{Recording, logged_at, longest_gap, ms};
+use super::figures::{Recording, counter, logged_at, longest_gap, ms};
 use super::rig::{WAIT, alone, pair, robot_ns_cmd, root_cmd, spawn};
 
 /// `peer-robot.json5`'s port (the robot agent), and `recorder.env`'s for the robot computer's recorder.
@@ -129,6 +133,13 @@ fn setup_a_the_laptop_dials_the_robot_computers_recorder_again_after_a_wifi_drop
     wait_for(lease_wait, "the edge closing its link to the recorder", || {
         edge.log_text().contains(&edge_down).then_some(())
     });
+    // The recorder said, while the link was down, that the glove stopped arriving there (its reports do not reach
+    // this session now: its link to the recorder is cut too).
+    let silent_warning = format!("/{} stopped arriving", keys.glove_state());
+    let said = wait_for(WAIT, "the recorder's warning", || logged_at(&recorder.log_text(), &silent_warning).pop());
+    if let Some(s) = std::env::var("DEXMOUSE_HOLD_CUT_S").ok().and_then(|s| s.parse().ok()) {
+        std::thread::sleep(Duration::from_secs(s));
+    }
     let dropped = net.heal();
     let heal_ns = now_ns();
     let up_ns = wait_for(2 * WAIT, "the edge's link to the recorder again", || {
@@ -145,13 +156,14 @@ fn setup_a_the_laptop_dials_the_robot_computers_recorder_again_after_a_wifi_drop
     glove.stop();
     edge.stop();
     let stopped_ns = now_ns();
-    recorder_health.wait_until(WAIT, "a recorder report after the edge stopped", |h| {
-        h.iter().any(|(_, r)| r.header.stamp_ns > stopped_ns)
+    recorder_health.wait_until(WAIT, "a recorder report after the edge stopped, the glove silent", |h| {
+        h.iter().any(|(_, r)| r.header.stamp_ns > stopped_ns && counter(r, "silent_streams").is_some_and(|n| n > 0))
     });
     recorder.stop();
     robot.stop();
     let stats = AgentStats::read(&dir.path().join("recorder.json")).unwrap();
-    let recording = Recording::read(&PathBuf::from(stats.note(RECORDING_NOTE).unwrap()));
+    let file = PathBuf::from(stats.note(RECORDING_NOTE).unwrap());
+    let recording = Recording::read(&file);
     let glove_topic = format!("/{}", keys.glove_state());
     let gloves = recording.messages(&glove_topic);
     let after = gloves.iter().filter(|&&(_, t)| t > up_ns).count();
@@ -174,4 +186,17 @@ fn setup_a_the_laptop_dials_the_robot_computers_recorder_again_after_a_wifi_drop
         longest_gap(gloves) >= ms(DEPLOYED_LEASE.as_nanos() as u64),
         "the cut shows as a gap in the glove's stream"
     );
+    // The episode's index line says it: one silence of the glove, as long as the gap in the file; and, as the
+    // glove stopped before the recorder, that the glove's stream ended early.
+    let index = super::common::dataset_index(file.parent().unwrap());
+    let glove_count = &index.last().unwrap()["streams"][&glove_topic];
+    println!("  the index's {glove_topic}: {glove_count}; the streams: {}", index.last().unwrap()["streams"]);
+    let warnings = logged_at(&recorder.log_text(), &silent_warning);
+    assert!((cut_ns..heal_ns).contains(&said), "the warning came while the link was down");
+    let during = warnings.iter().filter(|t| (cut_ns..heal_ns).contains(*t)).count();
+    assert_eq!(during, 1, "said once while the link was down: {}", recorder.log_text());
+    assert_eq!(glove_count["silences"], 1, "{glove_count}");
+    let silent_ms = glove_count["silent_ms"].as_u64().unwrap() as f64;
+    assert!((silent_ms - longest_gap(gloves)).abs() <= 1.0, "{glove_count} against {} ms", longest_gap(gloves));
+    assert!(glove_count["ended_early_ms"].as_u64().unwrap() >= 1000, "{glove_count}");
 }

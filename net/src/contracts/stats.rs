@@ -269,6 +269,9 @@ stat_names! { counters, counter, u64,
         episodes,
         /// Sequence gaps over every finished episode's streams (samples lost before they reached the recorder).
         gaps,
+        /// Times a stream stopped arriving during an episode (`dexmouse_recorder::watch`), over every finished
+        /// episode.
+        silences,
     }
 }
 
