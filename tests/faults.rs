@@ -10,7 +10,9 @@
 //! across the network is dialled by the robot alone: it listens only on its own loopback, and is given the
 //! endpoints of the edge, the recorder and the observer, which listen on the root side's address. So each link has
 //! one dialling side (zenoh issue #2806), and Zenoh dials each again when it closes, and a restarted robot redials
-//! them all. (A link that only gossip made would be made once: `a_link_lost_alone_past_its_lease_is_dialled_again`.)
+//! them all. (A link that only gossip made would be made once: `a_link_lost_alone_past_its_lease_is_dialled_again`.
+//! That test and `setup_a` also give the process whose links close one receive thread, and hold the drop 5 s past the
+//! closes: a close that blocked the thread, as Zenoh's lingering closes did, would stop its other links' streams.)
 //!
 //! Figures come from the processes themselves: health reports (counters, taken inside the fault's window), the
 //! hand commands this test's session receives (each carries its glove frame's stamp: glove-to-hand latency), the

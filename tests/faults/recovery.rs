@@ -2,6 +2,7 @@
 //! else (issue 11, "Proven under faults"; the rig and the figures as in the other fault tests, `tests/faults.rs`).
 
 use dexmouse_net::contracts::{EdgeCounters, EdgeLatency, RobotCounters};
+use dexmouse_net::session::ZENOH_RUNTIME_AGENTS;
 use dexmouse_protocol::net::GloveSample;
 use dexmouse_rt::stalls::StallWitness;
 use nix::sys::signal::Signal;
@@ -287,7 +288,12 @@ fn a_link_lost_alone_past_its_lease_is_dialled_again() {
     use dexmouse_net::zenoh::Wait;
     let _alone = alone();
     let Some(mut rig) = Rig::start("lost_link", Link::Datagram) else { return };
-    rig.start_robot(&rig.edge_endpoints());
+    // The robot with one receive thread: had closing the cut TCP link blocked it (Zenoh's links lingered up to
+    // 10 s in `close`: third_party/zenoh-link-tcp/README.md), the robot would stop taking the glove's frames, and
+    // the recorder would find its hand commands and feedback silent.
+    let runtime =
+        format!("{}, rx: (worker_threads: 1))", ZENOH_RUNTIME_AGENTS.strip_suffix(")").unwrap_or(ZENOH_RUNTIME_AGENTS));
+    rig.start_robot_with_env(&rig.edge_endpoints(), &[("ZENOH_RUNTIME", runtime.as_str())]);
     rig.wait_loop("before the cut");
     rig.wait_recorder_takes_robot(0);
     let robot_ip = rig.net.robot_ip.to_string();
@@ -310,6 +316,9 @@ fn a_link_lost_alone_past_its_lease_is_dialled_again() {
     wait_for(LEASE + WAIT, "this test's session closing its links to the robot", || {
         (links_to_robot(&rig) == 0).then_some(())
     });
+    // The drop goes on 5 s more (its length, not a wait for an event): a close that blocked the robot's receive
+    // thread would block it that long, and its hand commands would stop arriving at the recorder.
+    std::thread::sleep(std::time::Duration::from_secs(5));
     let dropped = rig.net.heal();
     let heal_ns = now_ns();
     rig.commands.wait_until(2 * WAIT, "a hand command for a glove frame taken after the heal", |c| {
@@ -331,4 +340,6 @@ fn a_link_lost_alone_past_its_lease_is_dialled_again() {
         ups.len()
     );
     assert!(ups.iter().any(|&t| t > heal_ns), "the robot dialled this test's session again:\n{log}");
+    let silences = rig.recorder_health.counter("silences");
+    assert_eq!(silences, Some(0), "no stream stopped arriving at the recorder (its log says which did)");
 }

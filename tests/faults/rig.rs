@@ -300,6 +300,11 @@ impl Rig {
     /// stays up, nothing dials it again; `recovery::a_link_lost_alone_past_its_lease_is_dialled_again`). Zenoh does
     /// not dial by gossip a locator it is given, so each link keeps one dialling side.
     pub fn start_robot(&mut self, edge: &[String]) {
+        self.start_robot_with_env(edge, &[])
+    }
+
+    /// [`Rig::start_robot`] with more environment variables for the robot (`ZENOH_RUNTIME`, say).
+    pub fn start_robot_with_env(&mut self, edge: &[String], env: &[(&str, &str)]) {
         let ip = self.net.root_ip;
         let connect: Vec<String> =
             [edge.to_vec(), self.link.endpoints(ip, self.recorder_port), self.link.endpoints(ip, self.test_port)]
@@ -315,7 +320,8 @@ impl Rig {
             .args(["--hand", "blue-robin", "--realtime", "--stale-ms", stale.as_str()])
             .arg("--stats")
             .arg(&self.robot_stats)
-            .args(["--connect", connect.join(",").as_str(), "--listen", listen.as_str(), "--no-multicast-scouting"]);
+            .args(["--connect", connect.join(",").as_str(), "--listen", listen.as_str(), "--no-multicast-scouting"])
+            .envs(env.iter().copied());
         if let Some(old) = self.robot.replace(spawn(&name, self.dir.path(), cmd)) {
             self.old_robots.push(old);
         }

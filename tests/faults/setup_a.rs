@@ -29,6 +29,15 @@ const RECORDER_PORT: u16 = 7448;
 /// The deployed files' lease (`transport/link/tx/lease`), within which each end closes a silent link.
 const DEPLOYED_LEASE: Duration = Duration::from_secs(3);
 
+/// How long the Wi-Fi drop goes on after both ends closed the link (the fault's length, not a wait for an event;
+/// `DEXMOUSE_HOLD_CUT_S` sets another): longer than a closing link could block a thread, were it to (Zenoh's links
+/// lingered up to 10 s in `close`; `third_party/zenoh-link-tls/README.md`).
+const HOLD_CUT_S: u64 = 5;
+
+/// The robot computer's recorder runs with one receive thread (`ZENOH_RUNTIME`; two by default), so a close that
+/// blocked its thread would stop every other link's receiving, and the robot's streams would stop arriving.
+const RECORDER_RUNTIME: &str = "(rx: (worker_threads: 1))";
+
 fn deploy(rel: &str) -> String {
     format!("{}/deploy/{rel}", env!("CARGO_MANIFEST_DIR"))
 }
@@ -73,7 +82,9 @@ fn setup_a_the_laptop_dials_the_robot_computers_recorder_again_after_a_wifi_drop
     let recorder_args = extra_args("recorder.env", &format!("--listen tls/0.0.0.0:{RECORDER_PORT}"), &ip.to_string());
     cmd.args(s(&["record", "--rig-dir", &bundle("recorder"), "--out", &file("data"), "--task", "setup-a"]))
         .args(s(&["--realtime", "--stats", &file("recorder.json"), "--zenoh-config", &robot_file]))
-        .args(recorder_args);
+        .args(recorder_args)
+        // One receive thread: a link's close that blocked it would stop every other link's receiving.
+        .env("ZENOH_RUNTIME", RECORDER_RUNTIME);
     let mut recorder = spawn("recorder", dir.path(), cmd);
     // The laptop.
     let glove_link = file("glove");
@@ -137,9 +148,8 @@ fn setup_a_the_laptop_dials_the_robot_computers_recorder_again_after_a_wifi_drop
     // this session now: its link to the recorder is cut too).
     let silent_warning = format!("/{} stopped arriving", keys.glove_state());
     let said = wait_for(WAIT, "the recorder's warning", || logged_at(&recorder.log_text(), &silent_warning).pop());
-    if let Some(s) = std::env::var("DEXMOUSE_HOLD_CUT_S").ok().and_then(|s| s.parse().ok()) {
-        std::thread::sleep(Duration::from_secs(s));
-    }
+    let hold_s = std::env::var("DEXMOUSE_HOLD_CUT_S").ok().and_then(|s| s.parse().ok()).unwrap_or(HOLD_CUT_S);
+    std::thread::sleep(Duration::from_secs(hold_s));
     let dropped = net.heal();
     let heal_ns = now_ns();
     let up_ns = wait_for(2 * WAIT, "the edge's link to the recorder again", || {
@@ -199,4 +209,8 @@ fn setup_a_the_laptop_dials_the_robot_computers_recorder_again_after_a_wifi_drop
     let silent_ms = glove_count["silent_ms"].as_u64().unwrap() as f64;
     assert!((silent_ms - longest_gap(gloves)).abs() <= 1.0, "{glove_count} against {} ms", longest_gap(gloves));
     assert!(glove_count["ended_early_ms"].as_u64().unwrap() >= 1000, "{glove_count}");
+    // The robot's own streams, on the robot computer, never stopped arriving at its recorder.
+    let streams = &index.last().unwrap()["streams"];
+    let hand_topic = format!("/{}", keys.hand_state());
+    assert!(streams[&hand_topic].get("silences").is_none(), "{hand_topic}: {}", streams[&hand_topic]);
 }
