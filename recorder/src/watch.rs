@@ -40,7 +40,7 @@ pub enum WatchEvent<K = String> {
     Resumed {
         /// The stream.
         topic: K,
-        /// How long it was silent (its last message before to this one), ns.
+        /// How long it was silent (from its last message before this one to this one), ns.
         silent_ns: u64,
     },
 }
