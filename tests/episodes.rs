@@ -255,6 +255,7 @@ fn a_stream_that_stops_during_an_episode_is_said_at_once_and_written_in_the_inde
     };
     edge_health.wait_counter(WAIT, "glove_published", 200);
     wait_for(WAIT, "the recorder to record", || silent_now().filter(|s| s.is_empty()));
+    let witness = StallWitness::start();
 
     // The edge dies: the recorder says at once that the glove stopped arriving, once, and its status names it,
     // while the robot's hand state goes on.
@@ -275,6 +276,7 @@ fn a_stream_that_stops_during_an_episode_is_said_at_once_and_written_in_the_inde
         silent_now().filter(|s| !s.iter().any(|s| s == "glove/state"))
     });
     let resumed_after = killed.elapsed();
+    let stalls = witness.finish();
     recorder_health.wait_counter(WAIT, "silences", 1);
     let log = recorder.log_text();
     assert_eq!(log.matches(warning).count(), 1, "said once: {log}");
@@ -285,15 +287,18 @@ fn a_stream_that_stops_during_an_episode_is_said_at_once_and_written_in_the_inde
     let reply: Value = serde_json::from_str(&out).unwrap();
     assert!(reply["silences"].as_u64().unwrap() >= 1, "{reply}");
     // The index says how long the glove was silent: from its last message before the kill to its first after the
-    // edge came back, so no shorter than until the status said it, no longer than until the status said it back.
+    // edge came back, so no shorter than until the status said it, no longer than until the status said it back
+    // plus how long before the kill that last message came: up to one frame of the 100 Hz glove, plus a delay too
+    // short for the stall witness to count, plus the longest stall of the machine it saw.
     let entries = index(&data);
     let streams = entries[0]["streams"].as_object().unwrap();
     let glove = &streams["/dexmouse/ep/glove/state"];
     let silent_ms = glove["silent_ms"].as_u64().unwrap();
     assert_eq!(glove["silences"], 1, "{glove}");
     assert!(glove.get("ended_early_ms").is_none(), "it came back: {glove}");
-    let (low, high) = (said_after.as_millis() as u64, resumed_after.as_millis() as u64);
-    assert!(silent_ms + 5 >= low && silent_ms <= high + 5, "{silent_ms} ms, not in {low}..{high}: {glove}");
+    let before_kill = Duration::from_millis(10) + dexmouse_rt::stalls::THRESHOLD + stalls.longest;
+    let (low, high) = (said_after.as_millis() as u64, (resumed_after + before_kill).as_millis() as u64);
+    assert!(silent_ms + 5 >= low && silent_ms <= high + 5, "{silent_ms} ms, not in {low}..{high}: {glove}; {stalls:?}");
     assert!(streams["/dexmouse/ep/hand/state"].get("silences").is_none(), "{streams:?}");
 
     // The independent reader finds the same hole in the file: one gap of a second or more, as long as the index's.
