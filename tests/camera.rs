@@ -8,11 +8,10 @@ mod common;
 
 use std::time::Duration;
 
-use common::{Proc, TempDir, Watch, dexmouse, free_port, net_args, python, s, wait_exit, zenoh_args};
+use common::{Proc, TempDir, Watch, dexmouse, free_port, net_args, python_json, s, wait_exit, zenoh_args};
 use dexmouse_net::RigKeys;
 use dexmouse_protocol::net::{CameraFrame, Health};
 use nix::sys::signal::Signal;
-use serde_json::Value;
 
 const WAIT: Duration = Duration::from_secs(20);
 
@@ -80,13 +79,7 @@ fn a_camera_agent_is_recorded_frame_by_frame_with_its_device_drops_counted() {
 
     // The recording, through the independent readers.
     let episode = data.join("episode-000001.mcap");
-    let out = std::process::Command::new(python())
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_mcap.py"))
-        .args([episode.to_str().unwrap(), "--decode"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let py: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let py = python_json("read_mcap.py", [episode.to_str().unwrap(), "--decode"]);
     let (images, timing) =
         (&py["decoded"]["/dexmouse/cam/camera/left"], &py["decoded"]["/dexmouse/cam/camera/left/timing"]);
     let (images, timing) = (images.as_array().unwrap(), timing.as_array().unwrap());

@@ -6,7 +6,7 @@ mod common;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use common::{Proc, TempDir, Watch, dexmouse, free_port, net_args, now_ns, python, s, wait_for, zenoh_args};
+use common::{Proc, TempDir, Watch, dexmouse, free_port, net_args, now_ns, python_json, s, wait_for, zenoh_args};
 use dexmouse_net::{RigKeys, subscribe};
 use dexmouse_protocol::net::{HandState, Health};
 use nix::sys::signal::Signal;
@@ -59,13 +59,7 @@ fn a_killed_recording_is_recovered_losing_at_most_a_second() {
     assert!(report.contains("cut off"), "{report}");
 
     // Every message in the recovered file, read by the independent reader (which needs the summary).
-    let py = std::process::Command::new(python())
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_mcap.py"))
-        .arg(&recovered)
-        .output()
-        .unwrap();
-    assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
-    let py: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+    let py = python_json("read_mcap.py", [&recovered]);
     assert_eq!(py["has_summary"], true);
     let recorded = py["counts"]["/dexmouse/crash/hand/state"].as_u64().unwrap();
     // The robot's hand state at 200 Hz: at most what it published until the kill, and at least what it published
@@ -188,13 +182,7 @@ fn a_full_disk_is_a_clear_error_and_earlier_episodes_stay_intact() {
     let index = std::fs::read_to_string(data.join("index.jsonl")).unwrap();
     assert_eq!(index.lines().count(), 1, "{index}");
     assert!(index.contains("\"task\":\"first\""));
-    let py = std::process::Command::new(python())
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_mcap.py"))
-        .arg(data.join("episode-000001.mcap"))
-        .output()
-        .unwrap();
-    assert!(py.status.success(), "{}", String::from_utf8_lossy(&py.stderr));
-    let py: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+    let py = python_json("read_mcap.py", [data.join("episode-000001.mcap")]);
     assert_eq!(py["has_summary"], true);
     assert_eq!(py["counts"]["/dexmouse/full/camera/c"], 5);
 }

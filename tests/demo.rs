@@ -7,7 +7,7 @@ mod common;
 
 use std::collections::BTreeMap;
 
-use common::{TempDir, python, rig_alone, run_demo};
+use common::{TempDir, python, python_json, rig_alone, run_demo};
 use dexmouse_protocol::glove::GloveChannel;
 use dexmouse_protocol::link::GloveState;
 use dexmouse_retarget::Profile;
@@ -411,13 +411,7 @@ fn the_loop_runs_through_a_simulated_inspire_hand_over_modbus_rtu() {
     // The hand's force sensors (FORCE_ACT) are recorded beside its joints, as a JointState's effort in N: read
     // back by the independent reader, the four fingers pressed on the object, the thumb's two actuators did not.
     assert_eq!(on["recorded_messages"]["/dexmouse/demo/hand/force"].as_u64(), Some(states), "{on}");
-    let out = std::process::Command::new(python())
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_mcap.py"))
-        .args([on["recording"].as_str().unwrap(), "--decode"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let py: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let py = python_json("read_mcap.py", [on["recording"].as_str().unwrap(), "--decode"]);
     let forces = py["decoded"]["/dexmouse/demo/hand/force"].as_array().unwrap();
     let names: Vec<&str> = forces[0]["name"].as_array().unwrap().iter().map(|n| n.as_str().unwrap()).collect();
     assert_eq!(names, Profile::builtin("inspire").unwrap().joint_names());

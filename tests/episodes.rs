@@ -9,7 +9,7 @@ use std::process::Stdio;
 use std::time::Duration;
 
 use common::{
-    Proc, TempDir, Watch, dexmouse, endpoint, free_port, net_args, python, s, wait_exit, wait_for, zenoh_args,
+    Proc, TempDir, Watch, dexmouse, endpoint, free_port, net_args, python_json, s, wait_exit, wait_for, zenoh_args,
 };
 use dexmouse_net::RigKeys;
 use dexmouse_protocol::net::Health;
@@ -129,13 +129,7 @@ fn episodes_are_started_stopped_marked_and_discarded_from_another_process() {
     assert!(!data.join("episode-000002.mcap").exists(), "the discarded episode is gone");
 
     // Every message of an episode decodes with the independent readers, and its metadata says what it was.
-    let out = std::process::Command::new(python())
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_mcap.py"))
-        .args([data.join("episode-000001.mcap").to_str().unwrap(), "--decode"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let py: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let py = python_json("read_mcap.py", [data.join("episode-000001.mcap").to_str().unwrap(), "--decode"]);
     assert_eq!(py["metadata"]["episode"]["task"], "pick ball");
     assert_eq!(py["metadata"]["episode"]["mode"], "teleoperation");
     assert_eq!(py["counts"]["/dexmouse/ep/hand/state"].as_u64(), hand["count"].as_u64());
@@ -302,13 +296,7 @@ fn a_stream_that_stops_during_an_episode_is_said_at_once_and_written_in_the_inde
     assert!(streams["/dexmouse/ep/hand/state"].get("silences").is_none(), "{streams:?}");
 
     // The independent reader finds the same hole in the file: one gap of a second or more, as long as the index's.
-    let out = std::process::Command::new(python())
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/mcap_silences.py"))
-        .args([data.join("episode-000001.mcap").to_str().unwrap(), "1000000000"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let py: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let py = python_json("mcap_silences.py", [data.join("episode-000001.mcap").to_str().unwrap(), "1000000000"]);
     let file = &py["/dexmouse/ep/glove/state"];
     assert_eq!(file["long_gaps"], 1, "{py}");
     assert_eq!(file["longest_gap_ns"].as_u64().unwrap() / 1_000_000, silent_ms, "{py}");

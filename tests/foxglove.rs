@@ -17,7 +17,7 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::{Duration, Instant};
 
-use common::{Proc, TempDir, console_rig, console_rig_edge, dataset_index, free_port, python, s, wait_for};
+use common::{Proc, TempDir, console_rig, console_rig_edge, dataset_index, free_port, python_json, s, wait_for};
 use serde_json::{Value, json};
 
 const WAIT: Duration = Duration::from_secs(120);
@@ -250,13 +250,7 @@ fn a_foxglove_client_gets_the_recordings_channels_and_bytes_and_its_service_call
 
     // The recording, read by the mcap reader.
     let file = rig.data.join(entries[0]["file"].as_str().unwrap());
-    let out = Command::new(python())
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/mcap_channels.py"))
-        .arg(&file)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "mcap_channels.py: {}", String::from_utf8_lossy(&out.stderr));
-    let recorded: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let recorded = python_json("mcap_channels.py", [&file]);
     let recorded_channels = channel_set(&recorded);
     assert!(recorded_channels.len() >= 11, "{:?}", recorded_channels.keys());
 

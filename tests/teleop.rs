@@ -7,7 +7,7 @@ mod common;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use common::{Proc, TempDir, Watch, dexmouse, free_port, net_args, python, run_demo, s, wait_for, zenoh_args};
+use common::{Proc, TempDir, Watch, dexmouse, free_port, net_args, python_json, run_demo, s, wait_for, zenoh_args};
 use dexmouse_kinematics::ArmModel;
 use dexmouse_net::{RigKeys, subscribe};
 use dexmouse_protocol::net::{ArmState, GloveSample, HandCommand, Mode, RobotMode, WristPose};
@@ -55,13 +55,7 @@ fn demo_in_teleop_mode_drives_the_arm_and_records_it() {
     );
 
     let path = summary["recording"].as_str().unwrap();
-    let out = std::process::Command::new(python())
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/read_mcap.py"))
-        .args([path, "--decode"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let py: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let py = python_json("read_mcap.py", [path, "--decode"]);
     assert_eq!(py["metadata"]["episode"]["mode"], "teleoperation", "the episode carries the live mode");
     let decoded = &py["decoded"];
     let states = decoded["/dexmouse/demo/arm/state"].as_array().unwrap();

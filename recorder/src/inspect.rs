@@ -25,7 +25,7 @@ pub const CLOCK_TOPIC_SUFFIX: &str = "/recorder/clock";
 pub const CLOCK_SCHEMA: &str = "dexmouse_msgs/msg/ClockEstimate";
 
 /// One channel of a file.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct ChannelReport {
     /// Its topic.
     pub topic: String,
@@ -216,21 +216,7 @@ impl ChannelReport {
     fn new(ch: &mcap::Channel<'_>) -> Self {
         let schema = ch.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
         let (topic, message_encoding) = (ch.topic.clone(), ch.message_encoding.clone());
-        let (count, first_ns, last_ns, rate_hz, gaps) = (0, 0, 0, 0.0, 0);
-        let (silences, silent_s, ended_early_s) = (0, 0.0, 0.0);
-        Self {
-            topic,
-            message_encoding,
-            schema,
-            count,
-            first_ns,
-            last_ns,
-            rate_hz,
-            gaps,
-            silences,
-            silent_s,
-            ended_early_s,
-        }
+        Self { topic, message_encoding, schema, ..Self::default() }
     }
 
     /// Counts a message; `last_seq` is the sequence of the channel's previous message.
@@ -551,6 +537,7 @@ impl fmt::Display for DatasetReport {
                 .episodes
                 .iter()
                 .map(|e| {
+                    let (early, early_s) = e.ended_early();
                     vec![
                         e.id.to_string(),
                         e.task.clone().unwrap_or_else(|| "-".into()),
@@ -558,7 +545,7 @@ impl fmt::Display for DatasetReport {
                         format!("{:.1}", e.duration_s),
                         e.messages().to_string(),
                         e.gaps().to_string(),
-                        silences_cell(e.silences(), e.silent_ms() as f64 / 1e3, e.ended_early().0, e.ended_early().1),
+                        silences_cell(e.silences(), e.silent_ms() as f64 / 1e3, early, early_s),
                         e.file.clone(),
                     ]
                 })

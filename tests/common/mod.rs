@@ -341,6 +341,18 @@ pub fn python() -> String {
     std::env::var("DEXMOUSE_PYTHON").unwrap_or_else(|_| "python3".to_owned())
 }
 
+/// Runs the independent reader `tests/<script>` with `args` under [`python`], asserts that it succeeded (else fails
+/// with its stderr) and returns the JSON it printed.
+pub fn python_json<S: AsRef<std::ffi::OsStr>>(script: &str, args: impl IntoIterator<Item = S>) -> serde_json::Value {
+    let out = Command::new(python())
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests").join(script))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{script}: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 /// The demo's agents on one rig, each its own process (the simulated glove on a pseudo-terminal, the edge, the
 /// robot with its simulated hand, the recorder waiting for episode commands, task `pick`), meshed through the
 /// edge's listener: what the console's tests watch.
