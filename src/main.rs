@@ -10,6 +10,7 @@ mod demo;
 mod export_cli;
 mod inspire_cli;
 mod kortex_cli;
+mod logging;
 mod pair_cli;
 mod plot_cli;
 mod replay_cli;
@@ -274,44 +275,10 @@ enum CollectionModeArg {
     Teleoperation,
 }
 
-/// Zenoh's TLS and QUIC listeners warn on every handshake they refuse, and a refused machine redials every few
-/// seconds: those warnings go to [`dexmouse_net::refusals`] (counted, and logged once per reason by the agent)
-/// instead of the log.
-struct RefusedHandshakes;
-
-impl<S> tracing_subscriber::layer::Filter<S> for RefusedHandshakes {
-    fn enabled(&self, _: &tracing::Metadata<'_>, _: &tracing_subscriber::layer::Context<'_, S>) -> bool {
-        true
-    }
-
-    fn event_enabled(&self, event: &tracing::Event<'_>, _: &tracing_subscriber::layer::Context<'_, S>) -> bool {
-        if !event.metadata().target().starts_with("zenoh_link") {
-            return true;
-        }
-        struct Message(String);
-        impl tracing::field::Visit for Message {
-            fn record_debug(&mut self, field: &tracing::field::Field, value: &dyn std::fmt::Debug) {
-                if field.name() == "message" {
-                    self.0 = format!("{value:?}");
-                }
-            }
-        }
-        let mut message = Message(String::new());
-        event.record(&mut message);
-        !dexmouse_net::refusals::note(&message.0)
-    }
-}
-
 fn main() -> ExitCode {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-        tracing_subscriber::EnvFilter::new("info,zenoh=warn,zenoh_transport=warn,zenoh_link_tls::utils=error")
-    });
     let cli = Cli::parse();
     {
-        use tracing_subscriber::Layer;
         use tracing_subscriber::fmt::writer::BoxMakeWriter;
-        use tracing_subscriber::layer::SubscriberExt;
-        use tracing_subscriber::util::SubscriberInitExt;
         // The console's terminal view owns the screen: its log goes to a file instead.
         let log_file = match &cli.command {
             Command::Console(args) if args.draws_terminal() => console_cli::log_file(),
@@ -321,8 +288,7 @@ fn main() -> ExitCode {
             Some(file) => BoxMakeWriter::new(std::sync::Mutex::new(file)),
             None => BoxMakeWriter::new(std::io::stderr),
         };
-        let layer = tracing_subscriber::fmt::layer().with_writer(writer);
-        tracing_subscriber::registry().with(layer.with_filter(filter).with_filter(RefusedHandshakes)).init();
+        logging::init(writer);
     }
     let shutdown = Shutdown::new();
     let on_signal = shutdown.clone();
