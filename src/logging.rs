@@ -1,13 +1,13 @@
 //! The process's log: `RUST_LOG` (or [`DEFAULT_FILTER`]) as the subscriber's one filter, the refused-handshake
 //! filter, and one `fmt` layer.
 //!
-//! Both filters are global: layers of the subscriber, not per-layer filters of the `fmt` layer. As two nested
-//! per-layer filters, a layer counts as interested in a callsite when either filter is, and one that decides on an
-//! event's message (as [`RefusedHandshakes`] does) is interested in every callsite: every callsite the level filter
-//! turns off was live again. Zenoh's `enabled!(DEBUG)` guards answered yes, and it built its `send_push` and
-//! `demux` debug spans for every message it sent or received, to drop them unlogged. A global filter that turns a
-//! callsite off turns it off for the process, and `Layer::event_enabled` drops an event for every layer without
-//! the per-layer filters' bookkeeping.
+//! Both filters are global layers of the subscriber. They used to be two per-layer filters nested on the `fmt`
+//! layer. A layer filtered that way counts as interested in a callsite when either filter is, and a filter that
+//! decides on an event's message (as [`RefusedHandshakes`] does) is interested in every callsite. So every callsite
+//! the level filter turned off was live again: Zenoh's `enabled!(DEBUG)` guards answered yes, and it built its
+//! `send_push` and `demux` debug spans for every message it sent or received, only to drop them unlogged. A global
+//! filter that turns a callsite off turns it off for the whole process, and `Layer::event_enabled` drops an event
+//! for every layer without the per-layer filters' bookkeeping.
 
 use tracing::Subscriber;
 use tracing_subscriber::EnvFilter;
