@@ -13,7 +13,6 @@ use tracing::Subscriber;
 use tracing_subscriber::EnvFilter;
 use tracing_subscriber::fmt::writer::BoxMakeWriter;
 use tracing_subscriber::layer::{Context, Layer, SubscriberExt};
-use tracing_subscriber::registry::LookupSpan;
 use tracing_subscriber::util::SubscriberInitExt;
 
 /// The filter when `RUST_LOG` is not set: our own crates at info, Zenoh at warn, and the TLS link's certificate
@@ -27,7 +26,7 @@ pub fn init(writer: BoxMakeWriter) {
 }
 
 /// The registry under `filter`, with the refused-handshake filter and the `fmt` layer writing to `writer`.
-fn subscriber(filter: EnvFilter, writer: BoxMakeWriter) -> impl Subscriber + for<'a> LookupSpan<'a> {
+fn subscriber(filter: EnvFilter, writer: BoxMakeWriter) -> impl Subscriber {
     tracing_subscriber::registry()
         .with(filter)
         .with(RefusedHandshakes)
